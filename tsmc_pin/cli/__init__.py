@@ -1,0 +1,107 @@
+"""The ``tsmc-pin`` command line.
+
+Each subcommand lives in its own module of this package with two functions:
+``register(subparsers)`` adds its parser (and sets ``func``), and the ``func`` it sets takes
+the parsed arguments and returns the exit status. This module only dispatches and turns
+errors into exit codes:
+
+* 0 success, 1 a check failed or an unexpected internal error, 2 bad input (a
+  :class:`~tsmc_pin.errors.TsmcPinError`, or a bad command line), 130 interrupted.
+
+Bad input gets one line on stderr, ``tsmc-pin: error: ...``, and a ``hint:`` line where one
+helps; a traceback only with ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from .. import __version__
+from ..errors import TsmcPinError
+
+#: Subcommand modules, in the order ``--help`` lists them.
+SUBCOMMANDS = ("verify", "replicate", "simulate", "view", "inspect", "sweep")
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line, like the rest of the CLI's."""
+
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> ArgumentParser:
+    """The full ``tsmc-pin`` parser with every available subcommand."""
+    parser = ArgumentParser(
+        prog="tsmc-pin",
+        description="Terminal sliding mode control of URDF robot arms on Pinocchio: verify the "
+        "paper's model, replicate its experiment, simulate and view any arm.",
+        epilog="Run 'tsmc-pin COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"tsmc-pin {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show tracebacks and debug logging"
+    )
+    subparsers = parser.add_subparsers(
+        title="commands", dest="command", metavar="COMMAND", parser_class=ArgumentParser
+    )
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{__name__}.{name}":
+                raise
+            continue
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``tsmc-pin`` console script. Returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.debug else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args))
+    except TsmcPinError as err:
+        if args.debug:
+            raise
+        print(f"tsmc-pin: error: {err}", file=sys.stderr)
+        if err.hint:
+            print(f"hint: {err.hint}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("tsmc-pin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. `tsmc-pin verify | head`
+        return EXIT_OK
+    except Exception as err:
+        if args.debug:
+            raise
+        print(
+            f"tsmc-pin: internal error: {type(err).__name__}: {err} "
+            "(run with --debug for the traceback, and please report it)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+
+
+def run() -> NoReturn:  # pragma: no cover - thin wrapper used by python -m
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""Errors raised by tsmc_pin.
+
+Every error the toolkit raises on purpose derives from :class:`TsmcPinError` and carries the
+offending data as attributes, so callers can react to it and the CLI can print one clear line.
+Errors about a bad value also derive from :class:`ValueError`, so ``except ValueError`` works.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+
+class TsmcPinError(Exception):
+    """Base class of every error tsmc_pin raises on purpose.
+
+    Attributes:
+        hint: Optional advice on how to fix the problem, shown by the CLI.
+    """
+
+    hint: str | None = None
+
+
+class UrdfError(TsmcPinError, ValueError):
+    """A URDF file cannot be read or describes something the toolkit refuses.
+
+    Attributes:
+        path: The URDF file (or ``"<string>"`` for XML text).
+        reason: What is wrong, in a few words.
+    """
+
+    def __init__(self, path: str | Path, reason: str, hint: str | None = None) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.hint = hint
+        super().__init__(f"{self.path}: {reason}")
+
+
+class ModelError(TsmcPinError, ValueError):
+    """A dynamics model is unusable or a call does not fit it (sizes, singular inertia)."""
+
+    def __init__(self, reason: str, hint: str | None = None) -> None:
+        self.reason = reason
+        self.hint = hint
+        super().__init__(reason)
+
+
+class ParameterError(TsmcPinError, ValueError):
+    """A parameter is outside its allowed range, of the wrong size, or not finite.
+
+    Attributes:
+        name: Name of the parameter, as the user wrote it (``"dt"``, ``"q0"``, ...).
+        value: The offending value.
+        allowed: Human-readable description of the allowed values (``"> 0"``, ``"(1, 2)"``).
+    """
+
+    def __init__(self, name: str, value: Any, allowed: str, hint: str | None = None) -> None:
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+        self.hint = hint
+        super().__init__(f"{name} = {_short(value)} is not allowed: expected {allowed}")
+
+
+class InvalidGainError(ParameterError):
+    """A controller gain is outside its allowed range."""
+
+
+class SimulationError(TsmcPinError, RuntimeError):
+    """A simulation could not be carried out."""
+
+
+class SimulationDiverged(SimulationError):
+    """The simulated state became non-finite or exploded.
+
+    Attributes:
+        t: Simulation time in [s] at which the divergence was detected.
+        state: The last state ``(q, v)`` that was computed, possibly non-finite.
+        joint: Name of the first joint whose state is bad, if known.
+        result: The partial :class:`tsmc_pin.Result` up to (excluding) time ``t``, if any.
+    """
+
+    def __init__(
+        self,
+        t: float,
+        state: Any,
+        reason: str,
+        joint: str | None = None,
+        result: Any = None,
+    ) -> None:
+        self.t = float(t)
+        self.state = state
+        self.reason = reason
+        self.joint = joint
+        self.result = result
+        where = f" at joint {joint!r}" if joint else ""
+        super().__init__(f"simulation diverged at t = {self.t:.6g} s{where}: {reason}")
+
+
+class OutputError(TsmcPinError, OSError):
+    """An output file cannot be written.
+
+    Attributes:
+        path: The file that could not be written.
+        reason: Why.
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"cannot write {self.path}: {reason}")
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """Return a short printable form of ``value`` for error messages."""
+    if isinstance(value, Sequence) and not isinstance(value, str) or hasattr(value, "shape"):
+        try:
+            import numpy as np
+
+            text = np.array2string(np.asarray(value), precision=6, threshold=8)
+        except Exception:  # pragma: no cover - defensive, repr is always available
+            text = repr(value)
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -1,0 +1,235 @@
+r"""The paper's closed-form model of the planar three-link arm, eq. (19), printed and corrected.
+
+With :math:`c_2 = \cos q_2`, :math:`c_{23} = \cos(q_2 + q_3)`, :math:`c_3 = \cos q_3` (and
+:math:`s` for the sines), the corrected model is
+
+.. math::
+
+    M_{11} &= a_1 + 2 b_1 c_2 + 2 b_2 c_{23} + 2 b_3 c_3, \quad
+    M_{12} = a_2 + b_1 c_2 + b_2 c_{23} + 2 b_3 c_3, \quad
+    M_{13} = a_3 + b_2 c_{23} + b_3 c_3, \\
+    M_{22} &= a_2 + 2 b_3 c_3, \quad M_{23} = a_3 + b_3 c_3, \quad M_{33} = a_3, \\
+    C_1 &= -b_1 \dot q_2 (2\dot q_1 + \dot q_2) s_2
+           - b_2 (\dot q_2 + \dot q_3)(2\dot q_1 + \dot q_2 + \dot q_3) s_{23}
+           - b_3 \dot q_3 (2\dot q_1 + 2\dot q_2 + \dot q_3) s_3, \\
+    C_2 &= b_1 \dot q_1^2 s_2 + b_2 \dot q_1^2 s_{23}
+           - b_3 \dot q_3 (2\dot q_1 + 2\dot q_2 + \dot q_3) s_3, \\
+    C_3 &= b_2 \dot q_1^2 s_{23} + b_3 (\dot q_1 + \dot q_2)^2 s_3, \\
+    G_1 &= k_1 \cos q_1 + k_2 \cos(q_1 + q_2) + k_3 \cos(q_1 + q_2 + q_3), \quad
+    G_2 = k_2 \cos(q_1 + q_2) + k_3 \cos(q_1 + q_2 + q_3), \quad
+    G_3 = k_3 \cos(q_1 + q_2 + q_3),
+
+with :math:`a_2 = J_2 + J_3 + m_2 L_{c2}^2 + m_3 (L_2^2 + L_{c3}^2)` and the paper's other
+coefficients. The ``"printed"`` variant evaluates the equations exactly as printed; where the
+print is garbled (the last term of :math:`C_2`, printed "``- b2 (2q̇1 + q̇2 + q̇3) + sin(q3)``")
+we read the stray "+" as a product: :math:`-b_2 (2\dot q_1 + \dot q_2 + \dot q_3) \sin q_3`.
+:mod:`tsmc_pin.verify` lists every printed term that disagrees with Pinocchio.
+
+Every entry is stored as a sum of *terms*, one per trigonometric factor, so that the
+verification can point at the wrong term: :meth:`PaperModel.mass_matrix_terms`,
+:meth:`PaperModel.coriolis_terms` and :meth:`PaperModel.gravity_terms`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+
+from .._validation import as_vector
+from ..errors import ModelError, ParameterError
+from ..parameters import PaperParameters
+from .base import DynamicsModel, FloatArray
+
+Variant = Literal["corrected", "printed"]
+VARIANTS: tuple[str, ...] = ("corrected", "printed")
+
+#: Trigonometric factor of each column of the term tables, as the paper writes them.
+MASS_FACTORS = ("1", "cos(q2)", "cos(q2+q3)", "cos(q3)")
+CORIOLIS_FACTORS = ("sin(q2)", "sin(q2+q3)", "sin(q3)")
+GRAVITY_FACTORS = ("cos(q1)", "cos(q1+q2)", "cos(q1+q2+q3)")
+
+# d(phi_t)/dq for the angles phi = (q2, q2 + q3, q3) of the mass matrix's cosines.
+_PHI_JACOBIAN = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
+
+
+def coefficients(params: PaperParameters, variant: Variant = "corrected") -> dict[str, float]:
+    """The coefficients a1..a3, b1..b3, k1..k3 of eq. (19).
+
+    Args:
+        params: The arm's physical parameters.
+        variant: ``"printed"`` uses a2 as printed (without J3), ``"corrected"`` the right one.
+    """
+    p = params
+    a2 = p.J2 + p.m2 * p.Lc2**2 + p.m3 * (p.L2**2 + p.Lc3**2)
+    if variant == "corrected":
+        a2 += p.J3
+    return {
+        "a1": p.J1 + p.m1 * p.Lc1**2 + p.J2 + p.m2 * (p.L1**2 + p.Lc2**2) + p.J3
+        + p.m3 * (p.L1**2 + p.L2**2 + p.Lc3**2),
+        "a2": a2,
+        "a3": p.J3 + p.m3 * p.Lc3**2,
+        "b1": p.m2 * p.L1 * p.Lc2 + p.m3 * p.L1 * p.L2,
+        "b2": p.m3 * p.L1 * p.Lc3,
+        "b3": p.m3 * p.L2 * p.Lc3,
+        "k1": (p.m1 * p.Lc1 + p.m2 * p.L1 + p.m3 * p.L1) * p.g,
+        "k2": (p.m2 * p.Lc2 + p.m3 * p.L2) * p.g,
+        "k3": p.m3 * p.Lc3 * p.g,
+    }
+
+
+class PaperModel(DynamicsModel):
+    """The closed-form dynamics of eq. (19) for the paper's planar three-link arm.
+
+    Args:
+        variant: ``"corrected"`` (agrees with Pinocchio to machine precision) or ``"printed"``
+            (the equations as the paper prints them, typos included).
+        params: Physical parameters; Table I by default.
+
+    Raises:
+        ParameterError: If ``variant`` is not one of :data:`VARIANTS`.
+    """
+
+    nq = 3
+    nv = 3
+    joint_names = ("joint1", "joint2", "joint3")
+    body_names = ("link1", "link2", "link3")
+
+    def __init__(
+        self, variant: Variant = "corrected", params: PaperParameters | None = None
+    ) -> None:
+        if variant not in VARIANTS:
+            raise ParameterError("variant", variant, " or ".join(repr(v) for v in VARIANTS))
+        self.variant: Variant = variant
+        self.params = params if params is not None else PaperParameters()
+        c = coefficients(self.params, variant)
+        self.coefficients = c
+        a1, a2, a3, b1, b2, b3 = (c[k] for k in ("a1", "a2", "a3", "b1", "b2", "b3"))
+        # M(q) = constant + sum_t cosine_t(q) * factor_t: the upper triangle as printed.
+        upper = np.array(
+            [
+                [[a1, 2 * b1, 2 * b2, 2 * b3], [a2, b1, b2, 2 * b3], [a3, 0, b2, b3]],
+                [[0, 0, 0, 0], [a2, 0, 0, 2 * b3], [a3, 0, 0, b3]],
+                [[0, 0, 0, 0], [0, 0, 0, 0], [a3, 0, 0, 0]],
+            ]
+        )
+        lower = np.transpose(np.triu(np.ones((3, 3)), 1)[:, :, None] * upper, (1, 0, 2))
+        self._mass_table = upper + lower  # (3, 3, 4): entry (i, j), column = MASS_FACTORS
+        k1, k2, k3 = c["k1"], c["k2"], c["k3"]
+        printed_g2 = k1 if variant == "printed" else k2  # the paper prints k1 in G2
+        self._gravity_table = np.array([[k1, k2, k3], [0.0, printed_g2, k3], [0.0, 0.0, k3]])
+
+    # Term tables: what the verification compares, term by term.
+
+    def mass_matrix_terms(self, q: FloatArray) -> FloatArray:
+        """M(q) split by trigonometric factor: shape ``(3, 3, 4)``, columns :data:`MASS_FACTORS`."""
+        factors = np.array([1.0, np.cos(q[1]), np.cos(q[1] + q[2]), np.cos(q[2])])
+        return self._mass_table * factors
+
+    def coriolis_terms(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """C(q, v) v split by factor: shape ``(3, 3)``, row i = C_i, columns :data:`CORIOLIS_FACTORS`."""
+        b1, b2, b3 = self.coefficients["b1"], self.coefficients["b2"], self.coefficients["b3"]
+        s2, s23, s3 = np.sin(q[1]), np.sin(q[1] + q[2]), np.sin(q[2])
+        v1, v2, v3 = v[0], v[1], v[2]
+        if self.variant == "printed":
+            return np.array(
+                [
+                    [
+                        -b1 * v2 * (2 * v1 + v2) * s2,
+                        -b2 * (2 * v1 + v2 + v3) * (v2 + v3) * s23,
+                        -b3 * v3 * (2 * v1 + v2 + v3) * s3,
+                    ],
+                    [-b1 * v1**2 * s2, -b2 * v1**2 * s23, -b2 * (2 * v1 + v2 + v3) * s3],
+                    [0.0, -b2 * v1**2 * s23, -b3 * (v1 + v2) ** 2 * s3],
+                ]
+            )
+        return np.array(
+            [
+                [
+                    -b1 * v2 * (2 * v1 + v2) * s2,
+                    -b2 * (2 * v1 + v2 + v3) * (v2 + v3) * s23,
+                    -b3 * v3 * (2 * v1 + 2 * v2 + v3) * s3,
+                ],
+                [b1 * v1**2 * s2, b2 * v1**2 * s23, -b3 * v3 * (2 * v1 + 2 * v2 + v3) * s3],
+                [0.0, b2 * v1**2 * s23, b3 * (v1 + v2) ** 2 * s3],
+            ]
+        )
+
+    def gravity_terms(self, q: FloatArray) -> FloatArray:
+        """G(q) split by factor: shape ``(3, 3)``, row i = G_i, columns :data:`GRAVITY_FACTORS`."""
+        factors = np.cos(np.cumsum(q))
+        return self._gravity_table * factors
+
+    # The model interface.
+
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        factors = np.array([1.0, np.cos(q[1]), np.cos(q[1] + q[2]), np.cos(q[2])])
+        return self._mass_table @ factors
+
+    def coriolis(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        return self.coriolis_terms(q, v).sum(axis=1)
+
+    def gravity(self, q: FloatArray) -> FloatArray:
+        return self._gravity_table @ np.cos(np.cumsum(q))
+
+    def coriolis_matrix(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """The Christoffel matrix of the corrected M(q).
+
+        Raises:
+            ModelError: For the printed variant, whose C is printed only as the vector C(q, v) v.
+        """
+        if self.variant == "printed":
+            raise ModelError(
+                "the paper prints only the vector C(q, q̇) q̇, no matrix C",
+                hint="use PaperModel('corrected') for the Christoffel matrix",
+            )
+        sines = np.array([np.sin(q[1]), np.sin(q[1] + q[2]), np.sin(q[2])])
+        # dM/dq_i = -sum_t factor_t * sin(phi_t) * dphi_t/dq_i, shape (i, k, j).
+        d_mass = -np.einsum("kjt,t,ti->ikj", self._mass_table[:, :, 1:], sines, _PHI_JACOBIAN)
+        # C_kj = 1/2 sum_i (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) v_i
+        return 0.5 * (
+            np.einsum("ikj,i->kj", d_mass, v)
+            + np.einsum("jki,i->kj", d_mass, v)
+            - np.einsum("kij,i->kj", d_mass, v)
+        )
+
+    def nonlinear_effects(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        return self.coriolis(q, v) + self.gravity(q)
+
+    @property
+    def masses(self) -> FloatArray:
+        return np.array(self.params.masses)
+
+    def with_mass_scale(
+        self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False
+    ) -> PaperModel:
+        factors = as_vector("mass_scale", scale, 3, broadcast=True)
+        if np.any(factors <= 0):
+            raise ParameterError("mass_scale", scale, "factors > 0")
+        params = self.params.with_mass_scale(*factors)
+        if scale_inertia:
+            import dataclasses
+
+            p = self.params
+            params = dataclasses.replace(
+                params, J1=p.J1 * factors[0], J2=p.J2 * factors[1], J3=p.J3 * factors[2]
+            )
+        return PaperModel(self.variant, params)
+
+    # Kinematics in the arm's plane.
+
+    def joint_positions(self, q: FloatArray) -> FloatArray:
+        """World positions in [m] of joint 1, joint 2, joint 3 and the tip, shape ``(4, 3)``.
+
+        The arm moves in the world x-z plane (see ``planar_3dof.urdf``): at angle sum
+        ``theta`` a link of length ``L`` advances by ``(L cos theta, 0, L sin theta)``.
+        """
+        angles = np.cumsum(q)
+        lengths = np.array(self.params.lengths)
+        steps = np.stack([lengths * np.cos(angles), np.zeros(3), lengths * np.sin(angles)], 1)
+        return np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+
+    def __repr__(self) -> str:
+        return f"PaperModel(variant={self.variant!r})"
+

@@ -1,0 +1,284 @@
+"""A dynamics model of any fixed-base URDF arm, computed by Pinocchio."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .._validation import as_finite, as_vector
+from ..errors import ModelError, ParameterError, UrdfError
+from .base import DynamicsModel, FloatArray
+
+logger = logging.getLogger(__name__)
+
+
+class PinocchioModel(DynamicsModel):
+    """Rigid-body dynamics from Pinocchio's algorithms on a :class:`pinocchio.Model`.
+
+    ``mass_matrix`` is CRBA, ``nonlinear_effects`` and ``gravity`` are RNEA (Pinocchio's
+    ``nonLinearEffects`` and ``computeGeneralizedGravity``), ``coriolis_matrix`` is
+    ``computeCoriolisMatrix`` and ``forward_dynamics`` is ABA. Each method calls one algorithm
+    (``coriolis`` two) on a private :class:`pinocchio.Data`, so a model is not thread-safe:
+    give each thread its own copy (:meth:`copy`).
+
+    Build one with :meth:`from_urdf`, or wrap an existing :class:`pinocchio.Model`.
+
+    Attributes:
+        model: The Pinocchio model (do not modify it in place; use :meth:`with_mass_scale`).
+        urdf_path: The URDF it was loaded from, if any (the viewer reads meshes through it).
+        package_dirs: Folders searched for ``package://`` meshes.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        urdf_path: Path | None = None,
+        package_dirs: Sequence[Path] = (),
+        locked_joints: Mapping[str, float] | None = None,
+    ) -> None:
+        if model.nv == 0:
+            raise ModelError("the model has no degree of freedom")
+        self.model = model
+        self.data = model.createData()
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(package_dirs)
+        self.locked_joints = dict(locked_joints or {})
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        self.joint_names = tuple(model.names[1:])
+        self.body_names = tuple(_body_name(model, j) for j in range(1, model.njoints))
+        self._zero_v = np.zeros(self.nv)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        package_dirs: Sequence[str | Path] | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+    ) -> PinocchioModel:
+        """Load a fixed-base arm from a URDF file.
+
+        Args:
+            path: The URDF file.
+            package_dirs: Folders that contain the packages named in ``package://`` URIs
+                (the folder *containing* the package folder). The URDF's own folder and its
+                parent are always searched too.
+            locked_joints: Joints to freeze, as a mapping from joint name to position in
+                [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
+
+        Raises:
+            UrdfError: If the file is missing, unreadable, not a URDF, or describes a model
+                the toolkit refuses (floating base, joints that move no mass, ...).
+        """
+        from ..urdf import load_urdf_model
+
+        return load_urdf_model(cls, path, package_dirs, locked_joints)
+
+    def copy(self) -> PinocchioModel:
+        """An independent copy (own ``model`` and ``data``)."""
+        return PinocchioModel(
+            pin.Model(self.model),
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints=self.locked_joints,
+        )
+
+    # Dynamics: one Pinocchio algorithm per call.
+
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        return pin.crba(self.model, self.data, q)
+
+    def nonlinear_effects(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        return pin.nonLinearEffects(self.model, self.data, q, v)
+
+    def gravity(self, q: FloatArray) -> FloatArray:
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def coriolis(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        return pin.rnea(self.model, self.data, q, v, self._zero_v) - self.gravity(q)
+
+    def coriolis_matrix(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
+
+    def forward_dynamics(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        return pin.aba(self.model, self.data, q, v, tau)
+
+    def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    # Configuration space, on Pinocchio's Lie groups (continuous joints have nq = 2, nv = 1).
+
+    def neutral(self) -> FloatArray:
+        return pin.neutral(self.model)
+
+    def difference(self, q0: FloatArray, q1: FloatArray) -> FloatArray:
+        return pin.difference(self.model, q0, q1)
+
+    def integrate(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+        return pin.integrate(self.model, q, dq)
+
+    @property
+    def position_limits(self) -> tuple[FloatArray, FloatArray]:
+        lower = np.full(self.nv, -np.inf)
+        upper = np.full(self.nv, np.inf)
+        for joint in self.model.joints[1:]:
+            if joint.nq == joint.nv:  # revolute, prismatic: q and v coordinates coincide
+                qs = slice(joint.idx_q, joint.idx_q + joint.nq)
+                vs = slice(joint.idx_v, joint.idx_v + joint.nv)
+                lower[vs] = self.model.lowerPositionLimit[qs]
+                upper[vs] = self.model.upperPositionLimit[qs]
+        # Pinocchio fills missing limits with +-max float; report those as unbounded.
+        lower[lower <= -1e300] = -np.inf
+        upper[upper >= 1e300] = np.inf
+        return lower, upper
+
+    @property
+    def effort_limits(self) -> FloatArray:
+        effort = np.array(self.model.effortLimit, dtype=np.float64)
+        effort[(effort <= 0) | (effort >= 1e300)] = np.inf
+        return effort
+
+    @property
+    def masses(self) -> FloatArray:
+        return np.array([inertia.mass for inertia in self.model.inertias[1:]])
+
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """Pinocchio's short name of each joint model (``JointModelRZ``, ``JointModelRUBX``...)."""
+        return tuple(joint.shortname() for joint in self.model.joints[1:])
+
+    def with_mass_scale(
+        self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False
+    ) -> PinocchioModel:
+        factors = as_vector("mass_scale", scale, len(self.body_names), broadcast=True)
+        if np.any(factors <= 0):
+            raise ParameterError("mass_scale", scale, "factors > 0")
+        perturbed = pin.Model(self.model)
+        for index, factor in enumerate(factors, start=1):
+            inertia = perturbed.inertias[index]
+            rotational = inertia.inertia * factor if scale_inertia else inertia.inertia
+            perturbed.inertias[index] = pin.Inertia(
+                inertia.mass * factor, inertia.lever.copy(), rotational.copy()
+            )
+        return PinocchioModel(
+            perturbed,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints=self.locked_joints,
+        )
+
+    # Kinematics.
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        """Names of all frames (links, joints, fixed frames) in model order."""
+        return tuple(frame.name for frame in self.model.frames)
+
+    def frame_placements(self, q: FloatArray) -> dict[str, FloatArray]:
+        """World placement (4x4 homogeneous matrix) of every body frame at ``q``."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return {
+            frame.name: self.data.oMf[index].homogeneous.copy()
+            for index, frame in enumerate(self.model.frames)
+            if frame.type == pin.FrameType.BODY
+        }
+
+    def frame_position(self, q: FloatArray, frame: str) -> FloatArray:
+        """World position in [m] of the named frame at ``q``.
+
+        Raises:
+            ModelError: If the model has no frame of that name.
+        """
+        if not self.model.existFrame(frame):
+            raise ModelError(f"no frame named {frame!r}; frames: {', '.join(self.frame_names)}")
+        index = self.model.getFrameId(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[index].translation.copy()
+
+    def end_effector_frame(self) -> str:
+        """Name of the last body frame of the kinematic tree (the tip of a serial arm)."""
+        for frame in reversed(self.model.frames):
+            if frame.type == pin.FrameType.BODY:
+                return str(frame.name)
+        raise ModelError("the model has no body frame")  # pragma: no cover
+
+    def check_mass_matrix(self) -> None:
+        """Refuse a model whose mass matrix is singular (a joint that moves no mass).
+
+        The check is made at the neutral configuration and at a seeded random one.
+
+        Raises:
+            ModelError: If M(q) is not positive definite there; names the joint.
+        """
+        rng = np.random.default_rng(0)
+        lower, upper = self.position_limits
+        x = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
+        x = x + rng.uniform(-0.3, 0.3, self.nv)
+        for q in (self.neutral(), self.configuration(x)):
+            mass = self.mass_matrix(q)
+            diagonal = np.diag(mass)
+            scale = max(float(np.max(np.abs(diagonal))), 1e-300)
+            bad = np.flatnonzero(diagonal <= 1e-12 * scale)
+            if bad.size:
+                joint = self._joint_of_dof(int(bad[0]))
+                raise ModelError(
+                    f"joint {joint!r} moves no mass or inertia: the mass matrix is singular",
+                    hint="give the links after that joint an <inertial> element, or lock the joint",
+                )
+            try:
+                np.linalg.cholesky(mass)
+            except np.linalg.LinAlgError:
+                raise ModelError(
+                    "the mass matrix is not positive definite (check the link inertias)"
+                ) from None
+
+    def _joint_of_dof(self, index: int) -> str:
+        for joint_id, joint in enumerate(self.model.joints[1:], start=1):
+            if joint.idx_v <= index < joint.idx_v + joint.nv:
+                return str(self.model.names[joint_id])
+        return f"dof {index}"  # pragma: no cover
+
+    def locked(self, positions: Mapping[str, float]) -> PinocchioModel:
+        """A reduced copy with the named joints frozen at the given positions.
+
+        Raises:
+            ParameterError: If a name is not a joint of the model or a position not finite.
+        """
+        to_lock = []
+        reference = pin.neutral(self.model)
+        for name, value in positions.items():
+            if not self.model.existJointName(name):
+                raise ParameterError(
+                    "locked joint", name, f"one of the joints {', '.join(self.joint_names)}"
+                )
+            joint_id = self.model.getJointId(name)
+            joint = self.model.joints[joint_id]
+            position = as_finite(f"locked joint {name}", value)
+            if joint.nq == 1:
+                reference[joint.idx_q] = position
+            elif joint.nq == 2 and joint.nv == 1:  # continuous joint: (cos, sin)
+                reference[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
+            to_lock.append(joint_id)
+        if len(to_lock) == self.model.njoints - 1:
+            raise ParameterError("locked joints", sorted(positions), "leave at least one joint free")
+        reduced = pin.buildReducedModel(self.model, to_lock, reference)
+        return PinocchioModel(
+            reduced,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints={**self.locked_joints, **positions},
+        )
+
+
+def _body_name(model: pin.Model, joint_id: int) -> str:
+    """Name of the link that joint ``joint_id`` moves (its first body frame)."""
+    for frame in model.frames:
+        if frame.parentJoint == joint_id and frame.type == pin.FrameType.BODY:
+            return str(frame.name)
+    return str(model.names[joint_id])
+
