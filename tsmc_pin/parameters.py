@@ -77,5 +77,5 @@ class PaperParameters:
         return (self.Lc1, self.Lc2, self.Lc3)
 
     def with_mass_scale(self, s1: float, s2: float, s3: float) -> PaperParameters:
-        """Return a copy whose masses are multiplied by ``(s1, s2, s3)``; ``J_i`` stay as they are."""
+        """A copy whose masses are multiplied by ``(s1, s2, s3)``; the ``J_i`` stay as they are."""
         return dataclasses.replace(self, m1=self.m1 * s1, m2=self.m2 * s2, m3=self.m3 * s3)

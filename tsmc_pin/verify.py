@@ -182,8 +182,9 @@ def verify(
         _closed_form_checks(report, model, closed, q, v, tau)
     _property_checks(report, model, q, v)
     _dynamics_consistency(report, model, q, v, tau)
-    _kinematics_checks(report, model, path, package_dirs, q, PaperModel("corrected", params)
-                       if paper else None)
+    _kinematics_checks(
+        report, model, path, package_dirs, q, PaperModel("corrected", params) if paper else None
+    )
     if paper:
         report.errata = find_errata(model, q, v, params)
     return report
@@ -278,14 +279,22 @@ def _property_checks(
     asym = np.abs(masses - np.transpose(masses, (0, 2, 1)))
     scale = max(1.0, float(np.max(np.abs(masses))))
     report.checks.append(
-        Check("Property I: M(q) symmetric", float(asym.max()), RTOL * scale,
-              bool(asym.max() <= RTOL * scale))
+        Check(
+            "Property I: M(q) symmetric",
+            float(asym.max()),
+            RTOL * scale,
+            bool(asym.max() <= RTOL * scale),
+        )
     )
     eigen = np.linalg.eigvalsh(masses)
     mu1, mu2 = float(eigen.min()), float(eigen.max())
     norms = np.linalg.norm(masses, ord=2, axis=(1, 2))
-    report.bounds = {"mu1": mu1, "mu2": mu2, "norm_min": float(norms.min()),
-                     "norm_max": float(norms.max())}
+    report.bounds = {
+        "mu1": mu1,
+        "mu2": mu2,
+        "norm_min": float(norms.min()),
+        "norm_max": float(norms.max()),
+    }
     report.checks.append(
         Check(
             "Property I: M(q) positive definite (min eigenvalue > 0)",
@@ -315,7 +324,10 @@ def _property_checks(
 
 
 def _dynamics_consistency(
-    report: VerificationReport, model: PinocchioModel, q: FloatArray, v: FloatArray,
+    report: VerificationReport,
+    model: PinocchioModel,
+    q: FloatArray,
+    v: FloatArray,
     tau: FloatArray,
 ) -> None:
     back = []
@@ -323,16 +335,22 @@ def _dynamics_consistency(
     for qi, vi, ti in zip(q, v, tau):
         a = model.forward_dynamics(qi, vi, ti)
         back.append(model.inverse_dynamics(qi, vi, a))
-        via_crba.append(np.linalg.solve(model.mass_matrix(qi), ti - model.nonlinear_effects(qi, vi)))
+        via_crba.append(
+            np.linalg.solve(model.mass_matrix(qi), ti - model.nonlinear_effects(qi, vi))
+        )
         via_crba[-1] = via_crba[-1] - a
     report.checks.append(_compare("RNEA(q, q̇, ABA(q, q̇, τ)) = τ", np.array(back), tau, RTOL * 10))
     diff = np.abs(np.array(via_crba))
     accel = np.array([model.forward_dynamics(qi, vi, ti) for qi, vi, ti in zip(q, v, tau)])
     tol = RTOL * 1e3 * max(1.0, float(np.abs(accel).max()))
     report.checks.append(
-        Check("ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA", float(diff.max()), tol,
-              bool(diff.max() <= tol),
-              detail="tolerance allows for the conditioning of M")
+        Check(
+            "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
+            float(diff.max()),
+            tol,
+            bool(diff.max() <= tol),
+            detail="tolerance allows for the conditioning of M",
+        )
     )
 
 
@@ -364,9 +382,13 @@ def _kinematics_checks(
             if error > worst:
                 worst, worst_link = error, link
     report.checks.append(
-        Check("FK: Pinocchio vs yourdfpy, every link placement", worst, RTOL * 10 * reach,
-              bool(worst <= RTOL * 10 * reach),
-              detail=f"{n} configurations; worst link {worst_link or '-'}")
+        Check(
+            "FK: Pinocchio vs yourdfpy, every link placement",
+            worst,
+            RTOL * 10 * reach,
+            bool(worst <= RTOL * 10 * reach),
+            detail=f"{n} configurations; worst link {worst_link or '-'}",
+        )
     )
     if closed is None:
         return
@@ -379,14 +401,17 @@ def _kinematics_checks(
         yours = np.array([robot.get_transform(frame_to=f)[:3, 3] for f in frames])
         worst = max(worst, float(np.abs(ours - theirs).max()), float(np.abs(ours - yours).max()))
     report.checks.append(
-        Check("FK: closed-form planar vs Pinocchio vs yourdfpy (joints and tip)", worst,
-              RTOL * 10, bool(worst <= RTOL * 10), detail=f"{n} configurations")
+        Check(
+            "FK: closed-form planar vs Pinocchio vs yourdfpy (joints and tip)",
+            worst,
+            RTOL * 10,
+            bool(worst <= RTOL * 10),
+            detail=f"{n} configurations",
+        )
     )
 
 
-def _yourdfpy_configuration(
-    model: PinocchioModel, robot: Any, x: FloatArray
-) -> dict[str, float]:
+def _yourdfpy_configuration(model: PinocchioModel, robot: Any, x: FloatArray) -> dict[str, float]:
     cfg = {name: float(value) for name, value in model.locked_joints.items()}
     for joint_id, joint in enumerate(model.model.joints[1:], start=1):
         name = model.model.names[joint_id]
@@ -453,10 +478,17 @@ def find_errata(
                 if abs(printed._mass_table[i, j, 0] - corrected._mass_table[i, j, 0]) > 0
             ]
             entry_error = max(
-                float(np.max(np.abs(
-                    [printed.mass_matrix(qi)[int(e[1]) - 1, int(e[2]) - 1]
-                     - model.mass_matrix(qi)[int(e[1]) - 1, int(e[2]) - 1] for qi in q]
-                )))
+                float(
+                    np.max(
+                        np.abs(
+                            [
+                                printed.mass_matrix(qi)[int(e[1]) - 1, int(e[2]) - 1]
+                                - model.mass_matrix(qi)[int(e[1]) - 1, int(e[2]) - 1]
+                                for qi in q
+                            ]
+                        )
+                    )
+                )
                 for e in affected
             )
             errata.append(
@@ -472,8 +504,9 @@ def find_errata(
                 )
             )
 
-    def by_terms(entry: str, ours: FloatArray, theirs: FloatArray, ref: FloatArray,
-                 factors: Sequence[str]) -> None:
+    def by_terms(
+        entry: str, ours: FloatArray, theirs: FloatArray, ref: FloatArray, factors: Sequence[str]
+    ) -> None:
         entry_error = float(np.max(np.abs(ours.sum(axis=1) - ref)))
         if entry_error <= RTOL * max(1.0, float(np.max(np.abs(ref)))):
             return
@@ -512,8 +545,16 @@ def find_errata(
         for j in range(i, 3):
             for column in range(1, len(MASS_FACTORS)):
                 if np.max(np.abs(m_printed[:, i, j, column] - m_right[:, i, j, column])) > 0:
-                    errata.append(Erratum(f"M{i + 1}{j + 1}, {MASS_FACTORS[column]} term", "(19)",
-                                          "?", "?", None, "pinocchio"))
+                    errata.append(
+                        Erratum(
+                            f"M{i + 1}{j + 1}, {MASS_FACTORS[column]} term",
+                            "(19)",
+                            "?",
+                            "?",
+                            None,
+                            "pinocchio",
+                        )
+                    )
     errata.extend(derivation_errata(model, q, v))
     return errata
 

@@ -50,9 +50,7 @@ def build_parser() -> ArgumentParser:
         epilog="Run 'tsmc-pin COMMAND --help' for the options of a command.",
     )
     parser.add_argument("--version", action="version", version=f"tsmc-pin {__version__}")
-    parser.add_argument(
-        "--debug", action="store_true", help="show tracebacks and debug logging"
-    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logging")
     subparsers = parser.add_subparsers(
         title="commands", dest="command", metavar="COMMAND", parser_class=ArgumentParser
     )

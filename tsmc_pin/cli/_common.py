@@ -45,11 +45,18 @@ def finite_float(text: str) -> float:
 def add_urdf_arguments(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
     """Add ``--urdf`` and ``--package-dir`` (repeatable)."""
     parser.add_argument(
-        "--urdf", type=Path, required=required, metavar="PATH",
+        "--urdf",
+        type=Path,
+        required=required,
+        metavar="PATH",
         help="URDF of the arm" + ("" if required else " (default: the paper's 3-DOF arm)"),
     )
     parser.add_argument(
-        "--package-dir", type=Path, action="append", default=[], metavar="DIR",
+        "--package-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
         help="folder that contains the packages of package:// URIs (repeatable)",
     )
 

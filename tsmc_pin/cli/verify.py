@@ -18,12 +18,23 @@ def register(subparsers: Any) -> None:
         "printed model. With --urdf, run the checks that need no closed form on that arm.",
     )
     add_urdf_arguments(parser)
-    parser.add_argument("--samples", type=positive_int, default=1000, metavar="N",
-                        help="number of random states (default: 1000)")
-    parser.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
-                        help="seed of the random states (default: 0)")
-    parser.add_argument("--json", type=str, default=None, metavar="FILE",
-                        help="also write the report as JSON")
+    parser.add_argument(
+        "--samples",
+        type=positive_int,
+        default=1000,
+        metavar="N",
+        help="number of random states (default: 1000)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=0,
+        metavar="S",
+        help="seed of the random states (default: 0)",
+    )
+    parser.add_argument(
+        "--json", type=str, default=None, metavar="FILE", help="also write the report as JSON"
+    )
     parser.set_defaults(func=run)
 
 
@@ -31,37 +42,47 @@ def run(args: argparse.Namespace) -> int:
     from ..io import write_json
     from ..verify import verify
 
-    report = verify(
-        args.urdf, package_dirs=args.package_dir, samples=args.samples, seed=args.seed
-    )
+    report = verify(args.urdf, package_dirs=args.package_dir, samples=args.samples, seed=args.seed)
     print(f"Verification of {report.urdf}: {report.samples} random states, seed {report.seed}")
     print()
-    print(format_table(
-        ["check", "max abs error", "tolerance", "passed"],
-        [(c.name, c.max_abs_error, c.tolerance, c.passed) for c in report.checks],
-    ))
+    print(
+        format_table(
+            ["check", "max abs error", "tolerance", "passed"],
+            [(c.name, c.max_abs_error, c.tolerance, c.passed) for c in report.checks],
+        )
+    )
     details = [(c.name, c.detail) for c in report.checks if c.detail]
     if report.bounds:
         b = report.bounds
-        print(f"\nProperty I bounds over the samples: mu1 = {b['mu1']:.6g}, mu2 = {b['mu2']:.6g}"
-              f"  (||M|| in [{b['norm_min']:.6g}, {b['norm_max']:.6g}])")
+        print(
+            f"\nProperty I bounds over the samples: mu1 = {b['mu1']:.6g}, mu2 = {b['mu2']:.6g}"
+            f"  (||M|| in [{b['norm_min']:.6g}, {b['norm_max']:.6g}])"
+        )
     for name, detail in details:
         if "mu1" not in detail:
             print(f"  {name}: {detail}")
     if report.entries:
         print("\nClosed form (corrected) vs Pinocchio, entry by entry:")
-        print(format_table(
-            ["entry", "max abs error", "max rel error", "max |value|"],
-            [(e["entry"], e["max_abs_error"], e["max_rel_error"], e["max_abs_value"])
-             for e in report.entries],
-        ))
+        print(
+            format_table(
+                ["entry", "max abs error", "max rel error", "max |value|"],
+                [
+                    (e["entry"], e["max_abs_error"], e["max_rel_error"], e["max_abs_value"])
+                    for e in report.entries
+                ],
+            )
+        )
     if report.errata:
         print(f"\nErrata of the printed paper ({len(report.errata)} found):")
-        print(format_table(
-            ["term", "eq.", "printed", "corrected", "max abs error", "found by"],
-            [(e.term, e.equation, e.printed, e.corrected, e.max_abs_error_printed, e.found)
-             for e in report.errata],
-        ))
+        print(
+            format_table(
+                ["term", "eq.", "printed", "corrected", "max abs error", "found by"],
+                [
+                    (e.term, e.equation, e.printed, e.corrected, e.max_abs_error_printed, e.found)
+                    for e in report.errata
+                ],
+            )
+        )
     if args.json:
         write_json(args.json, report.to_dict())
         print(f"\nreport written to {args.json}")

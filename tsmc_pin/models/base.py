@@ -118,7 +118,7 @@ class DynamicsModel(ABC):
         return np.asarray(q, dtype=np.float64) + np.asarray(dq, dtype=np.float64)
 
     def tangent_coordinates(self, q: FloatArray) -> FloatArray:
-        """Joint positions as a tangent vector from :meth:`neutral`: angles in [rad], offsets in [m]."""
+        """Joint positions as a tangent vector from :meth:`neutral`, in [rad] or [m]."""
         return self.difference(self.neutral(), q)
 
     def configuration(self, x: FloatArray) -> FloatArray:

@@ -66,7 +66,11 @@ def coefficients(params: PaperParameters, variant: Variant = "corrected") -> dic
     if variant == "corrected":
         a2 += p.J3
     return {
-        "a1": p.J1 + p.m1 * p.Lc1**2 + p.J2 + p.m2 * (p.L1**2 + p.Lc2**2) + p.J3
+        "a1": p.J1
+        + p.m1 * p.Lc1**2
+        + p.J2
+        + p.m2 * (p.L1**2 + p.Lc2**2)
+        + p.J3
         + p.m3 * (p.L1**2 + p.L2**2 + p.Lc3**2),
         "a2": a2,
         "a3": p.J3 + p.m3 * p.Lc3**2,
@@ -128,7 +132,7 @@ class PaperModel(DynamicsModel):
         return self._mass_table * factors
 
     def coriolis_terms(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        """C(q, v) v split by factor: shape ``(3, 3)``, row i = C_i, columns :data:`CORIOLIS_FACTORS`."""
+        """C(q, v) v by factor: shape ``(3, 3)``, row i = C_i, columns :data:`CORIOLIS_FACTORS`."""
         b1, b2, b3 = self.coefficients["b1"], self.coefficients["b2"], self.coefficients["b3"]
         s2, s23, s3 = np.sin(q[1]), np.sin(q[1] + q[2]), np.sin(q[2])
         v1, v2, v3 = v[0], v[1], v[2]
@@ -232,4 +236,3 @@ class PaperModel(DynamicsModel):
 
     def __repr__(self) -> str:
         return f"PaperModel(variant={self.variant!r})"
-

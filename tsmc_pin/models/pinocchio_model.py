@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validation import as_finite, as_vector
-from ..errors import ModelError, ParameterError, UrdfError
+from ..errors import ModelError, ParameterError
 from .base import DynamicsModel, FloatArray
 
 logger = logging.getLogger(__name__)
@@ -265,7 +265,9 @@ class PinocchioModel(DynamicsModel):
                 reference[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
             to_lock.append(joint_id)
         if len(to_lock) == self.model.njoints - 1:
-            raise ParameterError("locked joints", sorted(positions), "leave at least one joint free")
+            raise ParameterError(
+                "locked joints", sorted(positions), "leave at least one joint free"
+            )
         reduced = pin.buildReducedModel(self.model, to_lock, reference)
         return PinocchioModel(
             reduced,
@@ -281,4 +283,3 @@ def _body_name(model: pin.Model, joint_id: int) -> str:
         if frame.parentJoint == joint_id and frame.type == pin.FrameType.BODY:
             return str(frame.name)
     return str(model.names[joint_id])
-
