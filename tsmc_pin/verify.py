@@ -342,14 +342,15 @@ def _dynamics_consistency(
     report.checks.append(_compare("RNEA(q, q̇, ABA(q, q̇, τ)) = τ", np.array(back), tau, RTOL * 10))
     diff = np.abs(np.array(via_crba))
     accel = np.array([model.forward_dynamics(qi, vi, ti) for qi, vi, ti in zip(q, v, tau)])
-    tol = RTOL * 1e3 * max(1.0, float(np.abs(accel).max()))
+    condition = max(float(np.linalg.cond(model.mass_matrix(qi))) for qi in q)
+    tol = RTOL * condition * max(1.0, float(np.abs(accel).max()))
     report.checks.append(
         Check(
             "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
             float(diff.max()),
             tol,
             bool(diff.max() <= tol),
-            detail="tolerance allows for the conditioning of M",
+            detail=f"tolerance scaled by the largest condition number of M, {condition:.3g}",
         )
     )
 
