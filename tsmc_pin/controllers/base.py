@@ -1,0 +1,144 @@
+r"""The controller interface: joint torques from the measured state and the reference.
+
+Conventions, stated once for every controller and the simulator:
+
+* **State.** ``q`` is a configuration of the model (size ``nq``); ``v`` the joint velocity
+  (size ``nv``). Everything else (references, errors, gains, torques) has size ``nv``.
+* **References** are given in *tangent coordinates*: a reference is a callable
+  ``ref(t) -> (x_ref, v_ref, a_ref)``, three vectors of size ``nv`` (joint positions in [rad]
+  or [m], velocities, accelerations), and the configuration it stands for is
+  ``q_ref = model.configuration(x_ref)``. The simulator does that mapping; a controller's
+  :meth:`Controller.torque` takes the configuration ``q_ref``.
+* **Error.** :math:`e = q \ominus q_{ref}` = ``model.difference(q_ref, q)``, which is the
+  paper's :math:`e = q - q_d` for revolute and prismatic joints and the wrapped angle
+  difference for continuous joints; :math:`\dot e = v - \dot q_{ref}`.
+* **Dynamics.** :math:`M(q)\,\dot v + C(q, v)\,v + G(q) = \tau` (eq. 1), evaluated on the
+  controller's own :attr:`Controller.model` (the nominal model, which may differ from the
+  plant).
+
+After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sliding variable
+(or None for controllers without one).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from ..errors import ModelError
+from ..models.base import DynamicsModel, FloatArray
+
+
+class Controller(ABC):
+    """Base of every controller: a feedback law ``tau = torque(q, v, q_ref, v_ref, a_ref)``.
+
+    Subclasses implement :meth:`_torque` (no input checks: the simulator's hot path calls it)
+    and describe themselves with :attr:`name` and :meth:`parameters`.
+
+    Attributes:
+        model: The nominal dynamics model the law is computed on.
+        s: Sliding variable of the last :meth:`torque` call (size ``nv``), or None.
+    """
+
+    #: Short name, used in results, tables and the CLI.
+    name: str = "controller"
+
+    def __init__(self, model: DynamicsModel) -> None:
+        if not isinstance(model, DynamicsModel):
+            raise ModelError(
+                f"a controller needs a DynamicsModel, got {type(model).__name__}",
+                hint="use tsmc_pin.PaperModel() or tsmc_pin.PinocchioModel.from_urdf(path)",
+            )
+        self.model = model
+        self.s: FloatArray | None = None
+        # Revolute and prismatic joints only: q - q_ref is the Lie-group difference.
+        self._euclidean = model.nq == model.nv
+
+    # Public interface, with input checks.
+
+    def torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        """Joint torque in [N m] (or [N]) for the measured state and the reference.
+
+        Args:
+            q: Measured configuration, size ``nq``.
+            v: Measured joint velocity in [rad/s], size ``nv``.
+            q_ref: Reference configuration, size ``nq``.
+            v_ref: Reference velocity in [rad/s], size ``nv``.
+            a_ref: Reference acceleration in [rad/s^2], size ``nv``.
+
+        Raises:
+            ModelError: If an input has the wrong size.
+        """
+        self._check(q, v, q_ref, v_ref, a_ref)
+        return self._torque(
+            np.asarray(q, dtype=np.float64),
+            np.asarray(v, dtype=np.float64),
+            np.asarray(q_ref, dtype=np.float64),
+            np.asarray(v_ref, dtype=np.float64),
+            np.asarray(a_ref, dtype=np.float64),
+        )
+
+    def error(self, q: FloatArray, q_ref: FloatArray) -> FloatArray:
+        """Tracking error ``e = model.difference(q_ref, q)`` in [rad] (or [m]), size ``nv``."""
+        if self._euclidean:
+            return np.asarray(q, dtype=np.float64) - np.asarray(q_ref, dtype=np.float64)
+        return self.model.difference(q_ref, q)
+
+    def sliding_variable(
+        self, q: FloatArray, v: FloatArray, q_ref: FloatArray, v_ref: FloatArray
+    ) -> FloatArray | None:
+        """The sliding variable at this state, or None if the controller has none."""
+        return None
+
+    def parameters(self) -> dict[str, Any]:
+        """The controller's gains and options, JSON-friendly, for result metadata."""
+        return {}
+
+    def describe(self) -> dict[str, Any]:
+        """Name, model and parameters, for result metadata."""
+        return {"name": self.name, "model": repr(self.model), **self.parameters()}
+
+    @abstractmethod
+    def _torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        """:meth:`torque` without input checks; must set :attr:`s` if the law has one."""
+
+    def _check(self, q: Any, v: Any, q_ref: Any, v_ref: Any, a_ref: Any) -> None:
+        nq, nv = self.model.nq, self.model.nv
+        for label, value, size in (
+            ("q", q, nq),
+            ("v", v, nv),
+            ("q_ref", q_ref, nq),
+            ("v_ref", v_ref, nv),
+            ("a_ref", a_ref, nv),
+        ):
+            if np.shape(value) != (size,):
+                raise ModelError(
+                    f"{label} has shape {np.shape(value)}, the controller's model needs ({size},)"
+                )
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v}" for k, v in self.parameters().items())
+        return f"{type(self).__name__}({self.model!r}, {params})"
+
+
+def gain_to_json(value: FloatArray) -> float | list[float]:
+    """A per-joint gain as a scalar when all its entries are equal, else a list."""
+    if value.size and np.all(value == value[0]):
+        return float(value[0])
+    return [float(x) for x in value]

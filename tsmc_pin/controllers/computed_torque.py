@@ -1,0 +1,54 @@
+r"""Computed-torque control (inverse dynamics plus PD), the baseline the TSMC is compared with.
+
+.. math::
+
+    \tau = C\dot q + G + M\,(\ddot q_d - K_p e - K_d \dot e)
+
+On the nominal model the error obeys :math:`\ddot e + K_d \dot e + K_p e = 0`: exponential,
+not finite-time, convergence; per joint critically damped when :math:`K_d = 2\sqrt{K_p}`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .._validation import check_range
+from ..models.base import DynamicsModel, FloatArray
+from .base import Controller, gain_to_json
+from .tsmc import Gain
+
+
+class ComputedTorque(Controller):
+    """Computed-torque PD controller.
+
+    Args:
+        model: Nominal dynamics model the law is computed on.
+        kp: Proportional gain Kp > 0 in [1/s^2], scalar or per joint.
+        kd: Derivative gain Kd > 0 in [1/s], scalar or per joint.
+
+    Raises:
+        InvalidGainError: If a gain is not finite and positive.
+    """
+
+    name = "ctc"
+
+    def __init__(self, model: DynamicsModel, kp: Gain = 100.0, kd: Gain = 20.0) -> None:
+        super().__init__(model)
+        self.kp = check_range("kp", kp, model.nv, low=0.0, gain=True)
+        self.kd = check_range("kd", kd, model.nv, low=0.0, gain=True)
+
+    def _torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
+        acc = a_ref - self.kp * e - self.kd * (v - v_ref)
+        model = self.model
+        return model.mass_matrix(q) @ acc + model.nonlinear_effects(q, v)
+
+    def parameters(self) -> dict[str, Any]:
+        return {"kp": gain_to_json(self.kp), "kd": gain_to_json(self.kd)}

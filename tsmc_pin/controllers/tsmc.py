@@ -1,0 +1,274 @@
+r"""Nonsingular terminal sliding mode controllers: continuous (eq. 16) and discontinuous (eq. 14).
+
+The sliding variable is the nonsingular terminal sliding surface of eq. (11),
+
+.. math::
+
+    s = e + \beta\,\mathrm{sig}(\dot e)^{\gamma}, \qquad
+    \mathrm{sig}(y)^{\gamma} = |y|^{\gamma}\,\mathrm{sign}(y), \qquad 1 < \gamma < 2,
+
+and along the closed loop (eq. 12)
+
+.. math::
+
+    \dot s = \dot e + \beta\gamma\,\mathrm{diag}(|\dot e|^{\gamma-1})\,\ddot e, \qquad
+    \ddot e = M^{-1}(\tau - C\dot q - G) - \ddot q_d.
+
+**Derivation of the law.** The proof (17) needs the state-weighted reaching law
+
+.. math::
+
+    \dot s = -\beta\gamma\,\mathrm{diag}(|\dot e|^{\gamma-1})\,r(s), \qquad
+    r(s) = k_1 s + k_2\,\mathrm{sig}(s)^{\rho} \;\text{(16)} \quad\text{or}\quad
+    r(s) = k\,\mathrm{sign}(s) \;\text{(14)}.
+
+Setting the two expressions of :math:`\dot s` equal and dividing by
+:math:`\beta\gamma|\dot e|^{\gamma-1}` (using :math:`\dot e / |\dot e|^{\gamma-1} =
+\mathrm{sig}(\dot e)^{2-\gamma}`) gives :math:`\ddot e = -r(s) - (\beta\gamma)^{-1}
+\mathrm{sig}(\dot e)^{2-\gamma}`, i.e.
+
+.. math::
+
+    \tau = C\dot q + G + M\,\bigl(\ddot q_d - r(s) - (\beta\gamma)^{-1}
+           \mathrm{sig}(\dot e)^{2-\gamma}\bigr).
+
+The paper prints :math:`|\dot e|^{2-\gamma}` in place of :math:`\mathrm{sig}(\dot e)^{2-\gamma}`
+(eqs. 14 and 16). With it, :math:`\dot s = \dot e - |\dot e| -\beta\gamma|\dot e|^{\gamma-1}
+r(s)`: the extra term is zero while :math:`\dot e \ge 0` and :math:`2\dot e` while
+:math:`\dot e < 0`, so (17) does not follow. ``law="derived"`` (the default) implements the
+derivation, ``law="printed"`` the formula as printed, so the two can be compared
+(:func:`reaching_law_residual` measures the difference).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from .._validation import check_range
+from ..errors import ParameterError
+from ..models.base import DynamicsModel, FloatArray
+from .base import Controller, gain_to_json
+
+Law = Literal["derived", "printed"]
+#: The two forms of the |ė| term: the derivation's sig(ė)^(2-γ), and the paper's |ė|^(2-γ).
+LAWS: tuple[str, ...] = ("derived", "printed")
+
+Gain = float | Sequence[float] | FloatArray
+
+
+class _TerminalSlidingMode(Controller):
+    """Shared part of the TSM controllers: the surface (11), eq. (12) and the |ė| term."""
+
+    def __init__(self, model: DynamicsModel, beta: Gain, gamma: Gain, law: Law) -> None:
+        super().__init__(model)
+        if law not in LAWS:
+            raise ParameterError("law", law, " or ".join(repr(x) for x in LAWS))
+        nv = model.nv
+        self.law: Law = law
+        self.beta = check_range("beta", beta, nv, low=0.0, gain=True)
+        self.gamma = check_range("gamma", gamma, nv, low=1.0, high=2.0, gain=True)
+        self._beta_gamma = self.beta * self.gamma
+        self._inv_beta_gamma = 1.0 / self._beta_gamma
+        self._gamma_minus_one = self.gamma - 1.0
+        self._two_minus_gamma = 2.0 - self.gamma
+        self._printed = law == "printed"
+
+    def sliding_variable(
+        self, q: FloatArray, v: FloatArray, q_ref: FloatArray, v_ref: FloatArray
+    ) -> FloatArray:
+        """s = e + β sig(ė)^γ (eq. 11), size ``nv``."""
+        e = self.error(q, q_ref)
+        de = np.asarray(v, dtype=np.float64) - np.asarray(v_ref, dtype=np.float64)
+        return e + self.beta * np.copysign(np.abs(de) ** self.gamma, de)
+
+    def sliding_derivative(self, e_dot: FloatArray, e_ddot: FloatArray) -> FloatArray:
+        """ṡ = ė + βγ |ė|^(γ−1) ë (eq. 12), from the error's rate and acceleration."""
+        return e_dot + self._beta_gamma * np.abs(e_dot) ** self._gamma_minus_one * e_ddot
+
+    def reaching_law(self, e_dot: FloatArray, s: FloatArray) -> FloatArray:
+        """The ṡ the proof (17) assumes: −βγ diag(|ė|^(γ−1)) r(s)."""
+        return -self._beta_gamma * np.abs(e_dot) ** self._gamma_minus_one * self._reach(s)
+
+    def _reach(self, s: FloatArray) -> FloatArray:  # pragma: no cover - abstract in spirit
+        raise NotImplementedError
+
+    def _torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
+        de = v - v_ref
+        ade = np.abs(de)
+        s = e + self.beta * np.copysign(ade**self.gamma, de)
+        self.s = s
+        if self._printed:
+            correction = self._inv_beta_gamma * ade**self._two_minus_gamma
+        else:
+            correction = self._inv_beta_gamma * np.copysign(ade**self._two_minus_gamma, de)
+        acc = a_ref - self._reach(s) - correction
+        model = self.model
+        return model.mass_matrix(q) @ acc + model.nonlinear_effects(q, v)
+
+
+class TSMC(_TerminalSlidingMode):
+    r"""The continuous nonsingular terminal sliding mode controller of eq. (16).
+
+    .. math::
+
+        \tau = C\dot q + G + M\bigl(\ddot q_d - k_1 s - k_2\,\mathrm{sig}(s)^{\rho}
+               - (\beta\gamma)^{-1}\mathrm{sig}(\dot e)^{2-\gamma}\bigr)
+
+    (see the module docstring for the derivation and ``law="printed"``). Every gain is a
+    scalar or one value per degree of freedom; the defaults are the paper's (Section V).
+
+    Args:
+        model: Nominal dynamics model the law is computed on.
+        beta: Surface gain β > 0 (eq. 11).
+        gamma: Surface exponent γ in (1, 2).
+        k1: Linear reaching gain k1 > 0 in [1/s].
+        k2: Power reaching gain k2 > 0.
+        rho: Power reaching exponent ρ in (0, 1).
+        law: ``"derived"`` (sig(ė)^(2−γ)) or ``"printed"`` (|ė|^(2−γ), as the paper prints).
+
+    Raises:
+        InvalidGainError: If a gain is outside its range; the message names it and the range.
+        ParameterError: If ``law`` is unknown.
+    """
+
+    name = "tsmc"
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        beta: Gain = 3.0,
+        gamma: Gain = 1.5,
+        k1: Gain = 35.0,
+        k2: Gain = 35.0,
+        rho: Gain = 0.9,
+        law: Law = "derived",
+    ) -> None:
+        super().__init__(model, beta, gamma, law)
+        nv = model.nv
+        self.k1 = check_range("k1", k1, nv, low=0.0, gain=True)
+        self.k2 = check_range("k2", k2, nv, low=0.0, gain=True)
+        self.rho = check_range("rho", rho, nv, low=0.0, high=1.0, gain=True)
+
+    def _reach(self, s: FloatArray) -> FloatArray:
+        return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "beta": gain_to_json(self.beta),
+            "gamma": gain_to_json(self.gamma),
+            "k1": gain_to_json(self.k1),
+            "k2": gain_to_json(self.k2),
+            "rho": gain_to_json(self.rho),
+            "law": self.law,
+        }
+
+
+class DiscontinuousTSMC(_TerminalSlidingMode):
+    r"""The discontinuous terminal sliding mode controller of eq. (14).
+
+    .. math::
+
+        \tau = C\dot q + G + M\bigl(\ddot q_d - k\,\mathrm{sign}(s)
+               - (\beta\gamma)^{-1}\mathrm{sig}(\dot e)^{2-\gamma}\bigr)
+
+    It reaches the surface in finite time under the reaching law (13), weighted as in (17),
+    but its switching term chatters under sampling and noise (compare with :class:`TSMC`).
+
+    Args:
+        model: Nominal dynamics model the law is computed on.
+        beta: Surface gain β > 0.
+        gamma: Surface exponent γ in (1, 2).
+        k: Switching gain k > 0 in [rad/s^2] (or [m/s^2]).
+        law: ``"derived"`` or ``"printed"`` (see :class:`TSMC`).
+
+    Raises:
+        InvalidGainError: If a gain is outside its range.
+        ParameterError: If ``law`` is unknown.
+    """
+
+    name = "tsmc-discontinuous"
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        beta: Gain = 3.0,
+        gamma: Gain = 1.5,
+        k: Gain = 35.0,
+        law: Law = "derived",
+    ) -> None:
+        super().__init__(model, beta, gamma, law)
+        self.k = check_range("k", k, model.nv, low=0.0, gain=True)
+
+    def _reach(self, s: FloatArray) -> FloatArray:
+        return self.k * np.sign(s)
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "beta": gain_to_json(self.beta),
+            "gamma": gain_to_json(self.gamma),
+            "k": gain_to_json(self.k),
+            "law": self.law,
+        }
+
+
+def reaching_law_residual(
+    model: DynamicsModel,
+    law: Law = "derived",
+    samples: int = 1000,
+    seed: int = 0,
+    *,
+    max_speed: float = 5.0,
+) -> float:
+    """Largest |ṡ_achieved − ṡ_(17)| of :class:`TSMC` over seeded random states.
+
+    For each sample (configuration uniform in [−π, π] per joint in tangent coordinates,
+    velocities and reference velocities uniform in ±``max_speed``, reference accelerations
+    uniform in ±4 ``max_speed``), the law's torque is applied to ``model`` itself (a nominal,
+    noise-free plant), the acceleration comes from :meth:`DynamicsModel.forward_dynamics`,
+    ṡ_achieved from eq. (12), and ṡ_(17) = −βγ diag(|ė|^(γ−1)) (k1 s + k2 sig(s)^ρ).
+    The paper's gains are used.
+
+    Args:
+        model: The model (both the controller's and the plant's).
+        law: ``"derived"`` (the residual is rounding error) or ``"printed"`` (it is 2|ė| where
+            ė < 0).
+        samples: Number of random states.
+        seed: Seed of :func:`numpy.random.default_rng`.
+        max_speed: Largest sampled joint speed in [rad/s].
+
+    Returns:
+        The largest absolute residual over the samples and joints, in [1/s] (units of ṡ).
+
+    Raises:
+        ParameterError: If ``samples`` < 1 or ``law`` is unknown.
+    """
+    if int(samples) < 1:
+        raise ParameterError("samples", samples, "an integer >= 1")
+    controller = TSMC(model, law=law)
+    rng = np.random.default_rng(seed)
+    nv = model.nv
+    worst = 0.0
+    for _ in range(int(samples)):
+        q = model.configuration(rng.uniform(-np.pi, np.pi, nv))
+        q_ref = model.configuration(rng.uniform(-np.pi, np.pi, nv))
+        v = rng.uniform(-max_speed, max_speed, nv)
+        v_ref = rng.uniform(-max_speed, max_speed, nv)
+        a_ref = rng.uniform(-4 * max_speed, 4 * max_speed, nv)
+        tau = controller.torque(q, v, q_ref, v_ref, a_ref)
+        a = model.forward_dynamics(q, v, tau)
+        e_dot = v - v_ref
+        achieved = controller.sliding_derivative(e_dot, a - a_ref)
+        target = controller.reaching_law(e_dot, controller.s)
+        worst = max(worst, float(np.max(np.abs(achieved - target))))
+    return worst
