@@ -112,3 +112,63 @@ def test_report_serializes(report: tp.VerificationReport) -> None:
 def test_bad_sample_counts_are_refused(samples: object, seed: object) -> None:
     with pytest.raises(tp.ParameterError):
         tp.verify(samples=samples, seed=seed)  # type: ignore[arg-type]
+
+
+def _failed(report: tp.VerificationReport) -> set[str]:
+    return {c.name for c in report.checks if not c.passed}
+
+
+def test_property_two_check_catches_a_wrong_coriolis_matrix(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    original = tp.PinocchioModel.coriolis_matrix
+    monkeypatch.setattr(
+        tp.PinocchioModel, "coriolis_matrix", lambda self, q, v: 0.5 * original(self, q, v)
+    )
+    failed = _failed(tp.verify(tp.PAPER_URDF, samples=20))
+    assert any(name.startswith("Property II") for name in failed)
+
+
+def test_consistency_check_catches_a_wrong_forward_dynamics(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    original = tp.PinocchioModel.forward_dynamics
+    monkeypatch.setattr(
+        tp.PinocchioModel,
+        "forward_dynamics",
+        lambda self, q, v, tau: original(self, q, v, tau) * (1 + 1e-8),
+    )
+    failed = _failed(tp.verify(tp.PAPER_URDF, samples=20))
+    assert "RNEA(q, q̇, ABA(q, q̇, τ)) = τ" in failed
+
+
+def test_kinematics_check_catches_a_wrong_placement(monkeypatch: pytest.MonkeyPatch) -> None:
+    original = tp.PinocchioModel.frame_placements
+
+    def shifted(self: tp.PinocchioModel, q: np.ndarray) -> dict[str, np.ndarray]:
+        placements = original(self, q)
+        placements["link3"][0, 3] += 1e-9
+        return placements
+
+    monkeypatch.setattr(tp.PinocchioModel, "frame_placements", shifted)
+    failed = _failed(tp.verify(tp.PAPER_URDF, samples=20))
+    assert "FK: Pinocchio vs yourdfpy, every link placement" in failed
+
+
+def test_positive_definiteness_check_catches_a_singular_mass_matrix(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    original = tp.PinocchioModel.mass_matrix
+
+    def singular(self: tp.PinocchioModel, q: np.ndarray) -> np.ndarray:
+        mass = original(self, q)
+        mass[2, :] = mass[1, :]
+        mass[:, 2] = mass[:, 1]
+        return mass
+
+    monkeypatch.setattr(tp.PinocchioModel, "mass_matrix", singular)
+    with pytest.raises(tp.UrdfError, match="positive definite"):  # refused at load time
+        tp.verify(tp.PAPER_URDF, samples=20)
+    monkeypatch.setattr(tp.PinocchioModel, "check_mass_matrix", lambda self: None)
+    failed = _failed(tp.verify(tp.PAPER_URDF, samples=20))
+    assert "Property I: M(q) positive definite (min eigenvalue > 0)" in failed

@@ -300,7 +300,7 @@ def _property_checks(
             "Property I: M(q) positive definite (min eigenvalue > 0)",
             max(0.0, -mu1),
             0.0,
-            bool(mu1 > 0),
+            bool(mu1 > RTOL * mu2),  # numerically singular counts as not definite
             detail=f"mu1 = {mu1:.6g}, mu2 = {mu2:.6g} (eq. 2, over the samples)",
         )
     )
@@ -330,26 +330,29 @@ def _dynamics_consistency(
     v: FloatArray,
     tau: FloatArray,
 ) -> None:
-    back = []
-    via_crba = []
-    for qi, vi, ti in zip(q, v, tau):
-        a = model.forward_dynamics(qi, vi, ti)
-        back.append(model.inverse_dynamics(qi, vi, a))
-        via_crba.append(
-            np.linalg.solve(model.mass_matrix(qi), ti - model.nonlinear_effects(qi, vi))
-        )
-        via_crba[-1] = via_crba[-1] - a
-    report.checks.append(_compare("RNEA(q, q̇, ABA(q, q̇, τ)) = τ", np.array(back), tau, RTOL * 10))
-    diff = np.abs(np.array(via_crba))
-    accel = np.array([model.forward_dynamics(qi, vi, ti) for qi, vi, ti in zip(q, v, tau)])
-    condition = max(float(np.linalg.cond(model.mass_matrix(qi))) for qi in q)
+    back = np.empty_like(tau)
+    accel = np.empty_like(tau)
+    via_crba = np.full_like(tau, np.nan)  # stays NaN (check fails) where M is singular
+    condition = 1.0
+    for k, (qi, vi, ti) in enumerate(zip(q, v, tau)):
+        accel[k] = model.forward_dynamics(qi, vi, ti)
+        back[k] = model.inverse_dynamics(qi, vi, accel[k])
+        mass = model.mass_matrix(qi)
+        condition = max(condition, float(np.linalg.cond(mass)))
+        try:
+            via_crba[k] = np.linalg.solve(mass, ti - model.nonlinear_effects(qi, vi))
+        except np.linalg.LinAlgError:
+            logger.warning("M(q) is singular at q = %s", qi)
+    report.checks.append(_compare("RNEA(q, q̇, ABA(q, q̇, τ)) = τ", back, tau, RTOL * 10))
+    diff = np.abs(via_crba - accel)
+    worst = float(np.max(diff)) if np.all(np.isfinite(diff)) else float("inf")
     tol = RTOL * condition * max(1.0, float(np.abs(accel).max()))
     report.checks.append(
         Check(
             "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
-            float(diff.max()),
+            worst,
             tol,
-            bool(diff.max() <= tol),
+            bool(worst <= tol),
             detail=f"tolerance scaled by the largest condition number of M, {condition:.3g}",
         )
     )
