@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -148,6 +148,7 @@ def verify(
     urdf: str | Path | None = None,
     *,
     package_dirs: Sequence[str | Path] | None = None,
+    locked_joints: Mapping[str, float] | None = None,
     samples: int = 1000,
     seed: int = 0,
     params: PaperParameters | None = None,
@@ -158,6 +159,8 @@ def verify(
         urdf: A URDF to check; None for the paper arm, which adds the closed-form comparison
             and the errata.
         package_dirs: Folders for ``package://`` URIs.
+        locked_joints: Joints to lock, name -> position in [rad] or [m] (e.g. a gripper;
+            mimic joints follow their locked master).
         samples: Number of random states.
         seed: Seed of the random states.
         params: Paper-arm parameters (Table I by default; must match the URDF).
@@ -172,7 +175,9 @@ def verify(
         raise ParameterError("seed", seed, "an integer >= 0")
     paper = urdf is None
     path = Path(PAPER_URDF if urdf is None else urdf)
-    model = PinocchioModel.from_urdf(path, package_dirs=package_dirs)
+    model = PinocchioModel.from_urdf(
+        path, package_dirs=package_dirs, locked_joints=locked_joints
+    )
     report = VerificationReport(urdf=str(path), samples=int(samples), seed=int(seed))
     q, v = sample_states(model, samples, seed)
     rng = np.random.default_rng(seed + 1)

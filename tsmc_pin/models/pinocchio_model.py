@@ -5,12 +5,13 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from .._validation import as_finite, as_vector
-from ..errors import ModelError, ParameterError
+from ..errors import ModelError, ParameterError, UrdfError
 from .base import DynamicsModel, FloatArray
 
 logger = logging.getLogger(__name__)
@@ -71,13 +72,20 @@ class PinocchioModel(DynamicsModel):
             locked_joints: Joints to freeze, as a mapping from joint name to position in
                 [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
 
+        Mimic joints are not simulated: lock the joint they mimic and they are locked with it,
+        at ``multiplier * position + offset`` (a gripper: ``{"finger_joint1": 0.02}``).
+
         Raises:
             UrdfError: If the file is missing, unreadable, not a URDF, or describes a model
-                the toolkit refuses (floating base, joints that move no mass, ...).
+                the toolkit refuses (floating base, joints that move no mass, a mimic joint
+                whose master is not locked, ...).
+            ParameterError: If a locked position is not finite or outside the joint's limits.
         """
-        from ..urdf import load_urdf_model
+        from ..urdf import load_urdf_model, parse_urdf_xml, read_urdf_text
 
-        return load_urdf_model(cls, path, package_dirs, locked_joints)
+        urdf_path, text = read_urdf_text(path)
+        locks = _complete_mimic_locks(urdf_path, parse_urdf_xml(urdf_path, text), locked_joints)
+        return load_urdf_model(cls, path, package_dirs, locks or None)
 
     def copy(self) -> PinocchioModel:
         """An independent copy (own ``model`` and ``data``)."""
@@ -217,7 +225,9 @@ class PinocchioModel(DynamicsModel):
         """
         rng = np.random.default_rng(0)
         lower, upper = self.position_limits
-        x = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
+        bounded = np.isfinite(lower) & np.isfinite(upper)
+        x = np.zeros(self.nv)
+        x[bounded] = (lower[bounded] + upper[bounded]) / 2
         x = x + rng.uniform(-0.3, 0.3, self.nv)
         for q in (self.neutral(), self.configuration(x)):
             mass = self.mass_matrix(q)
@@ -260,6 +270,13 @@ class PinocchioModel(DynamicsModel):
             joint = self.model.joints[joint_id]
             position = as_finite(f"locked joint {name}", value)
             if joint.nq == 1:
+                low = float(self.model.lowerPositionLimit[joint.idx_q])
+                high = float(self.model.upperPositionLimit[joint.idx_q])
+                slack = 1e-9 * max(1.0, abs(low), abs(high))
+                if low < high and not low - slack <= position <= high + slack:
+                    raise ParameterError(
+                        f"locked joint {name}", value, f"a position in [{low:g}, {high:g}]"
+                    )
                 reference[joint.idx_q] = position
             elif joint.nq == 2 and joint.nv == 1:  # continuous joint: (cos, sin)
                 reference[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
@@ -275,6 +292,63 @@ class PinocchioModel(DynamicsModel):
             package_dirs=self.package_dirs,
             locked_joints={**self.locked_joints, **positions},
         )
+
+
+def _complete_mimic_locks(
+    path: Path, root: Any, locked_joints: Mapping[str, float] | None
+) -> dict[str, float]:
+    """Lock each mimic joint with its master, at ``multiplier * master + offset``.
+
+    Args:
+        path: The URDF, for messages.
+        root: Its parsed ``<robot>`` element.
+        locked_joints: The joints the user locks, name -> position in [rad] or [m].
+
+    Returns:
+        The locks with the mimic joints added (the input is not modified).
+
+    Raises:
+        UrdfError: If a mimic joint's master is not locked (naming what to lock), or a mimic
+            joint is locked at a value that disagrees with its master's.
+    """
+    mimics: dict[str, tuple[str, float, float]] = {}
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is None:
+            continue
+        try:
+            multiplier = float(mimic.get("multiplier", "1"))
+            offset = float(mimic.get("offset", "0"))
+        except ValueError:
+            raise UrdfError(
+                path, f"joint {joint.get('name')!r}: mimic multiplier or offset is not a number"
+            ) from None
+        mimics[str(joint.get("name"))] = (str(mimic.get("joint")), multiplier, offset)
+    locks = dict(locked_joints or {})
+    for _ in range(len(mimics)):  # a chain of mimics settles in at most this many passes
+        for name, (master, multiplier, offset) in mimics.items():
+            if master in locks and name not in locks:
+                locks[name] = multiplier * float(locks[master]) + offset
+                logger.info("locked mimic joint %s at %g with %s", name, locks[name], master)
+    for name, (master, multiplier, offset) in mimics.items():
+        if master not in locks:
+            moving = f"is locked while {master!r} moves" if name in locks else "is not locked"
+            raise UrdfError(
+                path,
+                f"joint {name!r} mimics {master!r} and {moving}; tsmc_pin does not simulate "
+                "mimic joints",
+                hint=f"lock {master!r} and {name!r} follows it: --lock {master}=VALUE "
+                f"(or locked_joints={{{master!r}: VALUE}})",
+            )
+        expected = multiplier * float(locks[master]) + offset
+        if abs(float(locks[name]) - expected) > 1e-9 * max(1.0, abs(expected)):
+            raise UrdfError(
+                path,
+                f"joint {name!r} is locked at {float(locks[name]):g} but mimics {master!r} "
+                f"locked at {float(locks[master]):g}, which puts it at {expected:g}",
+                hint=f"leave {name!r} out of the locked joints; it follows {master!r}",
+            )
+    return locks
 
 
 def _body_name(model: pin.Model, joint_id: int) -> str:

@@ -1,0 +1,186 @@
+"""The example arms shipped in urdf/examples: loading, model identities, FK, mimic and locks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+import tsmc_pin as tp
+from tsmc_pin.testing import arms
+
+EXAMPLES = tp.urdf_dir() / "examples"
+PACKAGE = EXAMPLES / arms.PACKAGE
+HAND_LOCK = {"panda_finger_joint1": 0.02}
+
+#: (id, path, locked joints, nq, nv, number of continuous, number of prismatic joints)
+ARMS = [
+    ("planar_2dof", EXAMPLES / "planar_2dof.urdf", None, 2, 2, 0, 0),
+    ("panda_like", PACKAGE / "urdf" / "panda_like.urdf", None, 7, 7, 0, 0),
+    ("panda_like_hand", PACKAGE / "urdf" / "panda_like_hand.urdf", HAND_LOCK, 7, 7, 0, 0),
+    ("ur_like", PACKAGE / "urdf" / "ur_like.urdf", None, 8, 6, 2, 0),
+    ("scara_like", EXAMPLES / "scara_like" / "scara_like.urdf", None, 4, 4, 0, 1),
+]
+ARM_IDS = [arm[0] for arm in ARMS]
+
+
+def test_shipped_files_match_the_generator() -> None:
+    assert arms.stale_examples() == []
+
+
+def test_generator_writes_the_same_files_elsewhere(tmp_path: Path) -> None:
+    written = arms.write_examples(tmp_path)
+    assert len(written) == len(arms.example_files())
+    assert arms.stale_examples(tmp_path) == []
+    (tmp_path / "planar_2dof.urdf").write_text("<robot/>")
+    assert arms.stale_examples(tmp_path) == ["planar_2dof.urdf"]
+
+
+@pytest.mark.parametrize(
+    ("name", "path", "locked", "nq", "nv", "continuous", "prismatic"), ARMS, ids=ARM_IDS
+)
+def test_dof_counts_and_joint_types(
+    name: str, path: Path, locked: dict | None, nq: int, nv: int, continuous: int, prismatic: int
+) -> None:
+    model = tp.PinocchioModel.from_urdf(path, locked_joints=locked)
+    assert (model.nq, model.nv) == (nq, nv)
+    types = model.joint_types
+    assert sum(t.startswith("JointModelRUB") for t in types) == continuous
+    assert sum(t.startswith("JointModelP") for t in types) == prismatic
+    assert np.all(np.isfinite(model.effort_limits))
+    assert np.all(model.masses > 0)
+
+
+@pytest.mark.parametrize(("name", "path", "locked"), [a[:3] for a in ARMS], ids=ARM_IDS)
+def test_model_identities_and_fk_against_yourdfpy(
+    name: str, path: Path, locked: dict | None
+) -> None:
+    report = tp.verify(path, locked_joints=locked, samples=60, seed=3)
+    names = [check.name for check in report.checks]
+    assert any("FK: Pinocchio vs yourdfpy" in n for n in names)
+    assert any("Property II" in n for n in names)
+    failed = [(c.name, c.max_abs_error, c.tolerance) for c in report.checks if not c.passed]
+    assert failed == []
+
+
+@pytest.mark.parametrize("path", [a[1] for a in ARMS], ids=ARM_IDS)
+def test_inertias_are_physically_valid(path: Path) -> None:
+    root = etree.parse(str(path)).getroot()
+    count = 0
+    for inertia in root.iter("inertia"):
+        i = {k: float(inertia.get(k)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array(
+            [
+                [i["ixx"], i["ixy"], i["ixz"]],
+                [i["ixy"], i["iyy"], i["iyz"]],
+                [i["ixz"], i["iyz"], i["izz"]],
+            ]
+        )
+        moments = np.linalg.eigvalsh(tensor)
+        assert moments.min() > 0
+        a, b, c = moments
+        assert a + b >= c and b + c >= a and a + c >= b
+        count += 1
+    assert count >= 2
+
+
+def test_fixed_tool_mass_is_merged_into_the_last_link() -> None:
+    model = tp.PinocchioModel.from_urdf(PACKAGE / "urdf" / "panda_like.urdf")
+    assert model.body_names[-1] == "panda_link7"
+    assert model.masses[-1] == pytest.approx(0.735522 + 0.73, abs=1e-12)
+    assert model.end_effector_frame() == "panda_tcp"
+    # The tcp frame is 0.107 + 0.1034 m along the flange axis from joint 7.
+    q = model.configuration(np.array([0.0, 0.0, 0.0, -1.5, 0.0, 1.8, 0.0]))
+    placements = model.frame_placements(q)
+    offset = placements["panda_tcp"][:3, 3] - placements["panda_link7"][:3, 3]
+    assert np.linalg.norm(offset) == pytest.approx(0.107 + 0.1034, abs=1e-12)
+
+
+def test_continuous_joints_wrap_in_the_tangent_space() -> None:
+    model = tp.PinocchioModel.from_urdf(PACKAGE / "urdf" / "ur_like.urdf")
+    lower, upper = model.position_limits
+    assert np.isinf(lower[4:]).all() and np.isinf(upper[4:]).all()
+    assert np.isfinite(lower[:4]).all()
+    x = np.array([0.1, -1.0, 0.5, -1.2, 3.0, -3.0])
+    q = model.configuration(x)
+    assert q.shape == (8,)
+    turned = model.configuration(x + np.array([0, 0, 0, 0, 2 * np.pi, -2 * np.pi]))
+    np.testing.assert_allclose(model.difference(q, turned), 0.0, atol=1e-12)
+    np.testing.assert_allclose(model.tangent_coordinates(q), x, atol=1e-12)
+
+
+def test_prismatic_quill_carries_the_weight() -> None:
+    model = tp.PinocchioModel.from_urdf(EXAMPLES / "scara_like" / "scara_like.urdf")
+    g = model.gravity(model.configuration(np.array([0.3, -0.2, 0.1, 0.5])))
+    # Axis -z: gravity pulls the quill and flange (1.4 kg) along the joint: tau = -m g.
+    assert g[2] == pytest.approx(-(1.0 + 0.4) * 9.81, rel=1e-12)
+    np.testing.assert_allclose(g[[0, 1, 3]], 0.0, atol=1e-12)
+
+
+def test_hand_needs_its_gripper_locked() -> None:
+    path = PACKAGE / "urdf" / "panda_like_hand.urdf"
+    with pytest.raises(tp.UrdfError, match="mimics 'panda_finger_joint1'") as err:
+        tp.PinocchioModel.from_urdf(path)
+    assert "--lock panda_finger_joint1=" in err.value.hint
+    with pytest.raises(tp.UrdfError, match=r"is locked while .panda_finger_joint1. moves"):
+        tp.PinocchioModel.from_urdf(path, locked_joints={"panda_finger_joint2": 0.01})
+    with pytest.raises(tp.UrdfError, match=r"puts it at 0\.02"):
+        tp.PinocchioModel.from_urdf(
+            path, locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.03}
+        )
+    with pytest.raises(tp.ParameterError, match=r"\[0, 0.04\]"):
+        tp.PinocchioModel.from_urdf(path, locked_joints={"panda_finger_joint1": 0.05})
+    model = tp.PinocchioModel.from_urdf(path, locked_joints=HAND_LOCK)
+    assert model.locked_joints == {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}
+    assert model.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+    assert model.end_effector_frame() == "panda_hand_tcp"
+    q = model.configuration(np.array([0.0, 0.0, 0.0, -1.5, 0.0, 1.8, 0.0]))
+    placements = model.frame_placements(q)
+    gap = placements["panda_leftfinger"][:3, 3] - placements["panda_rightfinger"][:3, 3]
+    assert np.linalg.norm(gap) == pytest.approx(0.04, abs=1e-12)
+
+
+def test_the_hand_without_its_fingers_is_the_arm_with_a_tool() -> None:
+    arm = tp.PinocchioModel.from_urdf(PACKAGE / "urdf" / "panda_like.urdf")
+    hand = tp.PinocchioModel.from_urdf(
+        PACKAGE / "urdf" / "panda_like_hand.urdf", locked_joints=HAND_LOCK
+    )
+    q = arm.configuration(np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.5, -0.3]))
+    np.testing.assert_allclose(hand.masses[-1] - arm.masses[-1], 2 * 0.015, atol=1e-12)
+    np.testing.assert_allclose(
+        hand.frame_position(q, "panda_hand_tcp"), arm.frame_position(q, "panda_tcp"), atol=1e-12
+    )
+
+
+def test_floating_base_is_refused(tmp_path: Path) -> None:
+    text = arms.planar_2dof_urdf().replace(
+        '<link name="base_link">',
+        '<link name="world"/><joint name="float" type="floating"><parent link="world"/>'
+        '<child link="base_link"/></joint><link name="base_link">',
+    )
+    path = tmp_path / "floating.urdf"
+    path.write_text(text)
+    with pytest.raises(tp.UrdfError, match="fixed-base arms only"):
+        tp.PinocchioModel.from_urdf(path)
+
+
+@pytest.mark.parametrize("dof", [1, 2, 7, 30])
+def test_serial_chain_has_the_asked_dof(dof: int) -> None:
+    model = tp.PinocchioModel(_chain_model(dof))
+    assert model.nv == dof
+    assert model.masses.sum() == pytest.approx(6.0)
+    tip = model.frame_position(model.neutral(), "tip")
+    np.testing.assert_allclose(tip, [0, 0, 1.2], atol=1e-12)
+
+
+def test_serial_chain_refuses_bad_sizes() -> None:
+    with pytest.raises(ValueError, match="dof >= 1"):
+        arms.serial_chain_urdf(0)
+
+
+def _chain_model(dof: int):
+    import pinocchio as pin
+
+    return pin.buildModelFromXML(arms.serial_chain_urdf(dof))
