@@ -1,17 +1,43 @@
-"""Reading URDF files safely: one parser with entity resolution off, then Pinocchio.
+"""Reading URDF files safely: one hardened parser, full checks, then Pinocchio.
 
-A URDF is input from elsewhere. Before Pinocchio sees it, the text is parsed by lxml with
-entity resolution, DTD loading and network access off, and refused if it declares entities,
-is not a ``<robot>``, or uses joints the toolkit does not support (floating or planar bases,
-mimic joints). Pinocchio then builds the model from the checked text.
+A URDF is input from elsewhere, and neither Pinocchio (urdfdom) nor yourdfpy can be trusted
+with a broken one: urdfdom prints to stderr and silently drops an inertial whose mass is
+``nan`` (a massless link), accepts negative masses, a link with two parents (it builds a
+garbage model with two joints of one name) or a zero joint axis, and crashes the process
+(stack overflow) on very deep chains; Pinocchio's ``Data`` grows with the cube of the number of
+degrees of freedom (1.8 GB at 300); yourdfpy parses with entity expansion on. So, before either
+of them sees the text, this module:
+
+1. reads at most :data:`MAX_URDF_BYTES` of a regular, non-empty, UTF-8 file;
+2. parses it with lxml with entity resolution, DTD loading and network access off, and refuses
+   any DOCTYPE or entity declaration (no external entity is ever read, no entity bomb expands);
+3. checks the tree: one ``<robot>`` with a name, unique non-empty link and joint names, every
+   joint with one existing parent and child, one root, no cycle, no link with two parents, at
+   most :data:`MAX_LINKS` links and :data:`MAX_DOF` degrees of freedom, only fixed-base joint
+   types, no unlocked mimic joint;
+4. checks every number: finite, the right count (``xyz`` has 3), masses >= 0, inertia tensors
+   positive semi-definite and obeying the triangle inequality, non-zero axes, limits with
+   ``lower <= upper`` and non-negative effort and velocity, non-negative geometry sizes;
+5. resolves every mesh to a file inside the URDF's folder or a given package folder
+   (:func:`resolve_mesh_path`); remote URIs and paths that escape those folders are refused.
+
+Pinocchio and yourdfpy then get the re-serialized, checked tree (no comments, no DTD), and
+anything urdfdom still prints as an error is turned into a :class:`UrdfError`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
-from collections.abc import Mapping, Sequence
+import math
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import unquote, urlparse
 
 from .errors import ModelError, UrdfError
 
@@ -25,39 +51,105 @@ logger = logging.getLogger(__name__)
 #: Largest URDF file accepted, in bytes. Real arm descriptions are well under 1 MB.
 MAX_URDF_BYTES = 20 * 1024 * 1024
 
+#: Most links accepted. urdfdom and Pinocchio walk the tree recursively: a chain of ~5000
+#: links overflows the C stack (the process dies), and building slows quadratically with size.
+MAX_LINKS = 1000
+
+#: Most degrees of freedom accepted. Pinocchio's ``Data`` holds nv x nv x nv tensors: about
+#: 200 MB at 128 degrees of freedom, 1.8 GB at 300.
+MAX_DOF = 128
+
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+
+#: Degrees of freedom of each supported joint type.
+_JOINT_DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0}
+
+#: A decimal number as URDF parsers read it (no ``1_000``, no hex, no ``nan``).
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+
+#: Numeric attributes by element tag: attribute -> (number of values, smallest allowed value).
+_NUMERIC_ATTRIBUTES: dict[str, dict[str, tuple[int, float | None]]] = {
+    "origin": {"xyz": (3, None), "rpy": (3, None)},
+    "axis": {"xyz": (3, None)},
+    "limit": {"lower": (1, None), "upper": (1, None), "effort": (1, 0.0), "velocity": (1, 0.0)},
+    "dynamics": {"damping": (1, None), "friction": (1, None)},
+    "calibration": {"rising": (1, None), "falling": (1, None), "reference_position": (1, None)},
+    "safety_controller": {
+        "soft_lower_limit": (1, None),
+        "soft_upper_limit": (1, None),
+        "k_position": (1, None),
+        "k_velocity": (1, None),
+    },
+    "mimic": {"multiplier": (1, None), "offset": (1, None)},
+    "mass": {"value": (1, 0.0)},
+    "inertia": {name: (1, None) for name in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+    "box": {"size": (3, 0.0)},
+    "cylinder": {"radius": (1, 0.0), "length": (1, 0.0)},
+    "capsule": {"radius": (1, 0.0), "length": (1, 0.0)},
+    "sphere": {"radius": (1, 0.0)},
+    "mesh": {"scale": (3, None)},
+    "color": {"rgba": (4, None)},
+}
+
+#: Relative tolerance of the inertia checks (CAD exporters round to about 6 digits).
+_INERTIA_RTOL = 1e-6
+
+#: A package name as ROS allows it (no path separators, no leading dot).
+_PACKAGE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
+# Reading and parsing.
 
 
 def read_urdf_text(path: str | Path) -> tuple[Path, str]:
     """Read a URDF file and return its resolved path and text.
 
     Raises:
-        UrdfError: If the file is missing, a folder, too large, or not UTF-8 text.
+        UrdfError: If the file is missing, not a regular file, empty, larger than
+            :data:`MAX_URDF_BYTES`, or not UTF-8 text.
     """
     urdf_path = Path(path).expanduser()
-    if not urdf_path.exists():
-        raise UrdfError(urdf_path, "no such file")
-    if not urdf_path.is_file():
-        raise UrdfError(urdf_path, "not a file")
-    size = urdf_path.stat().st_size
+    try:
+        if not urdf_path.exists():
+            raise UrdfError(urdf_path, "no such file")
+        if urdf_path.is_dir():
+            raise UrdfError(urdf_path, "it is a folder, not a URDF file")
+        if not urdf_path.is_file():  # a FIFO or device would block or never end
+            raise UrdfError(urdf_path, "not a regular file")
+        size = urdf_path.stat().st_size
+    except OSError as err:
+        raise UrdfError(urdf_path, f"cannot read: {err.strerror or err}") from None
     if size == 0:
         raise UrdfError(urdf_path, "the file is empty")
     if size > MAX_URDF_BYTES:
         raise UrdfError(
-            urdf_path, f"the file is {size / 2**20:.1f} MiB, more than the limit of "
-            f"{MAX_URDF_BYTES / 2**20:.0f} MiB for a URDF"
+            urdf_path,
+            f"the file is {size / 2**20:.1f} MiB, more than the limit of "
+            f"{MAX_URDF_BYTES / 2**20:.0f} MiB for a URDF",
         )
     try:
-        text = urdf_path.read_bytes().decode("utf-8")
+        with open(urdf_path, "rb") as stream:
+            data = stream.read(MAX_URDF_BYTES + 1)  # the file may grow after the stat
+    except OSError as err:
+        raise UrdfError(urdf_path, f"cannot read: {err.strerror or err}") from None
+    if len(data) > MAX_URDF_BYTES:
+        raise UrdfError(urdf_path, f"the file is larger than {MAX_URDF_BYTES} bytes")
+    try:
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         raise UrdfError(urdf_path, f"not UTF-8 text (byte {err.start})") from None
-    except OSError as err:
-        raise UrdfError(urdf_path, f"cannot read: {err.strerror}") from None
+    if not text.strip():
+        raise UrdfError(urdf_path, "the file is empty (only white space)")
     return urdf_path.resolve(), text
 
 
 def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
     """Parse URDF text with a hardened parser and return the ``<robot>`` element.
+
+    Entity resolution, DTD loading and network access are off, and any DOCTYPE or entity
+    declaration is refused before parsing, so no external file is ever read and no entity
+    expands.
 
     Raises:
         UrdfError: If the text is not well-formed XML, declares a DTD or entities, or its
@@ -67,7 +159,8 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
 
     if "<!DOCTYPE" in text or "<!ENTITY" in text:
         raise UrdfError(
-            path, "the file declares a DOCTYPE or entities, which a URDF never needs",
+            path,
+            "the file declares a DOCTYPE or entities, which a URDF never needs",
             hint="remove the <!DOCTYPE ...> block; tsmc_pin does not expand XML entities",
         )
     parser = etree.XMLParser(
@@ -77,15 +170,29 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
         dtd_validation=False,
         huge_tree=False,
         remove_comments=True,
+        remove_pis=True,
     )
     try:
         root = etree.fromstring(text.encode("utf-8"), parser)
     except etree.XMLSyntaxError as err:
-        raise UrdfError(path, f"not well-formed XML: {err}") from None
-    if root is None or root.tag != "robot":
-        tag = None if root is None else root.tag
-        raise UrdfError(path, f"the root element is <{tag}>, a URDF needs <robot>")
+        raise UrdfError(path, f"not well-formed XML: {_one_line(str(err))}") from None
+    if root is None:
+        raise UrdfError(path, "not XML: no root element")
+    if root.getroottree().docinfo.doctype:  # pragma: no cover - refused above
+        raise UrdfError(path, "the file declares a DOCTYPE, which a URDF never needs")
+    if root.tag != "robot":
+        raise UrdfError(path, f"the root element is <{root.tag}>, a URDF needs <robot>")
     return root
+
+
+def canonical_text(root: etree._Element) -> str:
+    """The checked tree as XML text: what Pinocchio and yourdfpy are given."""
+    from lxml import etree
+
+    return etree.tostring(root, encoding="unicode")
+
+
+# Checks of the content.
 
 
 def check_urdf_tree(
@@ -93,32 +200,402 @@ def check_urdf_tree(
 ) -> None:
     """Refuse URDF content the toolkit does not support, with a message that says why.
 
+    Checks the names, the kinematic tree, the joint types and every number (see the module
+    docstring).
+
     Args:
         path: The URDF, for messages.
         root: The parsed ``<robot>`` element.
         locked: Names of joints that will be locked (a locked mimic joint is fine).
 
     Raises:
-        UrdfError: On unsupported joint types, unlocked mimic joints or a missing joint type.
+        UrdfError: Naming the link, joint or attribute that is wrong.
     """
-    for joint in root.iter("joint"):
-        name = joint.get("name", "?")
-        kind = joint.get("type")
-        if kind in ("floating", "planar"):
+    if not (root.get("name") or "").strip():
+        raise UrdfError(path, 'the <robot> element has no name (write <robot name="...">)')
+    links = [el for el in root if el.tag == "link"]
+    joints = [el for el in root if el.tag == "joint"]
+    link_names = _unique_names(path, links, "link")
+    _unique_names(path, joints, "joint")
+    if not links:
+        raise UrdfError(path, "the URDF has no <link>")
+    if len(links) > MAX_LINKS:
+        raise UrdfError(
+            path, f"the URDF has {len(links)} links, more than the limit of {MAX_LINKS}"
+        )
+    dof = 0
+    parent_of: dict[str, tuple[str, str]] = {}  # child link -> (parent link, joint)
+    for joint in joints:
+        name = joint.get("name", "")
+        kind = _joint_type(path, joint, locked)
+        dof += _JOINT_DOF[kind]
+        parent = _joint_link(path, joint, "parent", link_names)
+        child = _joint_link(path, joint, "child", link_names)
+        if parent == child:
+            raise UrdfError(path, f"joint {name!r} connects link {parent!r} to itself")
+        if child in parent_of:
+            other = parent_of[child][1]
             raise UrdfError(
-                path, f"joint {name!r} is {kind}: tsmc_pin controls fixed-base arms only",
-                hint="fix the base to the world (type=\"fixed\") or remove the root joint",
+                path,
+                f"link {child!r} has two parents: joints {other!r} and {name!r} both have it "
+                "as child (a URDF is a tree)",
             )
-        if kind not in SUPPORTED_JOINT_TYPES:
+        parent_of[child] = (parent, name)
+        _check_joint_values(path, joint, kind)
+    _check_tree_shape(path, link_names, parent_of)
+    if dof == 0:
+        raise UrdfError(path, "the URDF has no moving joint (every joint is fixed)")
+    if dof > MAX_DOF:
+        raise UrdfError(
+            path, f"the URDF has {dof} degrees of freedom, more than the limit of {MAX_DOF}"
+        )
+    for link in links:
+        _check_link_values(path, link)
+    for material in (el for el in root if el.tag == "material"):
+        _check_numbers(path, material, f"material {material.get('name')!r}")
+
+
+def _unique_names(path: str | Path, elements: list[etree._Element], kind: str) -> list[str]:
+    names: list[str] = []
+    seen: set[str] = set()
+    for index, element in enumerate(elements):
+        name = element.get("name")
+        if name is None or not name.strip():
+            raise UrdfError(path, f"{kind} number {index + 1} has no name")
+        if name in seen:
+            raise UrdfError(path, f"two {kind}s are named {name!r}; names must be unique")
+        seen.add(name)
+        names.append(name)
+    return names
+
+
+def _joint_type(path: str | Path, joint: etree._Element, locked: frozenset[str]) -> str:
+    name = joint.get("name", "")
+    kind = joint.get("type")
+    if kind in ("floating", "planar"):
+        raise UrdfError(
+            path,
+            f"joint {name!r} is {kind}: tsmc_pin controls fixed-base arms only",
+            hint='fix the base to the world (type="fixed") or remove the root joint',
+        )
+    if kind not in SUPPORTED_JOINT_TYPES:
+        raise UrdfError(
+            path,
+            f"joint {name!r} has type {kind!r}; supported: " + ", ".join(SUPPORTED_JOINT_TYPES),
+        )
+    if joint.find("mimic") is not None and name not in locked:
+        raise UrdfError(
+            path,
+            f"joint {name!r} is a mimic joint, which tsmc_pin does not simulate",
+            hint=f"lock it: --lock {name}=0 (or locked_joints={{{name!r}: 0.0}})",
+        )
+    return kind
+
+
+def _joint_link(path: str | Path, joint: etree._Element, role: str, links: list[str]) -> str:
+    name = joint.get("name", "")
+    found = [el for el in joint if el.tag == role]
+    if len(found) != 1:
+        what = f"no <{role}> element" if not found else f"{len(found)} <{role}> elements"
+        raise UrdfError(path, f"joint {name!r} has {what}, it needs exactly one")
+    link = found[0].get("link")
+    if not link:
+        raise UrdfError(path, f'the <{role}> of joint {name!r} has no link="..."')
+    if link not in links:
+        raise UrdfError(path, f"joint {name!r} names {role} link {link!r}, which does not exist")
+    return link
+
+
+def _check_tree_shape(
+    path: str | Path, link_names: list[str], parent_of: Mapping[str, tuple[str, str]]
+) -> None:
+    roots = [name for name in link_names if name not in parent_of]
+    if not roots:
+        raise UrdfError(path, "the joints form a cycle: every link has a parent, none is the root")
+    if len(roots) > 1:
+        shown = ", ".join(repr(r) for r in roots[:4]) + (" ..." if len(roots) > 4 else "")
+        raise UrdfError(
+            path,
+            f"the URDF has {len(roots)} root links ({shown}); a URDF is one tree",
+            hint="connect every link to the tree with a joint, or remove the stray links",
+        )
+    children: dict[str, list[str]] = {}
+    for child, (parent, _) in parent_of.items():
+        children.setdefault(parent, []).append(child)
+    reached = {roots[0]}
+    stack = [roots[0]]
+    while stack:
+        for child in children.get(stack.pop(), ()):
+            reached.add(child)
+            stack.append(child)
+    for name in link_names:
+        if name not in reached:
             raise UrdfError(
-                path, f"joint {name!r} has type {kind!r}; supported: "
-                + ", ".join(SUPPORTED_JOINT_TYPES)
+                path,
+                f"the joints form a cycle through link {name!r} (joint "
+                f"{parent_of[name][1]!r}); a URDF is a tree",
             )
-        if joint.find("mimic") is not None and name not in locked:
+
+
+def _check_joint_values(path: str | Path, joint: etree._Element, kind: str) -> None:
+    name = joint.get("name", "")
+    where = f"joint {name!r}"
+    _check_numbers(path, joint, where)
+    if kind == "fixed":
+        return
+    axis = joint.find("axis")
+    if axis is not None and axis.get("xyz") is not None:
+        xyz = _numbers(path, axis, "xyz", 3, where)
+        if math.hypot(*xyz) < 1e-12:
+            raise UrdfError(path, f"the axis of {where} is the zero vector")
+    limit = joint.find("limit")
+    if kind in ("revolute", "prismatic"):
+        if limit is None:
             raise UrdfError(
-                path, f"joint {name!r} is a mimic joint, which tsmc_pin does not simulate",
-                hint=f"lock it: --lock {name}=0 (or locked_joints={{{name!r}: 0.0}})",
+                path, f"{where} is {kind} but has no <limit> (effort and velocity are required)"
             )
+        for attribute in ("effort", "velocity"):
+            if limit.get(attribute) is None:
+                raise UrdfError(path, f'the <limit> of {where} has no {attribute}="..."')
+    if limit is not None and kind != "continuous":
+        lower = _numbers(path, limit, "lower", 1, where)[0] if limit.get("lower") else 0.0
+        upper = _numbers(path, limit, "upper", 1, where)[0] if limit.get("upper") else 0.0
+        if lower > upper:
+            raise UrdfError(path, f"{where} has lower limit {lower:g} > upper limit {upper:g}")
+
+
+def _check_link_values(path: str | Path, link: etree._Element) -> None:
+    import numpy as np
+
+    name = link.get("name", "")
+    where = f"link {name!r}"
+    _check_numbers(path, link, where)
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    mass_el = inertial.find("mass")
+    if mass_el is None or mass_el.get("value") is None:
+        raise UrdfError(path, f'the <inertial> of {where} has no <mass value="..."/>')
+    inertia_el = inertial.find("inertia")
+    if inertia_el is None:
+        raise UrdfError(path, f"the <inertial> of {where} has no <inertia .../>")
+    values = {}
+    for attribute in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+        if inertia_el.get(attribute) is None:
+            raise UrdfError(path, f'the <inertia> of {where} has no {attribute}="..."')
+        values[attribute] = _numbers(path, inertia_el, attribute, 1, where)[0]
+    tensor = np.array(
+        [
+            [values["ixx"], values["ixy"], values["ixz"]],
+            [values["ixy"], values["iyy"], values["iyz"]],
+            [values["ixz"], values["iyz"], values["izz"]],
+        ]
+    )
+    moments = np.linalg.eigvalsh(tensor)  # ascending principal moments
+    scale = float(np.max(np.abs(moments)))
+    tol = _INERTIA_RTOL * scale
+    if moments[0] < -tol:
+        raise UrdfError(
+            path,
+            f"the inertia tensor of {where} is not positive semi-definite (principal moments "
+            f"{_fmt(moments)} kg m^2)",
+            hint="inertias are about the centre of mass; check the signs of ixx, iyy, izz",
+        )
+    if moments[0] + moments[1] < moments[2] - tol:
+        raise UrdfError(
+            path,
+            f"the inertia tensor of {where} violates the triangle inequality: principal "
+            f"moments {_fmt(moments)} kg m^2, but {moments[0]:.6g} + {moments[1]:.6g} < "
+            f"{moments[2]:.6g}, which no rigid body has",
+        )
+
+
+def _check_numbers(path: str | Path, element: etree._Element, where: str) -> None:
+    """Check every known numeric attribute under ``element`` (count, finite, minimum)."""
+    for child in element.iter():
+        spec = _NUMERIC_ATTRIBUTES.get(child.tag) if isinstance(child.tag, str) else None
+        if not spec:
+            continue
+        for attribute, (count, minimum) in spec.items():
+            if child.get(attribute) is None:
+                continue
+            values = _numbers(path, child, attribute, count, where)
+            if minimum is not None and min(values) < minimum:
+                raise UrdfError(
+                    path,
+                    f'<{child.tag} {attribute}="{child.get(attribute)}"> of {where} is '
+                    f"negative; expected >= {minimum:g}",
+                )
+
+
+def _numbers(
+    path: str | Path, element: etree._Element, attribute: str, count: int, where: str
+) -> list[float]:
+    text = element.get(attribute, "")
+    tokens = text.split()
+    label = f'<{element.tag} {attribute}="{_clip(text)}"> of {where}'
+    if len(tokens) != count:
+        plural = "number" if count == 1 else "numbers"
+        raise UrdfError(path, f"{label} must be {count} {plural}, got {len(tokens)}")
+    values = []
+    for token in tokens:
+        if _NON_FINITE.fullmatch(token):
+            raise UrdfError(path, f"{label} is not finite")
+        if not _NUMBER.fullmatch(token):
+            raise UrdfError(path, f"{label} is not a number")
+        value = float(token)
+        if not math.isfinite(value):
+            raise UrdfError(path, f"{label} is not finite (it overflows a float)")
+        values.append(value)
+    return values
+
+
+# Meshes.
+
+
+def resolve_mesh_path(
+    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
+) -> Path:
+    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+
+    The allowed folders are the URDF's folder and the given package folders. ``package://NAME/
+    REST`` is looked up as ``DIR/NAME/REST`` for each package folder ``DIR`` (and ``DIR/REST`` if
+    ``DIR`` is itself named ``NAME``), then in the URDF's folder and its parent (the ROS layout
+    ``NAME/urdf/robot.urdf``), and must stay inside the package folder ``NAME`` it was found in.
+    Relative paths are relative to the URDF's folder; ``file://`` and absolute paths must lie in
+    an allowed folder. Symbolic links are followed before the check, so a link pointing out
+    of the folders is refused too. Nothing is opened: only the file's existence is checked.
+
+    Args:
+        uri: The mesh ``filename`` attribute.
+        urdf_dir: Folder of the URDF.
+        package_dirs: Folders that contain packages (or are packages).
+
+    Raises:
+        UrdfError: If the URI is remote, empty, escapes the allowed folders, or the file is
+            missing.
+    """
+    base = Path(urdf_dir).expanduser().resolve()
+    dirs = [Path(d).expanduser().resolve() for d in package_dirs]
+    urdf_file = base / "<urdf>"
+    if not uri or not uri.strip():
+        raise UrdfError(urdf_file, "a <mesh> has an empty filename")
+    parsed = urlparse(uri)
+    scheme = parsed.scheme.lower()
+    if scheme == "package":
+        package = parsed.netloc
+        rest = unquote(parsed.path).lstrip("/")
+        if not _PACKAGE_NAME.fullmatch(package) or not rest:
+            raise UrdfError(urdf_file, f"mesh {uri!r} is not a valid package:// URI")
+        roots: list[Path] = []
+        for directory in dirs:
+            roots.append(directory / package)
+            if directory.name == package:
+                roots.append(directory)
+        roots += [base / package, base.parent / package]
+        if base.name == package:
+            roots.append(base)
+        if base.parent.name == package:
+            roots.append(base.parent)
+        escaped = False
+        for package_root in _unique(roots):
+            candidate = (package_root / rest).resolve()
+            if not _inside(candidate, package_root.resolve()):
+                escaped = True
+                continue
+            if candidate.is_file():
+                return candidate
+        if escaped:
+            raise UrdfError(urdf_file, f"mesh {uri!r} points outside its package folder")
+        looked = ", ".join(str(r) for r in _unique(roots)[:4])
+        raise UrdfError(
+            urdf_file,
+            f"mesh {uri!r} not found (package {package!r} looked for in {looked})",
+            hint="pass the folder that contains the package: --package-dir DIR "
+            "(package_dirs=[DIR])",
+        )
+    if scheme in ("", "file") or (len(scheme) == 1 and os.name == "nt"):
+        raw = unquote(parsed.path) if scheme == "file" else uri
+        if scheme == "file" and parsed.netloc not in ("", "localhost"):
+            raise UrdfError(urdf_file, f"mesh {uri!r} is on another host")
+        candidate = (base / Path(raw).expanduser()).resolve()
+        allowed = [base, *dirs]
+        if not any(_inside(candidate, root) for root in allowed):
+            raise UrdfError(
+                urdf_file,
+                f"mesh {uri!r} points outside the URDF's folder and the package folders",
+                hint="keep meshes next to the URDF or in a folder given as --package-dir",
+            )
+        if not candidate.is_file():
+            raise UrdfError(urdf_file, f"mesh {uri!r} not found ({candidate} is not a file)")
+        return candidate
+    raise UrdfError(
+        urdf_file,
+        f"mesh {uri!r} uses the {scheme}:// scheme; tsmc_pin reads only local mesh files",
+    )
+
+
+def check_meshes(
+    path: str | Path, root: etree._Element, package_dirs: Sequence[str | Path] | None = None
+) -> dict[str, Path]:
+    """Resolve every ``<mesh filename>`` of the URDF with :func:`resolve_mesh_path`.
+
+    Returns:
+        The resolved file of each distinct filename.
+
+    Raises:
+        UrdfError: For the first mesh that is missing, remote or outside the allowed folders,
+            naming the URDF and the link.
+    """
+    urdf_path = Path(path)
+    resolved: dict[str, Path] = {}
+    for link in root.iter("link"):
+        for mesh in link.iter("mesh"):
+            uri = mesh.get("filename") or ""
+            if uri in resolved:
+                continue
+            try:
+                resolved[uri] = resolve_mesh_path(uri, urdf_path.parent, package_dirs or ())
+            except UrdfError as err:
+                raise UrdfError(
+                    urdf_path, f"link {link.get('name')!r}: {err.reason}", hint=err.hint
+                ) from None
+    return resolved
+
+
+def _inside(candidate: Path, root: Path) -> bool:
+    return candidate == root or root in candidate.parents
+
+
+def _unique(paths: list[Path]) -> list[Path]:
+    seen: list[Path] = []
+    for p in paths:
+        if p not in seen:
+            seen.append(p)
+    return seen
+
+
+# Loading.
+
+
+def check_urdf_file(
+    path: str | Path,
+    package_dirs: Sequence[str | Path] | None = None,
+    locked: frozenset[str] = frozenset(),
+) -> tuple[Path, etree._Element, dict[str, Path]]:
+    """Read, parse and check a URDF file; the common front of every loader.
+
+    Returns:
+        The resolved path, the checked ``<robot>`` element and the resolved meshes.
+
+    Raises:
+        UrdfError: If anything is refused.
+    """
+    urdf_path, text = read_urdf_text(path)
+    root = parse_urdf_xml(urdf_path, text)
+    check_urdf_tree(urdf_path, root, locked)
+    meshes = check_meshes(urdf_path, root, package_dirs)
+    return urdf_path, root, meshes
 
 
 def load_urdf_model(
@@ -135,11 +612,21 @@ def load_urdf_model(
     if locked_joints:
         _check_locked_names(urdf_path, root, locked_joints)
     check_urdf_tree(urdf_path, root, frozenset(locked_joints or ()))
-    try:
-        model = pin.buildModelFromXML(text)
-    except (RuntimeError, ValueError) as err:
-        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise UrdfError(urdf_path, f"Pinocchio cannot build a model: {reason}") from None
+    check_meshes(urdf_path, root, package_dirs)
+    with _native_stderr() as messages:
+        try:
+            model = pin.buildModelFromXML(canonical_text(root))
+        except (RuntimeError, ValueError) as err:
+            model = None
+            failure = _one_line(str(err)) or type(err).__name__
+    errors = [m for m in messages if m.startswith("Error:")]
+    for message in messages:
+        logger.debug("urdfdom: %s", message)
+    if errors:  # urdfdom may report an error and still return a (wrong) model
+        reason = _one_line(errors[0].removeprefix("Error:"))
+        raise UrdfError(urdf_path, f"Pinocchio (urdfdom) refuses it: {reason}")
+    if model is None:
+        raise UrdfError(urdf_path, f"Pinocchio cannot build a model: {failure}")
     dirs = [Path(d).expanduser().resolve() for d in package_dirs or ()]
     try:
         loaded = cls(model, urdf_path=urdf_path, package_dirs=dirs)
@@ -166,10 +653,11 @@ def load_yourdfpy(
     package_dirs: Sequence[str | Path] | None = None,
     load_meshes: bool = False,
 ):  # -> yourdfpy.URDF (kept untyped: yourdfpy ships no type hints)
-    """Read a URDF with yourdfpy, after the same safety checks as :func:`load_urdf_model`.
+    """Read a URDF with yourdfpy, after the same checks as :func:`load_urdf_model`.
 
-    yourdfpy parses with lxml's default parser, so it is only ever handed text that
-    :func:`parse_urdf_xml` has accepted (no DOCTYPE, no entities).
+    yourdfpy parses with lxml's default parser (entities on) and looks for meshes in every
+    parent folder, so it is only ever handed the checked, re-serialized tree, and its mesh
+    lookup is replaced by :func:`resolve_mesh_path`.
 
     Raises:
         UrdfError: If the file is refused or yourdfpy cannot read it.
@@ -181,13 +669,62 @@ def load_yourdfpy(
     urdf_path, text = read_urdf_text(path)
     root = parse_urdf_xml(urdf_path, text)
     check_urdf_tree(urdf_path, root, frozenset(j.get("name") for j in root.iter("joint")))
+    meshes = check_meshes(urdf_path, root, package_dirs)
+
+    def filename_handler(fname: str) -> str:
+        if fname in meshes:
+            return str(meshes[fname])
+        return str(resolve_mesh_path(fname, urdf_path.parent, package_dirs or ()))
+
     try:
         return yourdfpy.URDF.load(
-            io.BytesIO(text.encode("utf-8")),
-            mesh_dir=str(urdf_path.parent),
+            io.BytesIO(canonical_text(root).encode("utf-8")),
+            filename_handler=filename_handler,
             load_meshes=load_meshes,
             build_collision_scene_graph=False,
             load_collision_meshes=False,
         )
+    except UrdfError:
+        raise
     except Exception as err:  # yourdfpy raises bare exceptions of many kinds
-        raise UrdfError(urdf_path, f"yourdfpy cannot read it: {err}") from None
+        raise UrdfError(urdf_path, f"yourdfpy cannot read it: {_one_line(str(err))}") from None
+
+
+@contextlib.contextmanager
+def _native_stderr() -> Iterator[list[str]]:
+    """Capture what C++ code writes to file descriptor 2 (urdfdom's error messages).
+
+    The lines are appended to the yielded list when the block ends. File descriptor 2 is
+    process-wide, so another thread's stderr output during the block is captured too.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # pragma: no cover - no stderr at all
+        yield lines
+        return
+    try:
+        with tempfile.TemporaryFile() as capture:
+            sys.stderr.flush()
+            os.dup2(capture.fileno(), 2)
+            try:
+                yield lines
+            finally:
+                os.dup2(saved, 2)
+                capture.seek(0)
+                text = capture.read(1 << 20).decode("utf-8", errors="replace")
+                lines.extend(line.strip() for line in text.splitlines() if line.strip())
+    finally:
+        os.close(saved)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _clip(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{float(v):.6g}" for v in values) + ")"
