@@ -1,0 +1,215 @@
+"""The result of a simulation: sampled arrays, metadata, metrics, and saving to ``.npz``.
+
+Plots, the viewer and the CLI read a :class:`Result`; none of them re-simulates.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from .errors import OutputError, ParameterError
+from .models.base import FloatArray
+
+logger = logging.getLogger(__name__)
+
+#: Arrays of a result, in the order they are saved. ``s`` may be absent.
+ARRAYS = ("t", "q", "v", "x", "e", "q_ref", "x_ref", "v_ref", "a_ref", "tau", "s")
+_TANGENT = ("v", "x", "e", "x_ref", "v_ref", "a_ref", "tau", "s")
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """Sampled trajectory of a closed-loop run; every array has one row per sample time.
+
+    Row ``k`` holds the true (not measured) state at ``t[k]``, the reference there, and the
+    torque computed from the measurement at ``t[k]`` and held over ``[t[k], t[k+1])``. The last
+    row's torque and sliding variable are computed at the final state but never applied.
+
+    Attributes:
+        t: Sample times in [s], shape ``(N,)``.
+        q: Configurations, shape ``(N, nq)``.
+        v: Joint velocities in [rad/s], shape ``(N, nv)``.
+        x: Joint positions in tangent coordinates in [rad] (unwrapped), shape ``(N, nv)``.
+        e: Tracking error ``difference(q_ref, q)`` on the true state, shape ``(N, nv)``.
+        q_ref: Reference configurations, shape ``(N, nq)``.
+        x_ref: Reference positions in tangent coordinates, shape ``(N, nv)``.
+        v_ref: Reference velocities, shape ``(N, nv)``.
+        a_ref: Reference accelerations, shape ``(N, nv)``.
+        tau: Applied joint torques in [N m], shape ``(N, nv)``.
+        s: Sliding variable (from the measured state), shape ``(N, nv)``, or None.
+        joint_names: One name per degree of freedom.
+        metadata: What produced the run (controller, plant, step, noise, assumptions...).
+    """
+
+    t: FloatArray
+    q: FloatArray
+    v: FloatArray
+    x: FloatArray
+    e: FloatArray
+    q_ref: FloatArray
+    x_ref: FloatArray
+    v_ref: FloatArray
+    a_ref: FloatArray
+    tau: FloatArray
+    s: FloatArray | None = None
+    joint_names: tuple[str, ...] = ()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        nv = self.v.shape[1] if self.v.ndim == 2 else -1
+        for name in ARRAYS[1:]:
+            value = getattr(self, name)
+            if value is None and name == "s":
+                continue
+            if value.ndim != 2 or value.shape[0] != n:
+                raise ParameterError(name, value.shape, f"an array of shape ({n}, ...)")
+            if name in _TANGENT and value.shape[1] != nv:
+                raise ParameterError(name, value.shape, f"shape ({n}, {nv})")
+        if self.q_ref.shape != self.q.shape:
+            raise ParameterError("q_ref", self.q_ref.shape, f"shape {self.q.shape}")
+        if self.joint_names and len(self.joint_names) != nv:
+            raise ParameterError("joint_names", self.joint_names, f"{nv} names")
+        if not self.joint_names:
+            object.__setattr__(self, "joint_names", tuple(f"dof{i + 1}" for i in range(nv)))
+
+    # Shape.
+
+    @property
+    def nq(self) -> int:
+        return int(self.q.shape[1])
+
+    @property
+    def nv(self) -> int:
+        return int(self.v.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Simulated time span in [s]."""
+        return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
+
+    @property
+    def e_dot(self) -> FloatArray:
+        """Velocity error v - v_ref, shape ``(N, nv)``."""
+        return self.v - self.v_ref
+
+    @property
+    def complete(self) -> bool:
+        """False for the partial result of a run that diverged."""
+        return "diverged" not in self.metadata
+
+    # Metrics (see tsmc_pin.metrics).
+
+    def iae(self) -> FloatArray:
+        """Integrated absolute error per joint on the true angles, in [rad s] (Table II)."""
+        return metrics.iae(self.t, self.e)
+
+    def ise(self) -> FloatArray:
+        """Integrated squared error per joint, in [rad^2 s]."""
+        return metrics.ise(self.t, self.e)
+
+    def rms_error(self) -> FloatArray:
+        """RMS tracking error per joint, in [rad]."""
+        return metrics.rms(self.t, self.e)
+
+    def max_abs_error_final(self, window: float = 1.0) -> FloatArray:
+        """Largest |e| per joint over the final ``window`` seconds, in [rad]."""
+        return metrics.max_abs_final(self.t, self.e, window)
+
+    def settling_time(self, tol: float = metrics.SETTLING_TOLERANCE) -> FloatArray:
+        """Per joint, the time after which |e| stays within ``tol`` [rad] (NaN: never)."""
+        return metrics.settling_time(self.t, self.e, tol)
+
+    def chattering(self) -> FloatArray:
+        """Total variation of the applied torque per joint, in [N m]."""
+        return metrics.total_variation(self.tau[:-1] if len(self.tau) > 1 else self.tau)
+
+    def torque_max(self) -> FloatArray:
+        """Largest applied |tau| per joint, in [N m]."""
+        return metrics.max_abs(self.tau[:-1] if len(self.tau) > 1 else self.tau)
+
+    def summary(self) -> dict[str, Any]:
+        """Every metric per joint, as JSON-friendly lists, with the joint names."""
+        return {
+            "joint_names": list(self.joint_names),
+            "nq": self.nq,
+            "nv": self.nv,
+            "duration": self.duration,
+            "samples": len(self.t),
+            "complete": self.complete,
+            "iae": self.iae().tolist(),
+            "ise": self.ise().tolist(),
+            "rms_error": self.rms_error().tolist(),
+            "max_abs_error_final": self.max_abs_error_final().tolist(),
+            "settling_time": self.settling_time().tolist(),
+            "settling_tolerance": metrics.SETTLING_TOLERANCE,
+            "chattering": self.chattering().tolist(),
+            "torque_max": self.torque_max().tolist(),
+        }
+
+    # Files.
+
+    def save(self, path: str | Path) -> Path:
+        """Write the arrays to ``path`` (``.npz``) and the summary to the ``.json`` beside it.
+
+        Both files are written atomically. Returns the ``.npz`` path.
+
+        Raises:
+            OutputError: If a file cannot be written.
+        """
+        from .io import atomic_open, to_jsonable, write_json
+
+        target = Path(path).expanduser()
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
+        arrays = {name: getattr(self, name) for name in ARRAYS if getattr(self, name) is not None}
+        header = {
+            "format_version": FORMAT_VERSION,
+            "joint_names": list(self.joint_names),
+            "metadata": to_jsonable(self.metadata),
+        }
+        with atomic_open(target, "wb") as stream:
+            np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
+        write_json(target.with_suffix(".json"), {**self.summary(), "metadata": self.metadata})
+        logger.info("result saved to %s", target)
+        return target
+
+    @classmethod
+    def load(cls, path: str | Path) -> Result:
+        """Read a result written by :meth:`save`.
+
+        Raises:
+            OutputError: If the file is missing or not a result file.
+        """
+        source = Path(path).expanduser()
+        try:
+            with np.load(source, allow_pickle=False) as data:
+                header = json.loads(str(data["header"]))
+                arrays = {name: np.array(data[name]) for name in ARRAYS if name in data.files}
+        except FileNotFoundError:
+            raise OutputError(source, "no such file") from None
+        except (OSError, ValueError, KeyError) as err:
+            raise OutputError(source, f"not a tsmc_pin result file ({err})") from None
+        missing = [name for name in ARRAYS if name not in arrays and name != "s"]
+        if missing:
+            raise OutputError(source, f"not a tsmc_pin result file (missing {missing})")
+        return cls(
+            **arrays,
+            joint_names=tuple(header.get("joint_names", ())),
+            metadata=header.get("metadata", {}),
+        )
+
+    def __repr__(self) -> str:
+        state = "complete" if self.complete else "partial (diverged)"
+        return (
+            f"Result({len(self.t)} samples over {self.duration:g} s, nq={self.nq}, "
+            f"nv={self.nv}, {state})"
+        )

@@ -1,0 +1,511 @@
+r"""Fixed-step closed-loop simulation of a controller on a plant model.
+
+The loop, for :math:`k = 0, 1, \dots, N-1` with step :math:`h`:
+
+1. measure: :math:`\tilde q_k = q_k \oplus n_q`, :math:`\tilde v_k = v_k + n_v`, with
+   :math:`n_q, n_v` uniform in :math:`\pm` ``noise`` (seeded);
+2. control: :math:`\tau_k` = ``controller.torque`` (measured state, reference at :math:`t_k`),
+   clipped to the torque limits if any, and **held** over :math:`[t_k, t_k + h)`
+   (zero-order hold);
+3. integrate the plant :math:`M\dot v + Cv + G = \tau_k + d(t)` (eq. 19) over one step with
+   classic RK4 (four forward-dynamics calls, :math:`d` at :math:`t_k`, :math:`t_k + h/2`,
+   :math:`t_k + h`) or semi-implicit Euler (one call).
+
+**Why zero-order hold.** The paper simulates "in MATLAB Simulink with fixed step size of
+0.001" and says nothing more. A Simulink model whose controller is a continuous block and whose
+solver is a fixed-step ``ode`` method would re-evaluate the controller at every solver stage;
+a controller built from discrete blocks (or a MATLAB function with sample time 0.001) would
+hold its output over each step. We model the controller as what it would be on a robot: a
+digital controller running at 1 kHz, reading the sensors once per period and holding its
+torque (ZOH), and integrate the continuous plant accurately with RK4 within each period. The
+difference between the two readings of the paper is part of the replication's sensitivity
+study (:mod:`tsmc_pin.scenarios`).
+
+**Coordinates.** Initial positions and references are in tangent coordinates (see
+:mod:`tsmc_pin.controllers.base`); the configuration is advanced with
+:meth:`DynamicsModel.integrate`, which is plain addition for revolute and prismatic joints.
+
+**Divergence.** A step whose state is not finite, or whose norm exceeds
+:data:`DIVERGENCE_LIMIT`, stops the run with :class:`~tsmc_pin.errors.SimulationDiverged`
+carrying the time, the bad state, the first bad joint and the partial :class:`Result`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from ._validation import as_finite, as_vector, check_range
+from .controllers.base import Controller
+from .errors import ModelError, ParameterError, SimulationDiverged
+from .models.base import DynamicsModel, FloatArray
+from .result import Result
+
+logger = logging.getLogger(__name__)
+
+Integrator = Literal["rk4", "euler"]
+#: The fixed-step integrators: classic Runge-Kutta 4 and semi-implicit (symplectic) Euler.
+INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
+#: A state (q, v) whose Euclidean norm exceeds this is treated as diverged ([rad], [rad/s]).
+DIVERGENCE_LIMIT = 1e6
+#: Largest number of steps of one run (the arrays are preallocated).
+MAX_STEPS = 20_000_000
+
+Reference = Callable[[float], tuple[Any, Any, Any]]
+Disturbance = Callable[[float], Any]
+
+
+def simulate(
+    plant: DynamicsModel,
+    controller: Controller,
+    reference: Reference,
+    duration: float,
+    dt: float = 1e-3,
+    q0: Sequence[float] | FloatArray | None = None,
+    v0: Sequence[float] | FloatArray | None = None,
+    noise: float | Sequence[float] | FloatArray = 0.0,
+    seed: int | None = None,
+    disturbance: Disturbance | None = None,
+    torque_limits: float | Sequence[float] | FloatArray | None = None,
+    integrator: Integrator = "rk4",
+    progress: bool | float = False,
+) -> Result:
+    """Simulate ``controller`` driving ``plant`` along ``reference`` for ``duration`` seconds.
+
+    Args:
+        plant: The "true" dynamics (for instance Pinocchio ABA on a mass-perturbed copy).
+        controller: The feedback law; its model is the nominal one.
+        reference: ``ref(t) -> (x_ref, v_ref, a_ref)`` in tangent coordinates, each of size
+            ``nv`` or a scalar for every joint. It is evaluated at every sample time before the
+            loop starts (it must depend on ``t`` only); a ``sample(t_array)`` method, as on
+            :class:`~tsmc_pin.Sinusoid`, is used when present.
+        duration: Simulated time in [s]; rounded to a whole number of steps.
+        dt: Fixed step in [s] (the control period, 1 kHz by default).
+        q0: Initial joint positions in tangent coordinates (size ``nv``), or a configuration
+            (size ``nq``, when ``nq != nv``). Default: the reference at ``t = 0``.
+        v0: Initial joint velocity in [rad/s] (size ``nv``). Default: the reference's.
+        noise: Half-width of the uniform measurement noise on q and q̇, scalar or per joint.
+        seed: Seed of the noise (:func:`numpy.random.default_rng`).
+        disturbance: ``d(t) -> (nv,)`` external torque in [N m] added to the plant's input.
+        torque_limits: Largest |tau| per joint in [N m]; the torque is clipped to it and the
+            share of clipped steps is recorded in the metadata.
+        integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit).
+        progress: Show a tqdm progress bar on stderr: True, or a number of seconds after which
+            to show it (so short runs show none).
+
+    Returns:
+        The :class:`~tsmc_pin.Result`, with ``N = round(duration / dt) + 1`` samples.
+
+    Raises:
+        ParameterError: If a number is out of range, not finite or of the wrong size.
+        ModelError: If the controller's model and the plant differ in size.
+        SimulationDiverged: If the state becomes non-finite or explodes (carries the partial
+            result).
+    """
+    setup = _Setup(
+        plant,
+        controller,
+        reference,
+        duration,
+        dt,
+        q0,
+        v0,
+        noise,
+        seed,
+        disturbance,
+        torque_limits,
+        integrator,
+    )
+    return setup.run(progress)
+
+
+class _Setup:
+    """Validated inputs and preallocated arrays of one run (built once, outside the loop)."""
+
+    def __init__(
+        self,
+        plant: DynamicsModel,
+        controller: Controller,
+        reference: Reference,
+        duration: float,
+        dt: float,
+        q0: Any,
+        v0: Any,
+        noise: Any,
+        seed: int | None,
+        disturbance: Disturbance | None,
+        torque_limits: Any,
+        integrator: str,
+    ) -> None:
+        if not isinstance(plant, DynamicsModel):
+            raise ModelError(f"the plant must be a DynamicsModel, got {type(plant).__name__}")
+        if not isinstance(controller, Controller):
+            raise ModelError(
+                f"the controller must be a tsmc_pin Controller, got {type(controller).__name__}"
+            )
+        cmodel = controller.model
+        if (cmodel.nq, cmodel.nv) != (plant.nq, plant.nv):
+            raise ModelError(
+                f"the controller's model has nq={cmodel.nq}, nv={cmodel.nv} but the plant "
+                f"has nq={plant.nq}, nv={plant.nv}"
+            )
+        if not callable(reference):
+            raise ParameterError("reference", reference, "a callable t -> (x, v, a)")
+        if integrator not in INTEGRATORS:
+            raise ParameterError("integrator", integrator, " or ".join(map(repr, INTEGRATORS)))
+        duration = as_finite("duration", duration)
+        dt = as_finite("dt", dt)
+        if duration <= 0:
+            raise ParameterError("duration", duration, "> 0 s")
+        if dt <= 0:
+            raise ParameterError("dt", dt, "> 0 s")
+        if dt > duration:
+            raise ParameterError("dt", dt, f"<= duration ({duration:g} s)")
+        steps = max(1, round(duration / dt))
+        if steps > MAX_STEPS:
+            raise ParameterError(
+                "duration / dt",
+                steps,
+                f"at most {MAX_STEPS} steps",
+                hint="use a larger dt or a shorter duration",
+            )
+        if abs(steps * dt - duration) > 1e-9 * duration:
+            logger.warning(
+                "duration %g s is not a whole number of steps of %g s; simulating %g s",
+                duration,
+                dt,
+                steps * dt,
+            )
+        self.plant, self.controller, self.integrator = plant, controller, integrator
+        self.dt, self.steps = dt, steps
+        nq, nv = plant.nq, plant.nv
+        self.euclidean = nq == nv
+        self.t = np.arange(steps + 1) * dt
+
+        # The reference at every sample time, checked once.
+        self.x_ref, self.v_ref, self.a_ref = _sample_reference(reference, self.t, nv)
+        if self.euclidean:
+            self.q_ref = plant.neutral() + self.x_ref
+        else:
+            self.q_ref = np.array([plant.configuration(x) for x in self.x_ref])
+
+        # Initial state.
+        if q0 is None:
+            x0 = self.x_ref[0].copy()
+            q_init = self.q_ref[0].copy()
+        else:
+            size = np.size(q0)
+            if size == nq and nq != nv:
+                q_init = as_vector("q0", q0, nq)
+                x0 = plant.tangent_coordinates(q_init)
+            else:
+                x0 = as_vector("q0", q0, nv, broadcast=True)
+                q_init = plant.configuration(x0)
+        v_init = self.v_ref[0].copy() if v0 is None else as_vector("v0", v0, nv, broadcast=True)
+        self.x0, self.q0, self.v0 = x0, q_init, v_init
+
+        # Measurement noise, drawn for the whole run at once.
+        noise_vec = check_range("noise", noise, nv, low=0.0, low_inclusive=True)
+        self.noise = noise_vec
+        self.seed = seed
+        if np.any(noise_vec > 0):
+            rng = np.random.default_rng(seed)
+            self.noise_q = rng.uniform(-1.0, 1.0, (steps + 1, nv)) * noise_vec
+            self.noise_v = rng.uniform(-1.0, 1.0, (steps + 1, nv)) * noise_vec
+        else:
+            self.noise_q = self.noise_v = None
+
+        # Disturbance at the RK4 stage times.
+        self.disturbance = disturbance
+        if disturbance is not None:
+            if not callable(disturbance):
+                raise ParameterError("disturbance", disturbance, "a callable t -> (nv,) torque")
+            self.d_full = _sample_disturbance(disturbance, self.t, nv)
+            self.d_half = _sample_disturbance(disturbance, self.t[:-1] + 0.5 * dt, nv)
+        else:
+            self.d_full = self.d_half = None
+
+        if torque_limits is None:
+            self.limits = None
+        else:
+            self.limits = check_range("torque_limits", torque_limits, nv, low=0.0)
+
+    def run(self, progress: bool | float) -> Result:
+        plant, controller, steps, dt = self.plant, self.controller, self.steps, self.dt
+        nq, nv = plant.nq, plant.nv
+        q_hist = np.empty((steps + 1, nq))
+        v_hist = np.empty((steps + 1, nv))
+        tau_hist = np.empty((steps + 1, nv))
+        has_s = _has_sliding_variable(controller)
+        s_hist = np.empty((steps + 1, nv)) if has_s else None
+        q_hist[0] = self.q0
+        v_hist[0] = self.v0
+
+        # Everything the loop touches, as locals.
+        law = controller._torque
+        accel = plant.forward_dynamics
+        advance = np.add if self.euclidean else plant.integrate
+        q_ref, v_ref, a_ref = self.q_ref, self.v_ref, self.a_ref
+        noise_q, noise_v = self.noise_q, self.noise_v
+        noisy = noise_q is not None
+        d_full, d_half = self.d_full, self.d_half
+        disturbed = d_full is not None
+        limits = self.limits
+        lower = None if limits is None else -limits
+        rk4 = self.integrator == "rk4"
+        h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+        limit2 = DIVERGENCE_LIMIT**2
+        bar = _progress_bar(progress, steps)
+        chunk = max(1, steps // 200)
+
+        started = time.perf_counter()
+        k = 0
+        try:
+            for k in range(steps):
+                qk = q_hist[k]
+                vk = v_hist[k]
+                if noisy:
+                    tau = law(
+                        advance(qk, noise_q[k]), vk + noise_v[k], q_ref[k], v_ref[k], a_ref[k]
+                    )
+                else:
+                    tau = law(qk, vk, q_ref[k], v_ref[k], a_ref[k])
+                if limits is not None:
+                    np.clip(tau, lower, limits, out=tau)
+                tau_hist[k] = tau
+                if has_s:
+                    s_hist[k] = controller.s
+                if rk4:
+                    if disturbed:
+                        u1, u2, u4 = tau + d_full[k], tau + d_half[k], tau + d_full[k + 1]
+                    else:
+                        u1 = u2 = u4 = tau
+                    a1 = accel(qk, vk, u1)
+                    v2 = vk + h2 * a1
+                    a2 = accel(advance(qk, h2 * vk), v2, u2)
+                    v3 = vk + h2 * a2
+                    a3 = accel(advance(qk, h2 * v2), v3, u2)
+                    v4 = vk + h * a3
+                    a4 = accel(advance(qk, h * v3), v4, u4)
+                    q_hist[k + 1] = advance(qk, h6 * (vk + 2.0 * (v2 + v3) + v4))
+                    v_next = vk + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+                else:
+                    u1 = tau + d_full[k] if disturbed else tau
+                    v_next = vk + h * accel(qk, vk, u1)
+                    q_hist[k + 1] = advance(qk, h * v_next)
+                v_hist[k + 1] = v_next
+                size2 = v_next @ v_next + q_hist[k + 1] @ q_hist[k + 1]
+                if not size2 < limit2:  # also catches NaN
+                    raise _Diverged(k + 1)
+                if bar is not None and k % chunk == 0:
+                    bar.update(min(chunk, steps - k))
+        except _Diverged as div:
+            if bar is not None:
+                bar.close()
+            raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
+        finally:
+            elapsed = time.perf_counter() - started
+        if bar is not None:
+            bar.update(steps - bar.n)
+            bar.close()
+
+        # The control at the final state, recorded (not applied) so every row is complete.
+        qn, vn = q_hist[steps], v_hist[steps]
+        if noisy:
+            qn, vn = advance(qn, noise_q[steps]), vn + noise_v[steps]
+        tau_n = law(qn, vn, q_ref[steps], v_ref[steps], a_ref[steps])
+        if limits is not None:
+            np.clip(tau_n, lower, limits, out=tau_n)
+        tau_hist[steps] = tau_n
+        if has_s:
+            s_hist[steps] = controller.s
+        logger.info(
+            "simulated %d steps of %g s in %.3f s (%.2f us/step)",
+            steps,
+            dt,
+            elapsed,
+            1e6 * elapsed / steps,
+        )
+        return self._result(steps + 1, q_hist, v_hist, tau_hist, s_hist, elapsed)
+
+    def _result(
+        self,
+        n: int,
+        q_hist: FloatArray,
+        v_hist: FloatArray,
+        tau_hist: FloatArray,
+        s_hist: FloatArray | None,
+        elapsed: float,
+        extra: dict[str, Any] | None = None,
+    ) -> Result:
+        plant = self.plant
+        q, v = q_hist[:n], v_hist[:n]
+        q_ref = self.q_ref[:n]
+        if self.euclidean:
+            x = q - plant.neutral()
+            e = q - q_ref
+        else:
+            steps_dq = np.array([plant.difference(a, b) for a, b in itertools.pairwise(q)])
+            x = (
+                np.vstack([self.x0, self.x0 + np.cumsum(steps_dq, axis=0)])
+                if n > 1
+                else (self.x0[None, :].copy())
+            )
+            e = np.array([plant.difference(r, c) for r, c in zip(q_ref, q)])
+        metadata = self._metadata(n, elapsed)
+        if self.limits is not None:
+            applied = np.abs(tau_hist[: max(1, n - 1)])
+            at_limit = applied >= self.limits * (1.0 - 1e-12)
+            metadata["clipped_fraction"] = np.mean(at_limit, axis=0).tolist()
+            metadata["clipped"] = bool(at_limit.any())
+        if extra:
+            metadata.update(extra)
+        return Result(
+            t=self.t[:n].copy(),
+            q=q.copy(),
+            v=v.copy(),
+            x=x,
+            e=e,
+            q_ref=q_ref.copy(),
+            x_ref=self.x_ref[:n].copy(),
+            v_ref=self.v_ref[:n].copy(),
+            a_ref=self.a_ref[:n].copy(),
+            tau=tau_hist[:n].copy(),
+            s=None if s_hist is None else s_hist[:n].copy(),
+            joint_names=_joint_names(plant),
+            metadata=metadata,
+        )
+
+    def _metadata(self, n: int, elapsed: float) -> dict[str, Any]:
+        plant = self.plant
+        meta: dict[str, Any] = {
+            "controller": self.controller.describe(),
+            "plant": repr(plant),
+            "plant_masses": [float(m) for m in plant.masses],
+            "dt": self.dt,
+            "duration": self.steps * self.dt,
+            "steps": self.steps,
+            "integrator": self.integrator,
+            "control": "zero-order hold",
+            "q0": self.x0.tolist(),
+            "v0": self.v0.tolist(),
+            "noise": self.noise.tolist(),
+            "seed": self.seed,
+            "disturbance": self.disturbance is not None,
+            "torque_limits": None if self.limits is None else self.limits.tolist(),
+            "wall_time": elapsed,
+        }
+        return meta
+
+    def _diverged(
+        self,
+        index: int,
+        q_hist: FloatArray,
+        v_hist: FloatArray,
+        tau_hist: FloatArray,
+        s_hist: FloatArray | None,
+    ) -> SimulationDiverged:
+        q_bad, v_bad = q_hist[index].copy(), v_hist[index].copy()
+        if not (np.all(np.isfinite(q_bad)) and np.all(np.isfinite(v_bad))):
+            bad = ~np.isfinite(v_bad)
+            reason = "the state is not finite"
+        else:
+            bad = np.abs(v_bad) >= np.max(np.abs(v_bad))
+            reason = f"the state exceeds {DIVERGENCE_LIMIT:g} (rad, rad/s)"
+        names = _joint_names(self.plant)
+        joint = names[int(np.flatnonzero(bad)[0])] if bad.any() else None
+        t = float(self.t[index])
+        # The partial result: samples 0 .. index-1, whose torques were all applied.
+        partial = self._result(
+            index,
+            q_hist,
+            v_hist,
+            tau_hist,
+            s_hist,
+            0.0,
+            extra={"diverged": {"t": t, "reason": reason, "joint": joint}},
+        )
+        return SimulationDiverged(t, (q_bad, v_bad), reason, joint, partial)
+
+
+class _Diverged(Exception):
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+
+def _has_sliding_variable(controller: Controller) -> bool:
+    return type(controller).sliding_variable is not Controller.sliding_variable
+
+
+def _joint_names(model: DynamicsModel) -> tuple[str, ...]:
+    names = tuple(model.joint_names)
+    return names if len(names) == model.nv else tuple(f"dof{i + 1}" for i in range(model.nv))
+
+
+def _sample_reference(
+    reference: Reference, t: FloatArray, nv: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    sample = getattr(reference, "sample", None)
+    try:
+        if callable(sample):
+            parts = sample(t)
+        else:
+            values = [reference(float(ti)) for ti in t]
+            parts = tuple(
+                np.array(
+                    [np.broadcast_to(np.asarray(v[i], dtype=np.float64), (nv,)) for v in values]
+                )
+                for i in range(3)
+            )
+        if len(parts) != 3:
+            raise ValueError("expected three values (x, v, a)")
+        arrays = tuple(
+            np.ascontiguousarray(
+                np.broadcast_to(np.asarray(p, dtype=np.float64).reshape(len(t), -1), (len(t), nv))
+            )
+            for p in parts
+        )
+    except (TypeError, ValueError, IndexError) as err:
+        raise ParameterError(
+            "reference",
+            reference,
+            f"a callable t -> (x, v, a) with x, v, a scalars or of size {nv} ({err})",
+        ) from None
+    for name, array in zip(("x_ref", "v_ref", "a_ref"), arrays):
+        if not np.all(np.isfinite(array)):
+            first = int(np.flatnonzero(~np.all(np.isfinite(array), axis=1))[0])
+            raise ParameterError(name, array[first], f"finite values (at t = {t[first]:g} s)")
+    return arrays  # type: ignore[return-value]
+
+
+def _sample_disturbance(disturbance: Disturbance, t: FloatArray, nv: int) -> FloatArray:
+    try:
+        values = np.array(
+            [
+                np.broadcast_to(np.asarray(disturbance(float(ti)), dtype=np.float64), (nv,))
+                for ti in t
+            ]
+        )
+    except (TypeError, ValueError) as err:
+        raise ParameterError(
+            "disturbance", disturbance, f"a callable t -> torque of size {nv} ({err})"
+        ) from None
+    if not np.all(np.isfinite(values)):
+        raise ParameterError("disturbance", disturbance, "finite torques")
+    return values
+
+
+def _progress_bar(progress: bool | float, steps: int) -> Any:
+    if progress is False or progress is None:
+        return None
+    from tqdm import tqdm
+
+    delay = 0.0 if progress is True else max(0.0, float(progress))
+    return tqdm(
+        total=steps, unit="step", desc="simulating", delay=delay, leave=False, mininterval=0.25
+    )
