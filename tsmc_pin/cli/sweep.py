@@ -1,0 +1,166 @@
+"""``tsmc-pin sweep``: Monte Carlo robustness and gain grids, on local cores or a Dask cluster."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ._common import format_table, nonnegative_int, positive_int
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "sweep",
+        help="Monte Carlo over the plant's uncertainty and grids over the gains",
+        description="Run the sweep described by a TOML file (see examples/paper_monte_carlo.toml"
+        "): per grid point of gains, one nominal run and N Monte Carlo runs with perturbed link "
+        "masses, measurement noise and disturbances. Prints the worst case and percentiles of "
+        "the IAE and max |e|, and writes runs.csv, nominal.csv, sweep.json and plots. Runs on "
+        "all local cores by default, or on a Dask cluster with --scheduler; the same seed gives "
+        "the same table either way. Ctrl-C keeps (and saves) the finished runs and exits 130.",
+    )
+    parser.add_argument("--config", type=Path, required=True, metavar="FILE", help="TOML file")
+    parser.add_argument(
+        "--samples",
+        type=nonnegative_int,
+        default=None,
+        metavar="N",
+        help="Monte Carlo samples per grid point (overrides the file)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=None,
+        metavar="S",
+        help="root seed (overrides the file)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="simulated time per run (overrides the file)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: all cores; 1 runs in this process)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        type=str,
+        default=None,
+        metavar="ADDRESS",
+        help="Dask scheduler address, e.g. tcp://HOST:8786 (needs dask[distributed])",
+    )
+    parser.add_argument(
+        "--output",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="folder for runs.csv, nominal.csv, sweep.json and the plots "
+        "(default: sweep-<name> in the current folder)",
+    )
+    parser.add_argument(
+        "--trajectories",
+        action="store_true",
+        help="also send back and save every run's arrays (trajectories.npz)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="do not draw the plots")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import ParameterError
+    from ..sweep import SweepConfig, SweepInterrupted, run_sweep
+
+    config = SweepConfig.from_toml(args.config)
+    changes: dict[str, Any] = {}
+    if args.samples is not None:
+        changes["samples"] = args.samples
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    if args.trajectories:
+        changes["keep_trajectories"] = True
+    if changes:
+        config = config.replace(**changes)
+    if args.scheduler is not None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ParameterError(
+                "--scheduler",
+                args.scheduler,
+                "a Dask installation",
+                hint="pip install 'tsmc_pin[dask]'",
+            ) from None
+    output = args.output if args.output is not None else Path(f"sweep-{config.name}")
+    tasks = len(config.tasks())
+    where = (
+        f"Dask scheduler {args.scheduler}"
+        if args.scheduler
+        else (f"{args.workers} worker(s)" if args.workers else "all local cores")
+    )
+    print(f"sweep {config.name}: {tasks} runs of {config.duration:g} s on {where}", flush=True)
+    try:
+        result = run_sweep(
+            config,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+        )
+    except SweepInterrupted as stop:
+        written = stop.result.save(output, plots=not args.no_plots)
+        print(
+            f"tsmc-pin: interrupted: {stop.result.runs} of {tasks} runs finished, saved to "
+            f"{written[0].parent}",
+            file=sys.stderr,
+        )
+        return 130
+    _print_summary(result)
+    written = result.save(output, plots=not args.no_plots)
+    print(f"\nwritten to {output}: " + ", ".join(p.name for p in written))
+    return 0
+
+
+def _print_summary(result: Any) -> None:
+    keys = list(result.config.grid)
+    headers = [
+        *keys,
+        "runs",
+        "div.",
+        "IAE nominal",
+        "IAE p50",
+        "IAE p95",
+        "IAE worst",
+        "max|e| nominal",
+        "max|e| worst",
+    ]
+    rows = [
+        [
+            *(entry[k] for k in keys),
+            entry["runs"],
+            entry["diverged"],
+            entry.get("iae_nominal"),
+            entry.get("iae_p50"),
+            entry.get("iae_p95"),
+            entry.get("iae_worst"),
+            entry.get("max_abs_e_nominal"),
+            entry.get("max_abs_e_worst"),
+        ]
+        for entry in result.summary()
+    ]
+    print()
+    print(format_table(headers, rows))
+    print(
+        f"\n{result.runs} simulations in {result.elapsed:.1f} s: {result.throughput:.2f} per "
+        f"second ({result.backend}, {result.workers} worker(s)). IAE is summed over the "
+        "joints, in [rad s]; max|e| in [rad]."
+    )
