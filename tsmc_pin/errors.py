@@ -3,6 +3,20 @@
 Every error the toolkit raises on purpose derives from :class:`TsmcPinError` and carries the
 offending data as attributes, so callers can react to it and the CLI can print one clear line.
 Errors about a bad value also derive from :class:`ValueError`, so ``except ValueError`` works.
+Every error pickles with its attributes (a sweep's worker processes send them back).
+
+The hierarchy::
+
+    TsmcPinError
+    ├── UrdfError(path, reason, hint)            (also ValueError)
+    ├── ModelError(reason, hint)                 (also ValueError)
+    ├── ParameterError(name, value, allowed, hint)   (also ValueError)
+    │   └── InvalidGainError
+    ├── SimulationError                          (also RuntimeError)
+    │   └── SimulationDiverged(t, state, reason, joint, result)
+    └── OutputError(path, reason, hint)          (also OSError)
+
+    RunInterrupted(t, result)                    (a KeyboardInterrupt: Ctrl-C with the part done)
 """
 
 from __future__ import annotations
@@ -36,6 +50,9 @@ class UrdfError(TsmcPinError, ValueError):
         self.hint = hint
         super().__init__(f"{self.path}: {reason}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.hint))
+
 
 class ModelError(TsmcPinError, ValueError):
     """A dynamics model is unusable or a call does not fit it (sizes, singular inertia)."""
@@ -44,6 +61,9 @@ class ModelError(TsmcPinError, ValueError):
         self.reason = reason
         self.hint = hint
         super().__init__(reason)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.reason, self.hint))
 
 
 class ParameterError(TsmcPinError, ValueError):
@@ -61,6 +81,9 @@ class ParameterError(TsmcPinError, ValueError):
         self.allowed = allowed
         self.hint = hint
         super().__init__(f"{name} = {_short(value)} is not allowed: expected {allowed}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.name, self.value, self.allowed, self.hint))
 
 
 class InvalidGainError(ParameterError):
@@ -97,6 +120,9 @@ class SimulationDiverged(SimulationError):
         where = f" at joint {joint!r}" if joint else ""
         super().__init__(f"simulation diverged at t = {self.t:.6g} s{where}: {reason}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.t, self.state, self.reason, self.joint, self.result))
+
 
 class OutputError(TsmcPinError, OSError):
     """An output file cannot be written.
@@ -106,15 +132,43 @@ class OutputError(TsmcPinError, OSError):
         reason: Why.
     """
 
-    def __init__(self, path: str | Path, reason: str) -> None:
+    def __init__(self, path: str | Path, reason: str, hint: str | None = None) -> None:
         self.path = str(path)
         self.reason = reason
+        self.hint = hint
         super().__init__(f"cannot write {self.path}: {reason}")
+
+    def __str__(self) -> str:  # OSError's own __str__ would show its errno fields
+        return f"cannot write {self.path}: {self.reason}"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.hint))
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run was interrupted (Ctrl-C) and keeps what was done.
+
+    A :class:`KeyboardInterrupt`, not a :class:`TsmcPinError`: ``except Exception`` does not
+    swallow it, and the CLI exits with status 130 after saving :attr:`result`.
+
+    Attributes:
+        t: Simulation time in [s] reached, or None.
+        result: The partial result (a :class:`tsmc_pin.Result`, a list of sweep rows, ...).
+    """
+
+    def __init__(self, t: float | None = None, result: Any = None) -> None:
+        self.t = None if t is None else float(t)
+        self.result = result
+        where = "" if self.t is None else f" at t = {self.t:.6g} s"
+        super().__init__(f"interrupted{where}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.t, self.result))
 
 
 def _short(value: Any, limit: int = 60) -> str:
     """Return a short printable form of ``value`` for error messages."""
-    if isinstance(value, Sequence) and not isinstance(value, str) or hasattr(value, "shape"):
+    if (isinstance(value, Sequence) and not isinstance(value, str)) or hasattr(value, "shape"):
         try:
             import numpy as np
 

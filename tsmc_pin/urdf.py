@@ -66,6 +66,7 @@ _JOINT_DOF = {"revolute": 1, "continuous": 1, "prismatic": 1, "fixed": 0}
 
 #: A decimal number as URDF parsers read it (no ``1_000``, no hex, no ``nan``).
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_DECLARATION = re.compile(r"<!\s*(?:DOCTYPE|ENTITY)", re.IGNORECASE)
 _NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 
 #: Numeric attributes by element tag: attribute -> (number of values, smallest allowed value).
@@ -138,7 +139,11 @@ def read_urdf_text(path: str | Path) -> tuple[Path, str]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
-        raise UrdfError(urdf_path, f"not UTF-8 text (byte {err.start})") from None
+        raise UrdfError(
+            urdf_path,
+            f"not UTF-8 text (byte {err.start})",
+            hint="save the URDF as UTF-8 (tsmc_pin reads no other encoding)",
+        ) from None
     if not text.strip():
         raise UrdfError(urdf_path, "the file is empty (only white space)")
     return urdf_path.resolve(), text
@@ -157,7 +162,7 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
     """
     from lxml import etree
 
-    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+    if _DECLARATION.search(text):
         raise UrdfError(
             path,
             "the file declares a DOCTYPE or entities, which a URDF never needs",
@@ -175,7 +180,8 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
     try:
         root = etree.fromstring(text.encode("utf-8"), parser)
     except etree.XMLSyntaxError as err:
-        raise UrdfError(path, f"not well-formed XML: {_one_line(str(err))}") from None
+        message = re.sub(r"\s*\(<string>, line \d+\)$", "", _one_line(str(err)))
+        raise UrdfError(path, f"not well-formed XML: {message}") from None
     if root is None:
         raise UrdfError(path, "not XML: no root element")
     if root.getroottree().docinfo.doctype:  # pragma: no cover - refused above

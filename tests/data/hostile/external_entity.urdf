@@ -1,0 +1,5 @@
+<?xml version="1.0"?>
+<!DOCTYPE robot [
+ <!ENTITY secret SYSTEM "file:///etc/passwd">
+]>
+<robot name="&secret;"><link name="base"/></robot>
