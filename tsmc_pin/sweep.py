@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError, SimulationDiverged
+from .errors import ParameterError, RunInterrupted, SimulationDiverged
 from .models.base import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -763,7 +763,7 @@ class SweepResult:
         Raises:
             OutputError: If a file cannot be written.
         """
-        from .io import atomic_open, write_json
+        from .io import atomic_open, save_npz, write_json
 
         folder = Path(directory).expanduser()
         written = []
@@ -774,14 +774,12 @@ class SweepResult:
                 written.append(folder / name)
         written.append(write_json(folder / "sweep.json", self.report()))
         if self.trajectories:
-            with atomic_open(folder / "trajectories.npz", "wb") as stream:
-                arrays = {
-                    f"run{run}_{name}": value
-                    for run, arrays_ in sorted(self.trajectories.items())
-                    for name, value in arrays_.items()
-                }
-                np.savez_compressed(stream, **arrays)
-            written.append(folder / "trajectories.npz")
+            arrays = {
+                f"run{run}_{name}": value
+                for run, arrays_ in sorted(self.trajectories.items())
+                for name, value in arrays_.items()
+            }
+            written.append(save_npz(folder / "trajectories.npz", **arrays))
         if plots and self.rows:
             written.append(self.plot_histogram(folder / "iae_histogram.png"))
             if 1 <= len(self.config.grid) <= 2:
@@ -829,19 +827,16 @@ def _figure() -> Any:
 
 
 def _save(fig: Any, path: str | Path) -> Path:
-    from .io import atomic_path
+    from .io import save_figure
 
-    target = Path(path).expanduser()
-    with atomic_path(target) as temp:
-        fig.savefig(temp, format=target.suffix.lstrip(".") or "png", dpi=120)
-    return target
+    return save_figure(fig, Path(path).expanduser(), dpi=120)
 
 
 # ---------------------------------------------------------------------------------------------
 # Running.
 
 
-class SweepInterrupted(KeyboardInterrupt):
+class SweepInterrupted(RunInterrupted):
     """A sweep stopped by Ctrl-C; :attr:`result` holds the runs that had finished.
 
     Attributes:
@@ -849,8 +844,11 @@ class SweepInterrupted(KeyboardInterrupt):
     """
 
     def __init__(self, result: SweepResult) -> None:
-        super().__init__(f"sweep interrupted after {result.runs} runs")
-        self.result = result
+        super().__init__(None, result)
+        self.args = (f"sweep interrupted after {result.runs} runs",)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.result,))
 
 
 def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int, RunOutput]:
