@@ -38,6 +38,11 @@ def test_metrics_follow_from_the_arrays(result):
     np.testing.assert_allclose(result.e, result.q - result.x_ref, atol=1e-15)
     assert np.all(result.iae() > 0) and result.s is not None
     np.testing.assert_allclose(result.torque_max(), np.max(np.abs(result.tau[:-1]), axis=0))
+    tail = result.tau[500:-1]
+    np.testing.assert_allclose(
+        result.chattering(0.5), np.sum(np.abs(np.diff(tail, axis=0)), axis=0), rtol=1e-12
+    )
+    assert np.all(result.chattering(0.5) < result.chattering())
 
 
 def test_summary_is_json_with_every_metric(result):

@@ -128,9 +128,17 @@ class Result:
         """Per joint, the time after which |e| stays within ``tol`` [rad] (NaN: never)."""
         return metrics.settling_time(self.t, self.e, tol)
 
-    def chattering(self) -> FloatArray:
-        """Total variation of the applied torque per joint, in [N m]."""
-        return metrics.total_variation(self.tau[:-1] if len(self.tau) > 1 else self.tau)
+    def chattering(self, start: float | None = None) -> FloatArray:
+        """Total variation of the applied torque per joint, in [N m].
+
+        Args:
+            start: Count only from this time in [s] on (for instance after the transient,
+                whose single large swing would otherwise dominate); default: the whole run.
+        """
+        tau = self.tau[:-1] if len(self.tau) > 1 else self.tau
+        if start is not None:
+            tau = tau[self.t[: len(tau)] >= start - 1e-12]
+        return metrics.total_variation(tau)
 
     def torque_max(self) -> FloatArray:
         """Largest applied |tau| per joint, in [N m]."""

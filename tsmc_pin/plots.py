@@ -1,0 +1,114 @@
+"""Figures of a :class:`~tsmc_pin.Result` in the style of the paper's Appendix I, as PNG.
+
+Four figures: joint angles against the reference, the tracking error, the torque, and the
+sliding variable (when the controller has one). Each has one panel per joint (up to
+:data:`MAX_PANELS`; more joints share one panel). matplotlib is imported here only, with the
+Agg backend through :class:`matplotlib.figure.Figure` (no pyplot, no global state), and every
+file is written atomically.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .models.base import FloatArray
+from .result import Result
+
+logger = logging.getLogger(__name__)
+
+#: Largest number of joints that get a panel each.
+MAX_PANELS = 6
+#: The figures :func:`plot_result` writes, by file stem.
+FIGURES = ("tracking", "error", "torque", "sliding")
+
+
+def plot_result(
+    result: Result,
+    directory: str | Path,
+    *,
+    prefix: str = "",
+    title: str | None = None,
+    dpi: int = 120,
+) -> list[Path]:
+    """Write the Appendix-style figures of ``result`` into ``directory``.
+
+    Args:
+        result: The run to plot (plots never re-simulate).
+        directory: Folder for the PNG files (created if missing).
+        prefix: Prefix of the file names (``"<prefix>tracking.png"``, ...).
+        title: Title above each figure (default: the controller's name).
+        dpi: Resolution in dots per inch.
+
+    Returns:
+        The paths written, in the order of :data:`FIGURES` (no sliding figure without ``s``).
+
+    Raises:
+        OutputError: If a file cannot be written.
+    """
+    folder = Path(directory).expanduser()
+    name = title or str(result.metadata.get("controller", {}).get("name", "run"))
+    t = result.t
+    written = []
+    specs: list[tuple[str, str, Sequence[tuple[FloatArray, str, dict[str, Any]]]]] = [
+        (
+            "tracking",
+            "joint position [rad]",
+            [
+                (result.x, "q", {"color": "tab:blue"}),
+                (result.x_ref, "q_d", {"color": "tab:red", "linestyle": "--"}),
+            ],
+        ),
+        ("error", "tracking error e = q - q_d [rad]", [(result.e, "e", {"color": "tab:blue"})]),
+        ("torque", "joint torque τ [N m]", [(result.tau, "τ", {"color": "tab:green"})]),
+    ]
+    if result.s is not None:
+        specs.append(("sliding", "sliding variable s", [(result.s, "s", {"color": "tab:purple"})]))
+    for stem, ylabel, series in specs:
+        path = folder / f"{prefix}{stem}.png"
+        _figure(path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi)
+        written.append(path)
+    logger.info("wrote %d figures to %s", len(written), folder)
+    return written
+
+
+def _figure(
+    path: Path,
+    t: FloatArray,
+    series: Sequence[tuple[FloatArray, str, dict[str, Any]]],
+    joint_names: Sequence[str],
+    ylabel: str,
+    title: str,
+    dpi: int,
+) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .io import atomic_path
+
+    nv = len(joint_names)
+    panels = nv if nv <= MAX_PANELS else 1
+    fig = Figure(figsize=(8.0, 1.9 * panels + 0.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
+    for j, joint in enumerate(joint_names):
+        ax = axes[j] if panels > 1 else axes[0]
+        for values, label, style in series:
+            text = f"{label} ({joint})" if panels == 1 else label
+            ax.plot(t, values[:, j], linewidth=1.0, label=text, **(style if panels > 1 else {}))
+        if panels > 1:
+            ax.set_ylabel(joint)
+            ax.grid(True, alpha=0.3)
+    if panels == 1:
+        axes[0].set_ylabel(ylabel)
+        axes[0].grid(True, alpha=0.3)
+        axes[0].legend(fontsize="small", ncol=2)
+    else:
+        axes[0].legend(fontsize="small", loc="upper right")
+        fig.supylabel(ylabel)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    with atomic_path(path) as temp:
+        fig.savefig(temp, format="png", dpi=dpi)

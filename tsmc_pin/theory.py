@@ -1,0 +1,169 @@
+r"""Checks that a simulated run obeys the theory of Sections III and IV.
+
+**Reaching law.** Along the closed loop the sliding variable must obey the law the proof (17)
+uses, :math:`\dot s = -\beta\gamma\,\mathrm{diag}(|\dot e|^{\gamma-1})\,r(s)`.
+:func:`reaching_law_check` measures :math:`\dot s` two ways on a :class:`~tsmc_pin.Result`:
+from the plant's true acceleration at each sample (eq. 12 with the applied torque), and by
+central finite differences of the recorded :math:`s`.
+
+**Finite time.** The convergence has two phases, each with its own bound:
+
+1. *Reaching* (:math:`s \to 0`). Per joint, in the time scale
+   :math:`\theta_i(t) = \int_0^t \beta_i\gamma_i|\dot e_i|^{\gamma_i-1}\,dt`, the reaching law
+   is exactly the fast TSM of (5)/(6) with :math:`x = s_i`, :math:`\alpha = k_1`,
+   :math:`\beta = k_2`, :math:`\gamma = \rho`:
+   :math:`d s_i / d\theta = -k_1 s_i - k_2\,\mathrm{sig}(s_i)^{\rho}`, so :math:`s_i = 0` once
+   :math:`\theta_i = T_r = \frac{1}{k_1(1-\rho)}\ln\frac{k_1|s_i(0)|^{1-\rho}+k_2}{k_2}`
+   (eq. 6, second form; eq. 8 with :math:`V = \tfrac12 s_i^2` gives the same value). In real
+   time the bound holds only divided by the smallest weight :math:`\beta\gamma|\dot e|^{\gamma-1}`,
+   which vanishes where :math:`\dot e = 0`: the paper's (17) has no real-time bound, and the
+   check is made in :math:`\theta`.
+2. *Sliding* (:math:`e \to 0` on :math:`s = 0`). Then :math:`\dot e = -\beta^{-1/\gamma}
+   \mathrm{sig}(e)^{1/\gamma}`, the TSM (5) with :math:`\beta' = \beta^{-1/\gamma}`,
+   :math:`\gamma' = 1/\gamma`, reaching :math:`e = 0` in real time
+   :math:`T_s = \frac{|e_r|^{1-1/\gamma}}{\beta^{-1/\gamma}(1 - 1/\gamma)}` (eq. 6, first form)
+   from the error :math:`e_r` at the reaching instant.
+
+Both phases only approach exact zero in continuous time; a sampled run is compared at a small
+threshold ε with the predicted time to reach ε, :math:`T(x_0) - T(\varepsilon)`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .controllers.tsmc import TSMC, _TerminalSlidingMode
+from .errors import ParameterError
+from .models.base import DynamicsModel, FloatArray
+from .result import Result
+
+
+def fast_tsm_time(x0: Any, alpha: Any, beta: Any, gamma: Any) -> FloatArray:
+    """Eq. (6), second form: time for ẋ = −αx − β sig(x)^γ to go from x0 to 0."""
+    x0, alpha, beta, gamma = (np.asarray(a, dtype=np.float64) for a in (x0, alpha, beta, gamma))
+    return np.log((alpha * np.abs(x0) ** (1 - gamma) + beta) / beta) / (alpha * (1 - gamma))
+
+
+def tsm_time(x0: Any, beta: Any, gamma: Any) -> FloatArray:
+    """Eq. (6), first form: time for ẋ = −β sig(x)^γ to go from x0 to 0."""
+    x0, beta, gamma = (np.asarray(a, dtype=np.float64) for a in (x0, beta, gamma))
+    return np.abs(x0) ** (1 - gamma) / (beta * (1 - gamma))
+
+
+def lyapunov_time_bound(v0: float, alpha: float, beta: float, gamma: float) -> float:
+    """Eq. (8): settling-time bound of V̇ + αV + βV^γ ≤ 0 from V(0) = v0."""
+    return float(np.log((alpha * v0 ** (1 - gamma) + beta) / beta) / (alpha * (1 - gamma)))
+
+
+def reaching_law_check(
+    result: Result, controller: _TerminalSlidingMode, plant: DynamicsModel
+) -> dict[str, float]:
+    """Measure how well ṡ along ``result`` follows the reaching law of (17).
+
+    Meant for a noise-free run (the recorded s is then the true one).
+
+    Args:
+        result: A run of ``controller`` on ``plant``.
+        controller: The TSM controller that produced it (TSMC or DiscontinuousTSMC).
+        plant: The plant it ran on.
+
+    Returns:
+        ``max_residual_exact``: max |ṡ_achieved − ṡ_(17)| with ṡ_achieved from eq. (12) and the
+        plant's acceleration under the applied torque, at every sample; ``relative_exact`` the
+        same divided by max |ṡ_(17)|; ``rms_relative_fd``: RMS of the central-difference ṡ of the
+        recorded s minus ṡ_(17), divided by the RMS of ṡ_(17) (a discretization-limited
+        figure, O(dt) under zero-order hold).
+
+    Raises:
+        ParameterError: If the result has no sliding variable or too few samples.
+    """
+    if result.s is None or len(result.t) < 3:
+        raise ParameterError("result", result, "a run of a TSM controller with >= 3 samples")
+    n = len(result.t) - 1  # the last row's torque was not applied
+    achieved = np.empty((n, result.nv))
+    target = np.empty((n, result.nv))
+    for k in range(n):
+        a = plant.forward_dynamics(result.q[k], result.v[k], result.tau[k])
+        e_dot = result.v[k] - result.v_ref[k]
+        achieved[k] = controller.sliding_derivative(e_dot, a - result.a_ref[k])
+        target[k] = controller.reaching_law(e_dot, result.s[k])
+    exact = float(np.max(np.abs(achieved - target)))
+    scale = float(np.max(np.abs(target))) or 1.0
+    dt = np.diff(result.t)
+    fd = (result.s[2:] - result.s[:-2]) / (dt[1:] + dt[:-1])[:, None]
+    fd_error = fd - target[1:n]
+    rms_target = float(np.sqrt(np.mean(target[1:n] ** 2))) or 1.0
+    return {
+        "max_residual_exact": exact,
+        "relative_exact": exact / scale,
+        "rms_relative_fd": float(np.sqrt(np.mean(fd_error**2))) / rms_target,
+    }
+
+
+def finite_time_report(
+    result: Result, controller: TSMC, eps_s: float = 1e-6, eps_e: float = 1e-6
+) -> list[dict[str, Any]]:
+    """Per joint: measured reaching and sliding times against eqs. (6)/(8).
+
+    Args:
+        result: A noise-free run of ``controller`` on the nominal plant.
+        controller: The continuous TSMC that produced it.
+        eps_s: Threshold on |s| that counts as "reached".
+        eps_e: Threshold on |e| that counts as "converged".
+
+    Returns:
+        One dict per joint with ``s0``; ``theta_reach_predicted`` (θ-time from s0 to eps_s),
+        ``theta_reach_bound`` (θ-time to exact 0, eqs. 6/8), ``theta_reach_measured``,
+        ``t_reach_measured`` [s]; ``e_reach`` (the error at the reaching instant);
+        ``t_slide_predicted`` (real time from e_reach to eps_e), ``t_slide_bound`` (to exact 0,
+        eq. 6) and ``t_slide_measured`` [s]. Times are NaN when the threshold is never met.
+    """
+    if result.s is None:
+        raise ParameterError("result", result, "a run of a TSM controller")
+    e_dot = result.e_dot
+    weight = controller._beta_gamma * np.abs(e_dot) ** controller._gamma_minus_one
+    dt = np.diff(result.t)[:, None]
+    theta = np.vstack(
+        [np.zeros((1, result.nv)), np.cumsum(0.5 * (weight[1:] + weight[:-1]) * dt, 0)]
+    )
+    rows = []
+    for j, name in enumerate(result.joint_names):
+        k1, k2, rho = controller.k1[j], controller.k2[j], controller.rho[j]
+        beta, gamma = controller.beta[j], controller.gamma[j]
+        s0 = float(result.s[0, j])
+        row: dict[str, Any] = {"joint": name, "s0": s0}
+        row["theta_reach_bound"] = float(fast_tsm_time(s0, k1, k2, rho))
+        row["theta_reach_predicted"] = float(
+            fast_tsm_time(s0, k1, k2, rho) - fast_tsm_time(eps_s, k1, k2, rho)
+        )
+        reached = np.flatnonzero(np.abs(result.s[:, j]) <= eps_s)
+        if reached.size:
+            kr = int(reached[0])
+            row["theta_reach_measured"] = float(theta[kr, j])
+            row["t_reach_measured"] = float(result.t[kr])
+            e_r = float(result.e[kr, j])
+            row["e_reach"] = e_r
+            b_slide, g_slide = beta ** (-1.0 / gamma), 1.0 / gamma
+            row["t_slide_bound"] = float(tsm_time(e_r, b_slide, g_slide))
+            row["t_slide_predicted"] = (
+                float(tsm_time(e_r, b_slide, g_slide) - tsm_time(eps_e, b_slide, g_slide))
+                if abs(e_r) > eps_e
+                else 0.0
+            )
+            converged = np.flatnonzero(np.abs(result.e[kr:, j]) <= eps_e)
+            row["t_slide_measured"] = (
+                float(result.t[kr + converged[0]] - result.t[kr]) if converged.size else np.nan
+            )
+        else:
+            row.update(
+                theta_reach_measured=np.nan,
+                t_reach_measured=np.nan,
+                e_reach=np.nan,
+                t_slide_bound=np.nan,
+                t_slide_predicted=np.nan,
+                t_slide_measured=np.nan,
+            )
+        rows.append(row)
+    return rows
