@@ -177,4 +177,5 @@ def _short(value: Any, limit: int = 60) -> str:
             text = repr(value)
     else:
         text = repr(value)
+    text = " ".join(text.split())  # one line: numpy prints 2-D arrays over several
     return text if len(text) <= limit else text[: limit - 3] + "..."

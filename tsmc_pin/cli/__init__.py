@@ -81,9 +81,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TsmcPinError as err:
         if args.debug:
             raise
-        print(f"tsmc-pin: error: {err}", file=sys.stderr)
+        print(f"tsmc-pin: error: {_one_line(str(err))}", file=sys.stderr)
         if err.hint:
-            print(f"hint: {err.hint}", file=sys.stderr)
+            print(f"hint: {_one_line(err.hint)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("tsmc-pin: interrupted", file=sys.stderr)
@@ -94,11 +94,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         print(
-            f"tsmc-pin: internal error: {type(err).__name__}: {err} "
+            f"tsmc-pin: internal error: {type(err).__name__}: {_one_line(str(err))} "
             "(run with --debug for the traceback, and please report it)",
             file=sys.stderr,
         )
         return EXIT_FAILED
+
+
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks folded, so an error is always one line."""
+    return " ".join(text.split())
 
 
 def run() -> NoReturn:  # pragma: no cover - thin wrapper used by python -m

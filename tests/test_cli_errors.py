@@ -1,0 +1,220 @@
+"""The command line refuses bad input with exit 2 and one line, and never shows a traceback.
+
+Every hostile URDF of tests/data/hostile goes through ``tsmc-pin verify --urdf`` (and
+``tsmc-pin inspect --urdf`` when that command exists) in-process; the cases that matter most
+for security (entities, a huge file) also run as real subprocesses under a timeout, so a hang
+or a crash would fail the test. Exit statuses: 2 bad input, 1 internal error, 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_urdf_hostile import HOSTILE, REFUSALS
+
+import tsmc_pin as tp
+from tsmc_pin.cli import main
+
+
+def _has_command(name: str) -> bool:
+    return importlib.util.find_spec(f"tsmc_pin.cli.{name}") is not None
+
+
+#: The commands that take --urdf and load it first.
+COMMANDS = [name for name in ("verify", "inspect") if _has_command(name)]
+TSMC_PIN = [sys.executable, "-m", "tsmc_pin"]
+
+
+def _assert_one_error_line(stderr: str, pattern: str | None = None) -> str:
+    lines = stderr.strip().splitlines()
+    assert lines, "nothing on stderr"
+    assert lines[0].startswith("tsmc-pin: error: "), stderr
+    assert all(line.startswith("hint: ") for line in lines[1:]), stderr
+    assert "Traceback" not in stderr
+    if pattern is not None:
+        import re
+
+        assert re.search(pattern, lines[0]), lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("name", sorted(REFUSALS))
+def test_hostile_urdf_exits_2_with_one_line(
+    command: str, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = HOSTILE / f"{name}.urdf"
+    assert main([command, "--urdf", str(path)]) == 2
+    captured = capsys.readouterr()
+    line = _assert_one_error_line(captured.err, REFUSALS[name])
+    assert str(path.resolve()) in line
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_missing_urdf_and_folder_exit_2(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([command, "--urdf", str(tmp_path / "none.urdf")]) == 2
+    _assert_one_error_line(capsys.readouterr().err, "no such file")
+    assert main([command, "--urdf", str(tmp_path)]) == 2
+    _assert_one_error_line(capsys.readouterr().err, "it is a folder")
+
+
+def _run(argv: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*TSMC_PIN, *argv], capture_output=True, text=True, timeout=60, **kwargs)  # type: ignore[call-overload]
+
+
+def test_entity_bomb_answers_at_once_in_bounded_memory() -> None:
+    # Run under a 3 GiB address-space limit: an expanding parser would need ~3 GB for the
+    # billion laughs and die; ours refuses before parsing. The timeout catches a hang.
+    def limit_memory() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+
+    done = _run(["verify", "--urdf", str(HOSTILE / "billion_laughs.urdf")], preexec_fn=limit_memory)
+    assert done.returncode == 2, done.stderr
+    _assert_one_error_line(done.stderr, "declares a DOCTYPE or entities")
+    assert "lollol" not in done.stdout + done.stderr
+
+
+def test_external_entity_is_not_read_by_the_cli(tmp_path: Path) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("TOP-SECRET-41c9e2")
+    urdf = tmp_path / "xxe.urdf"
+    urdf.write_text(
+        f'<?xml version="1.0"?><!DOCTYPE r [<!ENTITY s SYSTEM "file://{secret}">]>'
+        '<robot name="&s;"><link name="base"/></robot>'
+    )
+    for command in COMMANDS:
+        done = _run([command, "--urdf", str(urdf)])
+        assert done.returncode == 2
+        _assert_one_error_line(done.stderr, "DOCTYPE")
+        assert "TOP-SECRET" not in done.stdout + done.stderr
+
+
+def test_huge_urdf_exits_2(tmp_path: Path) -> None:
+    from tsmc_pin.urdf import MAX_URDF_BYTES
+
+    huge = tmp_path / "huge.urdf"
+    with open(huge, "wb") as stream:
+        stream.truncate(MAX_URDF_BYTES * 50)  # 1 GB, sparse
+    done = _run(["verify", "--urdf", str(huge)])
+    assert done.returncode == 2
+    _assert_one_error_line(done.stderr, "more than the limit")
+
+
+def test_hint_line_follows_the_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", "--urdf", str(HOSTILE / "floating_root.urdf")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2
+    assert err[1] == 'hint: fix the base to the world (type="fixed") or remove the root joint'
+
+
+def test_debug_shows_the_traceback() -> None:
+    done = _run(["--debug", "verify", "--urdf", str(HOSTILE / "two_roots.urdf")])
+    assert done.returncode == 1
+    assert "Traceback" in done.stderr and "UrdfError" in done.stderr
+
+
+def test_unwritable_output_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    out = blocker / "report.json"  # a file where a folder should be
+    assert main(["verify", "--samples", "5", "--json", str(out)]) == 2
+    _assert_one_error_line(capsys.readouterr().err, "cannot write")
+    assert main(["verify", "--samples", "5", "--json", str(tmp_path)]) == 2
+    _assert_one_error_line(capsys.readouterr().err, "it is a folder")
+
+
+def test_internal_error_exits_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib
+
+    verify_module = importlib.import_module("tsmc_pin.verify")
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("something inside broke")
+
+    monkeypatch.setattr(verify_module, "verify", broken)
+    assert main(["verify", "--samples", "5"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("tsmc-pin: internal error: RuntimeError: something inside broke")
+    assert "Traceback" not in err
+
+
+def test_keyboard_interrupt_exits_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib
+
+    verify_module = importlib.import_module("tsmc_pin.verify")
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(verify_module, "verify", interrupted)
+    assert main(["verify", "--samples", "5"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+def test_a_multi_line_message_is_printed_on_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib
+
+    import numpy as np
+
+    verify_module = importlib.import_module("tsmc_pin.verify")
+
+    def refuses(*args: object, **kwargs: object) -> None:
+        raise tp.ParameterError("q0", np.eye(3), "3 numbers")
+
+    monkeypatch.setattr(verify_module, "verify", refuses)
+    assert main(["verify", "--samples", "5"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "q0 = [[1. 0. 0.]" in err
+
+
+def test_bad_command_line_exits_2() -> None:
+    done = _run(["verify", "--samples", "nan"])
+    assert done.returncode == 2
+    assert "error:" in done.stderr and "Traceback" not in done.stderr
+
+
+# Ctrl-C: a long run saves what it did and exits 130.
+
+
+def _interrupt(argv: list[str], ready: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """Start ``tsmc-pin argv``, wait for ``ready`` on stderr or stdout, send SIGINT."""
+    process = subprocess.Popen(
+        [*TSMC_PIN, *argv],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        deadline = time.monotonic() + 60
+        os.set_blocking(process.stderr.fileno(), False)  # type: ignore[union-attr]
+        seen = ""
+        while ready not in seen and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.2)
+            seen += process.stderr.read() or ""  # type: ignore[union-attr]
+        time.sleep(1.0)  # let it do some work
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    return subprocess.CompletedProcess(process.args, process.returncode, out, seen + err)
