@@ -1,0 +1,143 @@
+"""``tsmc-pin inspect``: joints, links, degrees of freedom and meshes of a URDF."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from ._common import add_urdf_arguments, format_table
+
+
+def lock_assignment(text: str) -> tuple[str, float]:
+    """argparse type of ``--lock NAME=VALUE``: a joint name and a finite position."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=VALUE")
+    try:
+        position = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} in {text!r} is not a number") from None
+    if not math.isfinite(position):
+        raise argparse.ArgumentTypeError(f"{value!r} in {text!r} is not finite")
+    return name.strip(), position
+
+
+def add_lock_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--lock NAME=VALUE`` (repeatable); the parsed value is a list of pairs."""
+    parser.add_argument(
+        "--lock",
+        type=lock_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="lock a joint at a position in [rad] or [m] (repeatable); a mimic joint follows "
+        "the joint it mimics",
+    )
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "inspect",
+        help="list the joints, links, degrees of freedom and meshes of a URDF",
+        description="Read a URDF with the toolkit's checks, yourdfpy and Pinocchio, and print "
+        "its joints (type, axis, limits, effort), links (mass, centre of mass), degrees of "
+        "freedom (a continuous joint has nq = 2, nv = 1), the meshes that are missing or "
+        "refused, and whether tsmc-pin can simulate it (and if not, why and what to do). "
+        "Exit status 1 when a mesh is missing or the arm cannot be loaded as asked.",
+    )
+    add_urdf_arguments(parser, required=True)
+    add_lock_argument(parser)
+    parser.add_argument(
+        "--json", type=str, default=None, metavar="FILE", help="also write the report as JSON"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..inspect import inspect_urdf
+    from ..io import write_json
+
+    report = inspect_urdf(args.urdf, args.package_dir, dict(args.lock) or None)
+    counts = report.counts
+    kinds = ", ".join(f"{counts[k]} {k}" for k in ("revolute", "continuous", "prismatic", "fixed"))
+    mimic = f"; {counts['mimic']} mimic" if counts["mimic"] else ""
+    print(f"URDF {report.urdf}: robot {report.robot!r}, root link {report.root_link!r}")
+    print(f"\nJoints ({len(report.joints)}: {kinds}{mimic}):")
+    print(
+        format_table(
+            [
+                "joint",
+                "type",
+                "parent",
+                "child",
+                "axis",
+                "lower",
+                "upper",
+                "effort",
+                "velocity",
+                "mimics",
+            ],
+            [
+                (
+                    j.name,
+                    j.type,
+                    j.parent,
+                    j.child,
+                    _axis(j.axis),
+                    j.lower,
+                    j.upper,
+                    j.effort,
+                    j.velocity,
+                    j.mimic,
+                )
+                for j in report.joints
+            ],
+        )
+    )
+    print(f"\nLinks ({len(report.links)}, {report.total_mass:.6g} kg in all):")
+    print(
+        format_table(
+            ["link", "mass [kg]", "centre of mass [m]", "meshes"],
+            [(link.name, link.mass, _axis(link.com), link.meshes) for link in report.links],
+        )
+    )
+    print(f"\nDegrees of freedom of the URDF: nq = {report.nq}, nv = {report.nv}")
+    problems = report.mesh_problems
+    found = len(report.meshes) - len(problems)
+    print(
+        f"Meshes: {len(report.meshes)} referenced, {found} found"
+        + (f", {len(problems)} missing or refused:" if problems else "")
+    )
+    if problems:
+        print(
+            format_table(
+                ["link", "element", "mesh", "status", "why"],
+                [(m.link, m.element, m.uri, m.status, m.reason) for m in problems],
+            )
+        )
+        hints = sorted({m.hint for m in problems if m.hint})
+        for hint in hints:
+            print(f"  hint: {hint}")
+    print()
+    if report.loadable:
+        locks = ", ".join(f"{k}={v:g}" for k, v in report.locked_joints.items())
+        print(
+            f"tsmc-pin can simulate it: nq = {report.loaded_nq}, nv = {report.loaded_nv}"
+            + (f" with {locks} locked" if locks else "")
+            + f"; end-effector frame {report.end_effector!r}"
+        )
+    else:
+        print(f"tsmc-pin cannot simulate it as asked: {report.problem}")
+        if report.hint:
+            print(f"  hint: {report.hint}")
+    if args.json:
+        write_json(args.json, report.to_dict())
+        print(f"\nreport written to {args.json}")
+    return 0 if report.ok else 1
+
+
+def _axis(values: Any) -> str | None:
+    if values is None:
+        return None
+    return "(" + " ".join(f"{float(v):.4g}" for v in values) + ")"
