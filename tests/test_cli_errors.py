@@ -45,14 +45,33 @@ def _assert_one_error_line(stderr: str, pattern: str | None = None) -> str:
     return lines[0]
 
 
+#: URDFs that ``inspect`` can read and report on: it lists them, says on stdout why tsmc-pin
+#: cannot simulate them, and exits 1 ("a check failed") instead of 2.
+INSPECT_REPORTS = {
+    "no_inertia",
+    "massless_last_joint",
+    "unlocked_mimic",
+    *(name for name in REFUSALS if name.startswith("mesh_")),
+}
+
+
 @pytest.mark.parametrize("command", COMMANDS)
 @pytest.mark.parametrize("name", sorted(REFUSALS))
 def test_hostile_urdf_exits_2_with_one_line(
     command: str, name: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    import re
+
     path = HOSTILE / f"{name}.urdf"
-    assert main([command, "--urdf", str(path)]) == 2
+    status = main([command, "--urdf", str(path)])
     captured = capsys.readouterr()
+    if command == "inspect" and name in INSPECT_REPORTS:
+        assert status == 1
+        assert "Traceback" not in captured.out + captured.err
+        assert re.search(REFUSALS[name], captured.out), captured.out
+        assert "root:" not in captured.out  # the refused mesh is named, never read
+        return
+    assert status == 2
     line = _assert_one_error_line(captured.err, REFUSALS[name])
     assert str(path.resolve()) in line
 
