@@ -1,0 +1,324 @@
+"""``tsmc-pin replicate``: the paper's experiment (Section V), our IAE beside Table II."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+from ._common import finite_float, format_table, nonnegative_int
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "replicate",
+        help="run the paper's experiment and compare the IAE with Table II",
+        description="Simulate Section V of the paper (Table I arm, q_d = 0.2 + 2 sin 2t, "
+        "+-10 %% mass uncertainty, +-1e-4 noise, 1 ms step, beta = 3, gamma = 1.5, "
+        "k1 = k2 = 35, rho = 0.9) with the assumptions the paper leaves open stated, and print "
+        "our IAE beside Table II. --sensitivity varies those assumptions; --evidence checks the "
+        "reaching law of (17), the finite-time bounds of (6)/(8) and compares controllers.",
+    )
+    parser.add_argument(
+        "--model",
+        choices=("closed-form", "pinocchio"),
+        default="closed-form",
+        help="model the controller computes its law on (default: closed-form)",
+    )
+    parser.add_argument(
+        "--law",
+        choices=("derived", "printed"),
+        default="derived",
+        help="form of the |ė| term of (16) (default: derived)",
+    )
+    parser.add_argument(
+        "--q0",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        metavar="RAD",
+        help="initial joint angles, one or per joint (default: 0)",
+    )
+    parser.add_argument(
+        "--v0",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        metavar="RAD/S",
+        help="initial joint speeds, one or per joint (default: 0)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=finite_float,
+        default=None,
+        metavar="S",
+        help="simulated time in s (default: 10)",
+    )
+    parser.add_argument(
+        "--mass-scale",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        metavar="F",
+        help="plant link-mass factors, one or per link (default: 1.1)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=0,
+        metavar="S",
+        help="seed of the measurement noise (default: 0)",
+    )
+    parser.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON")
+    parser.add_argument(
+        "--plots",
+        default=None,
+        metavar="DIR",
+        help="write the Appendix-style figures (PNG) into DIR",
+    )
+    parser.add_argument(
+        "--save",
+        default=None,
+        metavar="FILE.npz",
+        help="save the run's arrays (.npz, with a .json summary beside it)",
+    )
+    parser.add_argument(
+        "--sensitivity",
+        action="store_true",
+        help="also run the sensitivity table and the Table II fit (~25 s)",
+    )
+    parser.add_argument(
+        "--evidence",
+        action="store_true",
+        help="also check the theory: reaching law, finite-time bounds, "
+        "controller comparison (~5 s)",
+    )
+    parser.set_defaults(func=run)
+
+
+def _one_or_three(values: list[float] | None) -> Any:
+    if values is None:
+        return None
+    return values[0] if len(values) == 1 else tuple(values)
+
+
+def build_scenario(args: argparse.Namespace) -> Any:
+    """The scenario of the command line (defaults: :func:`tsmc_pin.scenarios.paper_scenario`)."""
+    from ..scenarios import paper_scenario
+
+    changes: dict[str, Any] = {"law": args.law, "seed": args.seed}
+    for name in ("q0", "v0", "mass_scale"):
+        value = _one_or_three(getattr(args, name))
+        if value is not None:
+            changes[name] = value
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    return paper_scenario(args.model, **changes)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..io import write_json
+    from ..scenarios import PAPER_IAE, iae_ratio
+
+    scenario = build_scenario(args)
+    assumptions = scenario.assumptions()
+    started = time.perf_counter()
+    result = scenario.run(progress=1.0)
+    elapsed = time.perf_counter() - started
+    iae = result.iae().tolist()
+    ratio = iae_ratio(iae)
+
+    print(
+        "Replication of Section V / Table II (Trajectory Tracking of Robotic Manipulator "
+        "using TSMC)"
+    )
+    print(
+        f"  controller: TSMC (16), law {assumptions['law']}, on the "
+        f"{assumptions['controller_model']} model; gains {_gains(assumptions['gains'])}"
+    )
+    print(f"  plant: {assumptions['plant']}, mass scale {assumptions['mass_scale']}")
+    print(
+        f"  q0 = {assumptions['q0']} rad, v0 = {assumptions['v0']} rad/s, "
+        f"{assumptions['duration']:g} s at dt = {assumptions['dt']:g} s "
+        f"({assumptions['integrator']}, {assumptions['control']}), "
+        f"noise +-{assumptions['noise']:g} (seed {assumptions['seed']})"
+    )
+    print()
+    print(
+        format_table(
+            ["joint", "IAE ours", "IAE Table II", "ratio"],
+            [(name, a, b, r) for name, a, b, r in zip(result.joint_names, iae, PAPER_IAE, ratio)],
+        )
+    )
+    print(
+        f"\nsimulated in {elapsed:.3f} s; max |e| over the last second: "
+        + ", ".join(f"{x:.3g}" for x in result.max_abs_error_final())
+        + " rad"
+    )
+
+    report: dict[str, Any] = {
+        "iae": iae,
+        "paper_iae": list(PAPER_IAE),
+        "ratio": ratio,
+        "assumptions": assumptions,
+        "metrics": result.summary(),
+        "wall_time": elapsed,
+    }
+    if args.evidence:
+        report["evidence"] = _evidence(scenario)
+    if args.sensitivity:
+        report["sensitivity"] = _sensitivity(scenario)
+    if args.save:
+        path = result.save(args.save)
+        print(f"\nrun saved to {path}")
+    if args.plots:
+        from ..plots import plot_result
+
+        paths = plot_result(result, args.plots, title="TSMC (16), paper scenario")
+        print(f"\nfigures written: {', '.join(str(p) for p in paths)}")
+    if args.json:
+        write_json(args.json, report)
+        print(f"\nreport written to {args.json}")
+    return 0
+
+
+def _gains(gains: dict[str, Any]) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in gains.items())
+
+
+def _sensitivity(scenario: Any) -> dict[str, Any]:
+    from ..scenarios import fit_initial_position, sensitivity
+
+    print(
+        "\nSensitivity of the IAE to the assumptions the paper leaves open "
+        "(each row changes the baseline):"
+    )
+    rows = sensitivity(scenario)
+    print(
+        format_table(
+            ["group", "variant", "IAE 1", "IAE 2", "IAE 3", "ratio 1", "ratio 2", "ratio 3"],
+            [(r["group"], r["label"], *r["iae"], *r["ratio"]) for r in rows],
+        )
+    )
+    fit = fit_initial_position(scenario.replace(mass_scale=1.0))
+    if fit["q0"] is None:
+        print(
+            "\nNo initial angle at rest in [0, 0.2] rad reproduces Table II on the nominal plant."
+        )
+    else:
+        print(
+            f"\nOn the nominal plant, starting at rest at q0 = {fit['q0']:.4f} rad on every "
+            "joint reproduces Table II's mean IAE: " + ", ".join(f"{x:.5f}" for x in fit["iae"])
+        )
+    return {"rows": rows, "fit_initial_position": fit}
+
+
+def _evidence(scenario: Any) -> dict[str, Any]:
+    from ..controllers import TSMC, reaching_law_residual
+    from ..models import PinocchioModel
+    from ..references import PAPER_REFERENCE
+    from ..resources import PAPER_URDF
+    from ..scenarios import comparison
+    from ..simulation import simulate
+    from ..theory import finite_time_report, reaching_law_check
+
+    nominal = PinocchioModel.from_urdf(PAPER_URDF)
+    out: dict[str, Any] = {}
+    print("\n(a) Reaching law of (17) along a noise-free nominal run (q0 = 0, v0 = 0, 2 s):")
+    rows = []
+    for law in ("derived", "printed"):
+        controller = TSMC(nominal, law=law)
+        run = simulate(nominal, controller, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
+        check = reaching_law_check(run, controller, nominal)
+        check["random_states_residual"] = reaching_law_residual(nominal, law, 1000, 0)
+        out[f"reaching_law_{law}"] = check
+        rows.append(
+            (
+                law,
+                check["max_residual_exact"],
+                check["relative_exact"],
+                check["random_states_residual"],
+            )
+        )
+    print(
+        format_table(
+            ["law", "max |ṡ - ṡ(17)| on run", "relative", "max over 1000 random states"], rows
+        )
+    )
+    print("\n(b) Finite time, noise-free nominal run from q0 = 0, v0 = 0, threshold 1e-2:")
+    print(
+        "    reaching s -> 0 in θ = ∫βγ|ė|^(γ-1)dt (eq. 6 FTSM = eq. 8 with V = s²/2);"
+        " sliding e -> 0 on s = 0 in real time (eq. 6 TSM)"
+    )
+    finite: dict[str, Any] = {}
+    table = []
+    for dt in (1e-3, 5e-5):
+        controller = TSMC(nominal)
+        run = simulate(nominal, controller, PAPER_REFERENCE, 3.5, dt=dt, q0=0.0, v0=0.0)
+        report = finite_time_report(run, controller, eps_s=1e-2, eps_e=1e-2)
+        finite[f"dt={dt:g}"] = report
+        for row in report:
+            table.append(
+                (
+                    f"{dt:g}",
+                    row["joint"],
+                    row["theta_reach_predicted"],
+                    row["theta_reach_measured"],
+                    row["theta_reach_bound"],
+                    row["t_reach_measured"],
+                    row["t_slide_predicted"],
+                    row["t_slide_measured"],
+                    row["t_slide_bound"],
+                )
+            )
+    print(
+        format_table(
+            [
+                "dt",
+                "joint",
+                "θ_r pred",
+                "θ_r meas",
+                "θ_r bound",
+                "t_r meas [s]",
+                "t_s pred [s]",
+                "t_s meas [s]",
+                "t_s bound [s]",
+            ],
+            table,
+        )
+    )
+    out["finite_time"] = finite
+    print(
+        "\n(c) Controllers on the scenario (settling band 0.05 rad; chattering = total "
+        "variation of τ, whole run / second half):"
+    )
+    rows_c = comparison(scenario)
+    out["comparison"] = rows_c
+    print(
+        format_table(
+            [
+                "controller",
+                "IAE (mean)",
+                "settling [s] (max)",
+                "max |τ| [N m]",
+                "chattering",
+                "chattering 2nd half",
+                "max |e| last s",
+            ],
+            [
+                (
+                    r["controller"],
+                    float(np.mean(r["iae"])),
+                    float(np.max(r["settling_time"])),
+                    float(np.max(r["torque_max"])),
+                    float(np.sum(r["chattering"])),
+                    float(np.sum(r["chattering_second_half"])),
+                    float(np.max(r["max_abs_error_final"])),
+                )
+                for r in rows_c
+            ],
+        )
+    )
+    return out

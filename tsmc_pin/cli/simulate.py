@@ -1,0 +1,361 @@
+"""``tsmc-pin simulate``: one closed-loop run on the paper arm or any URDF arm."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from ._common import add_urdf_arguments, finite_float, format_table, nonnegative_int
+
+#: Gains each controller takes, as command-line names.
+CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
+    "tsmc": ("beta", "gamma", "k1", "k2", "rho"),
+    "tsmc-discontinuous": ("beta", "gamma", "k"),
+    "ctc": ("kp", "kd"),
+}
+ALL_GAINS = ("beta", "gamma", "k1", "k2", "rho", "k", "kp", "kd")
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate a controller on the paper arm or any URDF arm",
+        description="Run one closed-loop simulation and print IAE, RMS error, the final error "
+        "and the peak torque per joint. Without --urdf it is the paper's arm and scenario "
+        "(q_d = 0.2 + 2 sin 2t, masses +10 %%, noise 1e-4, q0 = v0 = 0, 10 s); with --urdf the "
+        "plant is Pinocchio on that URDF and the reference a sinusoid per joint inside its "
+        "limits. Every setting can be changed.",
+    )
+    add_urdf_arguments(parser)
+    parser.add_argument(
+        "--lock",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="freeze a joint at a position in rad or m (repeatable)",
+    )
+    parser.add_argument(
+        "--controller",
+        choices=tuple(CONTROLLER_GAINS),
+        default="tsmc",
+        help="tsmc (eq. 16), tsmc-discontinuous (eq. 14) or ctc (computed "
+        "torque PD); default: tsmc",
+    )
+    parser.add_argument(
+        "--law",
+        choices=("derived", "printed"),
+        default="derived",
+        help="form of the |ė| term of the TSM laws (default: derived)",
+    )
+    parser.add_argument(
+        "--model",
+        choices=("closed-form", "pinocchio"),
+        default=None,
+        help="controller model: closed-form (paper arm only; its default) or pinocchio",
+    )
+    parser.add_argument(
+        "--duration",
+        type=finite_float,
+        default=None,
+        metavar="S",
+        help="simulated time in s (default: 10 on the paper arm, 5 on a URDF)",
+    )
+    parser.add_argument(
+        "--dt",
+        type=finite_float,
+        default=1e-3,
+        metavar="S",
+        help="fixed step and control period in s (default: 0.001)",
+    )
+    parser.add_argument(
+        "--integrator",
+        choices=("rk4", "euler"),
+        default="rk4",
+        help="plant integrator (default: rk4)",
+    )
+    parser.add_argument(
+        "--mass-scale",
+        nargs="+",
+        default=None,
+        metavar="F",
+        help="plant link-mass factors: one, one per link, or a percentage "
+        "like 10%% drawn per link (default: 1.1 on the paper arm, 1 on a URDF)",
+    )
+    parser.add_argument(
+        "--noise",
+        type=finite_float,
+        default=None,
+        metavar="N",
+        help="uniform measurement noise half-width on q and q̇ (default: 1e-4 "
+        "on the paper arm, 0 on a URDF)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=0,
+        metavar="S",
+        help="seed of the noise and of random mass factors (default: 0)",
+    )
+    parser.add_argument(
+        "--q0",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        metavar="X",
+        help="initial joint positions, one or per joint (default: 0 on the "
+        "paper arm, the reference's start on a URDF)",
+    )
+    parser.add_argument(
+        "--v0",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        metavar="V",
+        help="initial joint speeds, one or per joint",
+    )
+    parser.add_argument(
+        "--torque-limit",
+        nargs="+",
+        default=None,
+        metavar="N_M",
+        help="clip |τ| to these limits (one, per joint, or 'urdf' for the URDF's effort limits)",
+    )
+    gains = parser.add_argument_group("gains (scalar or one per joint)")
+    for name in ALL_GAINS:
+        gains.add_argument(f"--{name}", type=finite_float, nargs="+", default=None, metavar="G")
+    parser.add_argument("--json", default=None, metavar="FILE", help="write the metrics as JSON")
+    parser.add_argument(
+        "--plots", default=None, metavar="DIR", help="write the figures (PNG) into DIR"
+    )
+    parser.add_argument(
+        "--save",
+        default=None,
+        metavar="FILE.npz",
+        help="save the arrays (.npz, and a .json summary beside it); a run "
+        "that diverges saves its partial result",
+    )
+    parser.set_defaults(func=run)
+
+
+def _vector(values: list[float] | None) -> Any:
+    if values is None:
+        return None
+    return values[0] if len(values) == 1 else list(values)
+
+
+def _locks(items: list[str]) -> dict[str, float]:
+    from ..errors import ParameterError
+
+    locks: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            locks[name.strip()] = float(value)
+        except ValueError:
+            raise ParameterError("--lock", item, "NAME=VALUE with a number VALUE") from None
+    return locks
+
+
+def _gains(args: argparse.Namespace, defaults: dict[str, Any]) -> dict[str, Any]:
+    from ..errors import ParameterError
+
+    allowed = CONTROLLER_GAINS[args.controller]
+    for name in ALL_GAINS:
+        if getattr(args, name) is not None and name not in allowed:
+            raise ParameterError(
+                f"--{name}",
+                _vector(getattr(args, name)),
+                f"gains of --controller {args.controller}: " + ", ".join(f"--{g}" for g in allowed),
+            )
+    gains = {k: v for k, v in defaults.items() if k in allowed}
+    for name in allowed:
+        if getattr(args, name) is not None:
+            gains[name] = _vector(getattr(args, name))
+    return gains
+
+
+def _mass_scale(model: Any, spec: list[str] | None, default: float, seed: int) -> Any:
+    if spec is None:
+        return default
+    from ..defaults import mass_scales
+
+    return mass_scales(model, ",".join(spec), seed=seed)
+
+
+def _torque_limits(model: Any, spec: list[str] | None) -> Any:
+    from ..errors import ParameterError
+
+    if spec is None:
+        return None
+    if spec == ["urdf"]:
+        from ..defaults import torque_limits_from_urdf
+
+        return torque_limits_from_urdf(model)
+    try:
+        values = [float(x) for x in spec]
+    except ValueError:
+        raise ParameterError("--torque-limit", spec, "numbers > 0 or 'urdf'") from None
+    return values[0] if len(values) == 1 else values
+
+
+def build_run(args: argparse.Namespace) -> dict[str, Any]:
+    """Plant, controller, reference and simulate() keyword arguments from the command line."""
+    from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+    from ..errors import ParameterError
+    from ..models import PaperModel, PinocchioModel
+    from ..resources import PAPER_URDF
+
+    locks = _locks(args.lock)
+    if args.urdf is None:
+        from ..references import PAPER_REFERENCE
+        from ..scenarios import COMPARISON_GAINS
+
+        nominal = PinocchioModel.from_urdf(PAPER_URDF)
+        if locks:
+            nominal = nominal.locked(locks)
+        model_choice = args.model or ("pinocchio" if locks else "closed-form")
+        if model_choice == "closed-form" and locks:
+            raise ParameterError("--model", "closed-form", "pinocchio when joints are locked")
+        cmodel = PaperModel("corrected") if model_choice == "closed-form" else nominal
+        reference = PAPER_REFERENCE
+        defaults = {"duration": 10.0, "mass": 1.1, "noise": 1e-4, "q0": 0.0, "v0": 0.0}
+        gain_defaults = dict(COMPARISON_GAINS[args.controller])
+    else:
+        if args.model == "closed-form":
+            raise ParameterError(
+                "--model",
+                "closed-form",
+                "pinocchio with --urdf (the closed form is the paper arm's)",
+            )
+        nominal = PinocchioModel.from_urdf(args.urdf, args.package_dir or None, locks or None)
+        cmodel = nominal
+        model_choice = "pinocchio"
+        reference, duration, gain_defaults = _urdf_defaults(nominal, args.controller)
+        defaults = {"duration": duration, "mass": 1.0, "noise": 0.0, "q0": None, "v0": None}
+    scale = _mass_scale(nominal, args.mass_scale, defaults["mass"], args.seed)
+    plant = nominal.with_mass_scale(scale)
+    gains = _gains(args, gain_defaults)
+    if args.controller == "tsmc":
+        controller = TSMC(cmodel, law=args.law, **gains)
+    elif args.controller == "tsmc-discontinuous":
+        controller = DiscontinuousTSMC(cmodel, law=args.law, **gains)
+    else:
+        controller = ComputedTorque(cmodel, **gains)
+    q0 = _vector(args.q0)
+    v0 = _vector(args.v0)
+    return {
+        "plant": plant,
+        "controller": controller,
+        "reference": reference,
+        "model": model_choice,
+        "mass_scale": scale,
+        "kwargs": {
+            "duration": args.duration if args.duration is not None else defaults["duration"],
+            "dt": args.dt,
+            "q0": q0 if q0 is not None else defaults["q0"],
+            "v0": v0 if v0 is not None else defaults["v0"],
+            "noise": args.noise if args.noise is not None else defaults["noise"],
+            "seed": args.seed,
+            "integrator": args.integrator,
+            "torque_limits": _torque_limits(plant, args.torque_limit),
+        },
+    }
+
+
+def _urdf_defaults(model: Any, controller: str) -> tuple[Any, float, dict[str, Any]]:
+    """Reference, duration and gains for a URDF arm, from :mod:`tsmc_pin.defaults`."""
+    from .. import defaults
+    from ..scenarios import COMPARISON_GAINS
+
+    gains = dict(COMPARISON_GAINS[controller])
+    if controller == "tsmc":
+        gains = dict(defaults.default_gains(model))
+    return defaults.default_reference(model), float(defaults.DEFAULT_DURATION), gains
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import SimulationDiverged
+    from ..io import write_json
+    from ..simulation import simulate
+
+    setup = build_run(args)
+    plant, controller = setup["plant"], setup["controller"]
+    kwargs = setup["kwargs"]
+    where = args.urdf or "the paper arm"
+    print(
+        f"Simulating {controller.name} ({controller.parameters()}) on {where}: "
+        f"{plant.nv} DOF, {kwargs['duration']:g} s at dt = {kwargs['dt']:g} s, "
+        f"controller model {setup['model']}"
+    )
+    started = time.perf_counter()
+    try:
+        result = simulate(plant, controller, setup["reference"], progress=1.0, **kwargs)
+    except SimulationDiverged as err:
+        print(
+            f"the run diverged at t = {err.t:.6g} s"
+            + (f" (joint {err.joint})" if err.joint else "")
+            + f": {err.reason}",
+            file=sys.stderr,
+        )
+        if args.save and err.result is not None:
+            path = err.result.save(args.save)
+            print(
+                f"partial result up to t = {err.result.t[-1]:.6g} s saved to {path}",
+                file=sys.stderr,
+            )
+        raise
+    elapsed = time.perf_counter() - started
+    summary = result.summary()
+    print()
+    print(
+        format_table(
+            ["joint", "IAE [rad s]", "RMS e [rad]", "max |e| last s", "max |τ|"],
+            [
+                (name, a, b, c, d)
+                for name, a, b, c, d in zip(
+                    result.joint_names,
+                    summary["iae"],
+                    summary["rms_error"],
+                    summary["max_abs_error_final"],
+                    summary["torque_max"],
+                )
+            ],
+        )
+    )
+    loop = result.metadata["wall_time"]
+    print(
+        f"\nsimulated in {elapsed:.3f} s (loop {loop:.3f} s, "
+        f"{1e6 * loop / result.metadata['steps']:.1f} us per step)"
+    )
+    if result.metadata.get("clipped"):
+        print(
+            "torque limits reached: share of steps per joint "
+            + ", ".join(f"{x:.3f}" for x in result.metadata["clipped_fraction"])
+        )
+    if args.save:
+        print(f"run saved to {result.save(args.save)}")
+    if args.plots:
+        from ..plots import plot_result
+
+        paths = plot_result(result, args.plots)
+        print(f"figures written: {', '.join(str(p) for p in paths)}")
+    if args.json:
+        write_json(
+            args.json,
+            {
+                **summary,
+                "controller": controller.describe(),
+                "model": setup["model"],
+                "mass_scale": setup["mass_scale"],
+                "settings": {k: v for k, v in kwargs.items() if k != "torque_limits"},
+                "torque_limits": kwargs["torque_limits"],
+                "wall_time": elapsed,
+                "metadata": result.metadata,
+            },
+        )
+        print(f"metrics written to {args.json}")
+    return 0
