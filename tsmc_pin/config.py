@@ -1,0 +1,345 @@
+"""A simulation scenario in one TOML file: the URDF, locks, reference, gains, uncertainty, run.
+
+A user's experiment on their own arm is one file they can commit::
+
+    [model]
+    urdf = "demo_arm_description/urdf/panda_like_hand.urdf"   # relative to this file
+    package_dirs = []                  # folders holding the packages of package:// meshes
+    locked_joints = { panda_finger_joint1 = 0.02 }            # mimic joints follow
+
+    [controller]
+    name = "tsmc"                      # tsmc, tsmc-discontinuous or ctc
+    law = "derived"
+    k1 = 300.0                         # any gain left out takes its default
+
+    [reference]                        # leave the table out for the default reference
+    offset = [0.0, 0.0, 0.0, -1.5, 0.0, 1.8, 0.0]
+    amplitude = 0.3
+    omega = 1.0
+    phase = 0.0
+    limits = "refuse"                  # or "clip": shrink to the joint limits, with a warning
+
+    [simulation]
+    duration = 5.0
+    dt = 0.001
+    integrator = "rk4"
+    torque_limits = "urdf"             # or a number, or one per joint; leave out for none
+    # q0 = [...]; v0 = [...]           # default: the reference's start
+
+    [uncertainty]
+    mass_scale = "10%"                 # one factor, one per link, {link = factor}, or "p%"
+    noise = 1e-4
+    seed = 0
+
+The tables and keys follow those of ``tsmc-pin sweep --config`` where they mean the same.
+:meth:`ScenarioConfig.build` returns the plant, controller, reference and the keyword
+arguments of :func:`tsmc_pin.simulate`; :meth:`ScenarioConfig.run` runs it.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ._validation import as_finite
+from .errors import ParameterError
+
+logger = logging.getLogger(__name__)
+
+#: Keys of each table, as ``key -> ScenarioConfig field``.
+_TABLES: dict[str, dict[str, str]] = {
+    "model": {"urdf": "urdf", "package_dirs": "package_dirs", "locked_joints": "locked_joints"},
+    "controller": {"name": "controller", "law": "law"},
+    "reference": {
+        "offset": "offset",
+        "amplitude": "amplitude",
+        "omega": "omega",
+        "phase": "phase",
+        "limits": "reference_limits",
+    },
+    "simulation": {
+        "duration": "duration",
+        "dt": "dt",
+        "integrator": "integrator",
+        "torque_limits": "torque_limits",
+        "q0": "q0",
+        "v0": "v0",
+        "check_torques": "check_torques",
+    },
+    "uncertainty": {"mass_scale": "mass_scale", "noise": "noise", "seed": "seed"},
+}
+_REFERENCE_KEYS = ("offset", "amplitude", "omega", "phase")
+
+
+def _controller_gains() -> dict[str, tuple[str, ...]]:
+    from .scenarios import COMPARISON_GAINS
+
+    return {name: tuple(gains) for name, gains in COMPARISON_GAINS.items()}
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """One simulation on a URDF arm, as read from a TOML file (see the module docstring).
+
+    Attributes:
+        urdf: The URDF (None: the paper's arm, with the defaults of any arm).
+        package_dirs: Folders that contain the packages of ``package://`` meshes.
+        locked_joints: Joints to lock, name -> position in [rad] or [m].
+        controller: ``"tsmc"``, ``"tsmc-discontinuous"`` or ``"ctc"``.
+        law: ``"derived"`` or ``"printed"`` (TSM controllers).
+        gains: Gains that replace the defaults (:func:`tsmc_pin.defaults.default_gains` for
+            TSMC, the comparison gains of :mod:`tsmc_pin.scenarios` otherwise).
+        reference: ``offset``, ``amplitude``, ``omega``, ``phase`` of a
+            :class:`~tsmc_pin.Sinusoid`, or None for :func:`~tsmc_pin.defaults.default_reference`.
+        reference_limits: ``"refuse"`` or ``"clip"`` a reference that leaves the joint limits.
+        duration: Simulated time in [s].
+        dt: Step in [s].
+        integrator: ``"rk4"`` or ``"euler"``.
+        torque_limits: ``"urdf"``, a number or one per joint in [N m]; None for none.
+        check_torques: With torque limits, refuse a reference whose inverse dynamics needs
+            more (saying which joint, when and how much) instead of running it.
+        q0: Initial joint positions (tangent coordinates); None: the reference's start.
+        v0: Initial joint speeds; None: the reference's.
+        mass_scale: Plant mass factors (see :func:`~tsmc_pin.defaults.mass_scales`); None: 1.
+        noise: Half-width of the uniform measurement noise on q and q̇.
+        seed: Seed of the noise and of random mass factors.
+    """
+
+    urdf: str | None = None
+    package_dirs: tuple[str, ...] = ()
+    locked_joints: Mapping[str, float] = field(default_factory=dict)
+    controller: str = "tsmc"
+    law: str = "derived"
+    gains: Mapping[str, Any] = field(default_factory=dict)
+    reference: Mapping[str, Any] | None = None
+    reference_limits: str = "refuse"
+    duration: float | None = None
+    dt: float = 1e-3
+    integrator: str = "rk4"
+    torque_limits: Any = None
+    check_torques: bool = True
+    q0: Any = None
+    v0: Any = None
+    mass_scale: Any = None
+    noise: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        gains = _controller_gains()
+        if self.controller not in gains:
+            raise ParameterError("[controller] name", self.controller, ", ".join(gains))
+        unknown = sorted(set(self.gains) - set(gains[self.controller]))
+        if unknown:
+            raise ParameterError(
+                "[controller] gain",
+                unknown,
+                f"gains of {self.controller}: {', '.join(gains[self.controller])}",
+            )
+        if self.law not in ("derived", "printed"):
+            raise ParameterError("[controller] law", self.law, "'derived' or 'printed'")
+        if self.reference_limits not in ("refuse", "clip"):
+            raise ParameterError("[reference] limits", self.reference_limits, "'refuse' or 'clip'")
+        if self.reference is not None:
+            extra = sorted(set(self.reference) - set(_REFERENCE_KEYS))
+            if extra:
+                raise ParameterError("[reference] key", extra, ", ".join(_REFERENCE_KEYS))
+        if self.integrator not in ("rk4", "euler"):
+            raise ParameterError("[simulation] integrator", self.integrator, "'rk4' or 'euler'")
+        if self.duration is not None and not as_finite("[simulation] duration", self.duration) > 0:
+            raise ParameterError("[simulation] duration", self.duration, "> 0 [s]")
+        if not as_finite("[simulation] dt", self.dt) > 0:
+            raise ParameterError("[simulation] dt", self.dt, "> 0 [s]")
+        if not as_finite("[uncertainty] noise", self.noise) >= 0:
+            raise ParameterError("[uncertainty] noise", self.noise, ">= 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError("[uncertainty] seed", self.seed, "an integer >= 0")
+        if not isinstance(self.check_torques, bool):
+            raise ParameterError("[simulation] check_torques", self.check_torques, "true or false")
+        for name, value in self.locked_joints.items():
+            as_finite(f"[model] locked_joints.{name}", value)
+
+    # Reading.
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], base_dir: str | Path | None = None
+    ) -> ScenarioConfig:
+        """Build a scenario from the tables of a parsed TOML document.
+
+        Args:
+            data: The document.
+            base_dir: Folder that relative ``urdf`` and ``package_dirs`` are relative to.
+
+        Raises:
+            ParameterError: If a table or key is unknown or a value is refused.
+        """
+        kwargs: dict[str, Any] = {}
+        gains: dict[str, Any] = {}
+        reference: dict[str, Any] = {}
+        all_gains = {g for names in _controller_gains().values() for g in names}
+        for table, content in data.items():
+            if table not in _TABLES:
+                raise ParameterError("table", f"[{table}]", ", ".join(f"[{t}]" for t in _TABLES))
+            if not isinstance(content, Mapping):
+                raise ParameterError(f"[{table}]", content, "a table")
+            for key, value in content.items():
+                if table == "controller" and key in all_gains:
+                    gains[key] = value
+                elif key not in _TABLES[table]:
+                    allowed = sorted(_TABLES[table]) + (
+                        sorted(all_gains) if table == "controller" else []
+                    )
+                    raise ParameterError(f"[{table}] key", key, ", ".join(allowed))
+                elif table == "reference" and key in _REFERENCE_KEYS:
+                    reference[key] = value
+                else:
+                    kwargs[_TABLES[table][key]] = value
+        base = Path(base_dir) if base_dir is not None else None
+        if kwargs.get("urdf") is not None:
+            kwargs["urdf"] = _relative_to(base, str(kwargs["urdf"]))
+        if "package_dirs" in kwargs:
+            dirs = kwargs["package_dirs"]
+            dirs = [dirs] if isinstance(dirs, str) else list(dirs)
+            kwargs["package_dirs"] = tuple(_relative_to(base, str(d)) for d in dirs)
+        if "locked_joints" in kwargs and not isinstance(kwargs["locked_joints"], Mapping):
+            raise ParameterError(
+                "[model] locked_joints", kwargs["locked_joints"], "a table of joint = position"
+            )
+        if gains:
+            kwargs["gains"] = gains
+        if reference:
+            kwargs["reference"] = reference
+        try:
+            return cls(**kwargs)
+        except TypeError as err:  # pragma: no cover - every key maps to a field
+            raise ParameterError("scenario", kwargs, str(err)) from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> ScenarioConfig:
+        """Read a scenario from a TOML file; relative paths are relative to its folder.
+
+        Raises:
+            ParameterError: If the file is missing, not TOML, or refused by :meth:`from_dict`.
+        """
+        import tomllib
+
+        source = Path(path).expanduser()
+        try:
+            with open(source, "rb") as stream:
+                data = tomllib.load(stream)
+        except FileNotFoundError:
+            raise ParameterError("config", str(source), "an existing TOML file") from None
+        except (OSError, tomllib.TOMLDecodeError) as err:
+            raise ParameterError("config", str(source), f"a readable TOML file ({err})") from None
+        return cls.from_dict(data, base_dir=source.parent)
+
+    # Building and running.
+
+    def build(self) -> dict[str, Any]:
+        """The pieces of the run, in the shape the ``simulate`` command uses.
+
+        Returns:
+            ``{"plant", "controller", "reference", "model": "pinocchio", "mass_scale",
+            "kwargs"}``, where ``kwargs`` are the keyword arguments of
+            :func:`tsmc_pin.simulate` besides the first three.
+
+        Raises:
+            UrdfError: If the URDF cannot be loaded as asked.
+            ParameterError: If the reference leaves the joint limits (``limits = "refuse"``),
+                needs more torque than the limits (``check_torques``), or a value is refused.
+        """
+        from . import defaults
+        from .controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+        from .models import PinocchioModel
+        from .references import Sinusoid
+        from .resources import PAPER_URDF
+        from .scenarios import COMPARISON_GAINS
+
+        model = PinocchioModel.from_urdf(
+            self.urdf if self.urdf is not None else PAPER_URDF,
+            list(self.package_dirs) or None,
+            dict(self.locked_joints) or None,
+        )
+        duration = float(self.duration if self.duration is not None else defaults.DEFAULT_DURATION)
+        if self.reference is None:
+            reference: Any = defaults.default_reference(model)
+        else:
+            reference = Sinusoid(**dict(self.reference))
+            if reference.size not in (None, model.nv):
+                raise ParameterError(
+                    "[reference]", dict(self.reference), f"scalars or {model.nv} values per key"
+                )
+        reference = defaults.check_reference_limits(
+            model, reference, duration, mode=self.reference_limits
+        )  # type: ignore[arg-type]
+        if self.controller == "tsmc":
+            gains = {**defaults.default_gains(model), **self.gains}
+        else:
+            gains = {**COMPARISON_GAINS[self.controller], **self.gains}
+        if self.controller == "tsmc":
+            controller: Any = TSMC(model, law=self.law, **gains)  # type: ignore[arg-type]
+        elif self.controller == "tsmc-discontinuous":
+            controller = DiscontinuousTSMC(model, law=self.law, **gains)  # type: ignore[arg-type]
+        else:
+            controller = ComputedTorque(model, **gains)
+        scale: Any = 1.0
+        if self.mass_scale is not None:
+            scale = defaults.mass_scales(model, self.mass_scale, seed=self.seed)
+        plant = model.with_mass_scale(scale)
+        limits = self.torque_limits
+        if isinstance(limits, str):
+            if limits != "urdf":
+                raise ParameterError(
+                    "[simulation] torque_limits", limits, "'urdf', a number or one per joint"
+                )
+            limits = defaults.torque_limits_from_urdf(model)
+        if limits is not None and self.check_torques:
+            defaults.check_reference_torques(model, reference, duration, torque_limits=limits)
+        return {
+            "plant": plant,
+            "controller": controller,
+            "reference": reference,
+            "model": "pinocchio",
+            "mass_scale": scale,
+            "kwargs": {
+                "duration": duration,
+                "dt": float(self.dt),
+                "q0": self.q0,
+                "v0": self.v0,
+                "noise": float(self.noise),
+                "seed": self.seed,
+                "integrator": self.integrator,
+                "torque_limits": limits,
+            },
+        }
+
+    def run(self, progress: bool | float = False) -> Any:
+        """Build and simulate; returns the :class:`~tsmc_pin.Result`."""
+        from .simulation import simulate
+
+        setup = self.build()
+        return simulate(
+            setup["plant"],
+            setup["controller"],
+            setup["reference"],
+            progress=progress,
+            **setup["kwargs"],
+        )
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Read a scenario TOML file (see :class:`ScenarioConfig` and the module docstring)."""
+    return ScenarioConfig.from_toml(path)
+
+
+def _relative_to(base: Path | None, value: str) -> str:
+    path = Path(value).expanduser()
+    if base is None or path.is_absolute():
+        return str(path)
+    return str(base / path)
+
+
+__all__: Sequence[str] = ("ScenarioConfig", "load_scenario")
