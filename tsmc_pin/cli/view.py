@@ -1,0 +1,190 @@
+"""``tsmc-pin view``: watch a run in the browser (live Meshcat) or write it as one HTML file."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ._common import add_urdf_arguments, finite_float
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        "view",
+        help="watch a run in the browser, or write it as one self-contained HTML file",
+        description="Show the arm following a run in Meshcat: the arm, its reference as a "
+        "translucent ghost, and the end-effector paths (actual in red, desired in blue). "
+        "Without --result the default run is simulated first (the paper's scenario, or the "
+        "default reference on --urdf). With --html the replay is written to one HTML file "
+        "that opens from disk with no server and no network, already playing; otherwise a "
+        "Meshcat server is started on 127.0.0.1 only (or --zmq-url attaches to a running one), "
+        "its URL printed, and the replay served until Ctrl-C.",
+    )
+    add_urdf_arguments(parser)
+    parser.add_argument(
+        "--lock",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="freeze a joint at a position in rad or m (repeatable; as for simulate)",
+    )
+    parser.add_argument(
+        "--result",
+        type=Path,
+        default=None,
+        metavar="FILE.npz",
+        help="a run saved by 'simulate --save' or 'replicate --save' (default: simulate one)",
+    )
+    parser.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the replay as one self-contained HTML file instead of serving it",
+    )
+    parser.add_argument(
+        "--open", action="store_true", help="open the page (or the file) in the web browser"
+    )
+    parser.add_argument(
+        "--zmq-url",
+        default=None,
+        metavar="URL",
+        help="attach to a running Meshcat server (tcp://127.0.0.1:PORT) instead of starting one",
+    )
+    parser.add_argument(
+        "--speed",
+        type=finite_float,
+        default=1.0,
+        metavar="X",
+        help="playback speed factor (default: 1, real time)",
+    )
+    parser.add_argument(
+        "--fps",
+        type=finite_float,
+        default=30.0,
+        metavar="N",
+        help="frames per second of the recorded replay (default: 30)",
+    )
+    parser.set_defaults(func=run)
+
+
+def _locks(items: list[str]) -> dict[str, float]:
+    from ..errors import ParameterError
+
+    locks: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            locks[name.strip()] = float(value)
+        except ValueError:
+            raise ParameterError("--lock", item, "NAME=VALUE with a number VALUE") from None
+    return locks
+
+
+def load_model(args: argparse.Namespace) -> Any:
+    """The arm to draw: ``--urdf`` (with ``--package-dir`` and ``--lock``) or the paper arm."""
+    from ..models import PinocchioModel
+    from ..resources import PAPER_URDF
+
+    urdf = args.urdf if args.urdf is not None else PAPER_URDF
+    return PinocchioModel.from_urdf(urdf, args.package_dir or None, _locks(args.lock) or None)
+
+
+def default_run(args: argparse.Namespace, model: Any) -> Any:
+    """Simulate the default run: the paper's scenario, or the default reference on a URDF."""
+    if args.urdf is None and not args.lock:
+        from ..scenarios import paper_scenario
+
+        return paper_scenario().run(progress=1.0)
+    from .. import defaults
+    from ..controllers import TSMC
+    from ..simulation import simulate
+
+    controller = TSMC(model, **defaults.default_gains(model))
+    return simulate(
+        model,
+        controller,
+        defaults.default_reference(model),
+        float(defaults.DEFAULT_DURATION),
+        progress=1.0,
+    )
+
+
+def _check_result(result: Any, model: Any, path: Path) -> None:
+    from ..errors import ModelError
+
+    if result.q.shape[1] != model.nq:
+        raise ModelError(
+            f"{path} holds a run with nq = {result.q.shape[1]}, the arm has nq = {model.nq}",
+            hint="pass the --urdf (and --lock) the run was made with",
+        )
+    names = tuple(getattr(result, "joint_names", ()) or ())
+    if names and names != tuple(model.joint_names):
+        raise ModelError(
+            f"{path} holds a run of the joints {', '.join(names)}, the arm has "
+            f"{', '.join(model.joint_names)}",
+            hint="pass the --urdf (and --lock) the run was made with",
+        )
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import viz
+
+    target = viz.check_output_path(args.html) if args.html is not None else None
+    model = load_model(args)
+    if args.result is not None:
+        from ..result import Result
+
+        result = Result.load(args.result)
+        _check_result(result, model, args.result)
+        where = str(args.result)
+    else:
+        where = "the default run"
+        print(f"Simulating {where} on {args.urdf or 'the paper arm'}...", flush=True)
+        result = default_run(args, model)
+    trajectory = viz.Trajectory.from_result(result, model)
+    options = {"fps": args.fps, "speed": args.speed}
+
+    if target is not None:
+        export = viz.export_html(
+            model, trajectory.t, trajectory.q, target, q_ref=trajectory.q_ref, **options
+        )
+        print(
+            f"replay of {where} ({export.duration:g} s, {export.frames} frames) written to "
+            f"{export.path} ({export.size / 1e6:.2f} MB)"
+        )
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(export.path.resolve().as_uri(), new=2)
+        return 0
+
+    def stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with viz.LiveViewer(model, zmq_url=args.zmq_url) as live:
+            live.show(trajectory, **options)
+            server = live.server
+            owner = f"Meshcat server (pid {server.pid})" if server else "Meshcat server"
+            print(f"{owner} serving the replay of {where} at", flush=True)
+            print(live.url, flush=True)
+            print("open it in a browser; press Ctrl-C to stop", flush=True)
+            if args.open:
+                live.open()
+            try:
+                while True:
+                    time.sleep(3600)
+            except KeyboardInterrupt:
+                pass
+        print("viewer stopped", file=sys.stderr)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return 0
