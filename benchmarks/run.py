@@ -24,7 +24,6 @@ Measured, for the paper arm (controller on Pinocchio and on the closed form) and
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -239,6 +238,25 @@ def measure_sweep(samples: int, duration: float) -> dict[str, Any]:
     return out
 
 
+def measure_memory(model: tp.PinocchioModel) -> dict[str, Any]:
+    """Bytes of the arrays of a 10 s, 1 kHz Result on ``model``, and the peak traced memory."""
+    import tracemalloc
+
+    controller = TSMC(model.copy())
+    reference = reference_for(model)
+    tracemalloc.start()
+    result = simulate(model, controller, reference, 10.0, 1e-3, noise=1e-4, seed=1)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return {
+        "result_10s_7dof_bytes": result_nbytes(result),
+        "simulate_peak_bytes": peak,
+        "samples": len(result.t),
+        "note": "arrays of a Result of a 10 s run at 1 kHz on the 7-DOF arm; peak memory "
+        "allocated during simulate() (tracemalloc)",
+    }
+
+
 def machine() -> dict[str, Any]:
     cpu = platform.processor() or ""
     try:
@@ -301,8 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.quick:
-        duration, repeats, calls, sizes = 0.2, 2, 500, [2, 7, 15]
-        sweep_samples, sweep_duration = 4, 0.2
+        duration, repeats, calls, sizes = 0.1, 2, 200, [2, 7]
+        sweep_samples, sweep_duration = 2, 0.1
     else:
         duration, repeats, calls, sizes = 10.0, 5, 5000, [2, 3, 5, 7, 10, 15, 20, 30]
         sweep_samples, sweep_duration = 40, 10.0
@@ -322,10 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         "quick": args.quick,
         "arms": arms,
         "dof": dof,
-        "memory": {
-            "result_10s_7dof_bytes": arms[2]["result_bytes"] * round(10.0 / duration),
-            "note": "arrays of a Result of a 10 s run at 1 kHz (10001 samples) on the 7-DOF arm",
-        },
+        "memory": measure_memory(seven),
     }
     if not args.no_sweep:
         print("measuring sweep throughput with 1 and 2 workers...", file=sys.stderr)
@@ -340,7 +355,11 @@ def main(argv: list[str] | None = None) -> int:
     print("\nstep cost against DOF (generated chains, Pinocchio controller model):\n")
     print(table(dof))
     mem = report["memory"]["result_10s_7dof_bytes"]
-    print(f"\nmemory of a 10 s, 7-DOF Result: {mem / 1e6:.2f} MB")
+    peak = report["memory"]["simulate_peak_bytes"]
+    print(
+        f"\nmemory of a 10 s, 7-DOF Result: {mem / 1e6:.2f} MB (peak during simulate: "
+        f"{peak / 1e6:.2f} MB)"
+    )
     if "sweep" in report:
         s = report["sweep"]
         print(
