@@ -701,7 +701,8 @@ class SweepResult:
             ax.axvline(row[metric], color="#222222", label="nominal plant")
         diverged = int(values.size - finite.size)
         unit = "rad s" if metric.startswith("iae") else "rad"
-        ax.set_xlabel(f"{metric} [{unit}]")
+        what = {"iae": "IAE summed over the joints", "max_abs_e": "largest |e| over the run"}
+        ax.set_xlabel(f"{what.get(metric, metric)} [{unit}]")
         ax.set_ylabel("runs")
         title = f"{self.config.name}: {values.size} runs"
         ax.set_title(title + (f", {diverged} diverged" if diverged else ""))
