@@ -1,4 +1,4 @@
-"""Input checks shared by the package: sizes, finiteness and ranges, with errors that name the input."""
+"""Input checks shared by the package: sizes, finiteness and ranges; errors name the input."""
 
 from __future__ import annotations
 
@@ -104,3 +104,52 @@ def _interval(low: float | None, high: float | None, low_inc: bool, high_inc: bo
     if high is not None:
         return f"{'<=' if high_inc else '<'} {high:g}"
     return "any finite number"
+
+
+def as_positive(name: str, value: Any, *, unit: str = "") -> float:
+    """Return ``value`` as a finite float > 0 (a duration, a step, a scale).
+
+    Args:
+        name: Name of the input, for the error message.
+        value: The number.
+        unit: Unit shown in the allowed range (``"s"``).
+
+    Raises:
+        ParameterError: If the value is not a finite number > 0.
+    """
+    allowed = f"a finite number > 0{' ' + unit if unit else ''}"
+    try:
+        number = as_finite(name, value)
+    except ParameterError:
+        raise ParameterError(name, value, allowed) from None
+    if number <= 0:
+        raise ParameterError(name, value, allowed)
+    return number
+
+
+def as_int(name: str, value: Any, *, low: int | None = None) -> int:
+    """Return ``value`` as an int (``True`` and ``2.0`` are refused), at least ``low``.
+
+    Raises:
+        ParameterError: If the value is not an integer or is below ``low``.
+    """
+    allowed = "an integer" + ("" if low is None else f" >= {low}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(name, value, allowed)
+    if low is not None and value < low:
+        raise ParameterError(name, value, allowed)
+    return int(value)
+
+
+def as_seed(name: str, value: Any) -> int | None:
+    """Return a seed for :func:`numpy.random.default_rng`: None or an integer >= 0.
+
+    Raises:
+        ParameterError: If the seed is neither None nor a non-negative integer.
+    """
+    if value is None:
+        return None
+    try:
+        return as_int(name, value, low=0)
+    except ParameterError:
+        raise ParameterError(name, value, "None or an integer >= 0") from None

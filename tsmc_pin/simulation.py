@@ -25,7 +25,7 @@ study (:mod:`tsmc_pin.scenarios`).
 :mod:`tsmc_pin.controllers.base`); the configuration is advanced with
 :meth:`DynamicsModel.integrate`, which is plain addition for revolute and prismatic joints.
 
-**Divergence.** A step whose state is not finite, or whose norm exceeds
+**Divergence.** A step whose state is not finite, or whose velocity norm exceeds
 :data:`DIVERGENCE_LIMIT`, stops the run with :class:`~tsmc_pin.errors.SimulationDiverged`
 carrying the time, the bad state, the first bad joint and the partial :class:`Result`.
 """
@@ -40,7 +40,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._validation import as_finite, as_vector, check_range
+from ._validation import as_finite, as_seed, as_vector, check_range
 from .controllers.base import Controller
 from .errors import ModelError, ParameterError, SimulationDiverged
 from .models.base import DynamicsModel, FloatArray
@@ -51,7 +51,7 @@ logger = logging.getLogger(__name__)
 Integrator = Literal["rk4", "euler"]
 #: The fixed-step integrators: classic Runge-Kutta 4 and semi-implicit (symplectic) Euler.
 INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
-#: A state (q, v) whose Euclidean norm exceeds this is treated as diverged ([rad], [rad/s]).
+#: A velocity whose Euclidean norm exceeds this is treated as diverged, in [rad/s] (or [m/s]).
 DIVERGENCE_LIMIT = 1e6
 #: Largest number of steps of one run (the arrays are preallocated).
 MAX_STEPS = 20_000_000
@@ -212,7 +212,7 @@ class _Setup:
         # Measurement noise, drawn for the whole run at once.
         noise_vec = check_range("noise", noise, nv, low=0.0, low_inclusive=True)
         self.noise = noise_vec
-        self.seed = seed
+        self.seed = seed = as_seed("seed", seed)
         if np.any(noise_vec > 0):
             rng = np.random.default_rng(seed)
             self.noise_q = rng.uniform(-1.0, 1.0, (steps + 1, nv)) * noise_vec
@@ -299,8 +299,9 @@ class _Setup:
                     v_next = vk + h * accel(qk, vk, u1)
                     q_hist[k + 1] = advance(qk, h * v_next)
                 v_hist[k + 1] = v_next
-                size2 = v_next @ v_next + q_hist[k + 1] @ q_hist[k + 1]
-                if not size2 < limit2:  # also catches NaN
+                # One dot product: a bad q makes the next step's v bad, so checking v suffices
+                # (q itself stays bounded while v does). `not <` also catches NaN.
+                if not v_next.dot(v_next) < limit2:
                     raise _Diverged(k + 1)
                 if bar is not None and k % chunk == 0:
                     bar.update(min(chunk, steps - k))
@@ -416,7 +417,7 @@ class _Setup:
             reason = "the state is not finite"
         else:
             bad = np.abs(v_bad) >= np.max(np.abs(v_bad))
-            reason = f"the state exceeds {DIVERGENCE_LIMIT:g} (rad, rad/s)"
+            reason = f"the joint speed exceeds {DIVERGENCE_LIMIT:g} rad/s"
         names = _joint_names(self.plant)
         joint = names[int(np.flatnonzero(bad)[0])] if bad.any() else None
         t = float(self.t[index])
