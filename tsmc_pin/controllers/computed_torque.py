@@ -48,7 +48,7 @@ class ComputedTorque(Controller):
         e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
         acc = a_ref - self.kp * e - self.kd * (v - v_ref)
         model = self.model
-        return model.mass_matrix(q) @ acc + model.nonlinear_effects(q, v)
+        return model.mass_matrix(q).dot(acc) + model.nonlinear_effects(q, v)
 
     def parameters(self) -> dict[str, Any]:
         return {"kp": gain_to_json(self.kp), "kd": gain_to_json(self.kd)}

@@ -114,7 +114,7 @@ class _TerminalSlidingMode(Controller):
             correction = self._inv_beta_gamma * np.copysign(ade**self._two_minus_gamma, de)
         acc = a_ref - self._reach(s) - correction
         model = self.model
-        return model.mass_matrix(q) @ acc + model.nonlinear_effects(q, v)
+        return model.mass_matrix(q).dot(acc) + model.nonlinear_effects(q, v)
 
 
 class TSMC(_TerminalSlidingMode):
