@@ -184,3 +184,84 @@ def _chain_model(dof: int):
     import pinocchio as pin
 
     return pin.buildModelFromXML(arms.serial_chain_urdf(dof))
+
+
+def test_end_effector_frame_is_found_by_name(tmp_path: Path) -> None:
+    ur = tp.PinocchioModel.from_urdf(PACKAGE / "urdf" / "ur_like.urdf")
+    assert ur.end_effector_frame() == "tool0"  # preferred to "flange"
+    text = arms.serial_chain_urdf(3).replace(
+        '<joint name="tip_joint"',
+        '<joint name="ee_joint" type="fixed"><parent link="link2"/><child link="my_ee"/>'
+        '</joint><link name="my_ee"/><joint name="tip_joint"',
+    )
+    path = tmp_path / "chain.urdf"
+    path.write_text(text)
+    model = tp.PinocchioModel.from_urdf(path)
+    assert model.end_effector_frame() == "my_ee"
+    plain = tp.PinocchioModel(_chain_model(3))
+    assert plain.end_effector_frame() == "tip"
+
+
+# The default simulation: default reference and gains, nominal plant, from the reference's start.
+
+
+@pytest.mark.parametrize(("name", "path", "locked"), [a[:3] for a in ARMS], ids=ARM_IDS)
+def test_default_simulation_tracks(name: str, path: Path, locked: dict | None) -> None:
+    from tsmc_pin import defaults
+    from tsmc_pin.controllers import TSMC
+    from tsmc_pin.simulation import simulate
+
+    model = tp.PinocchioModel.from_urdf(path, locked_joints=locked)
+    reference = defaults.default_reference(model)
+    assert defaults.reference_limit_violations(model, reference, defaults.DEFAULT_DURATION) == []
+    defaults.check_reference_torques(model, reference, defaults.DEFAULT_DURATION)
+    controller = TSMC(model, **defaults.default_gains(model))
+    result = simulate(model, controller, reference, defaults.DEFAULT_DURATION)
+    assert result.complete
+    assert result.max_abs_error_final().max() < 1e-3
+    # Within the URDF efforts, which the default reference is made to respect.
+    assert np.all(result.torque_max() <= model.effort_limits)
+
+
+def test_simulate_cli_on_the_gripper_arm(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from tsmc_pin.cli import main
+
+    urdf = str(PACKAGE / "urdf" / "panda_like_hand.urdf")
+    assert main(["simulate", "--urdf", urdf]) == 2
+    assert "--lock panda_finger_joint1=" in capsys.readouterr().err
+    out = tmp_path / "run.json"
+    args = [
+        "simulate",
+        "--urdf",
+        urdf,
+        "--lock",
+        "panda_finger_joint1=0.02",
+        "--duration",
+        "3",
+        "--torque-limit",
+        "urdf",
+        "--json",
+        str(out),
+    ]
+    assert main(args) == 0
+    data = json.loads(out.read_text())
+    assert (data["nq"], data["nv"]) == (7, 7)
+    assert data["joint_names"][-1] == "panda_joint7"
+    assert max(data["max_abs_error_final"]) < 1e-3
+
+
+def test_simulate_cli_on_continuous_joints(tmp_path: Path) -> None:
+    import json
+
+    from tsmc_pin.cli import main
+
+    out = tmp_path / "run.json"
+    urdf = str(PACKAGE / "urdf" / "ur_like.urdf")
+    assert main(["simulate", "--urdf", urdf, "--duration", "3", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert (data["nq"], data["nv"]) == (8, 6)
+    assert max(data["max_abs_error_final"]) < 1e-3

@@ -209,11 +209,23 @@ class PinocchioModel(DynamicsModel):
         return self.data.oMf[index].translation.copy()
 
     def end_effector_frame(self) -> str:
-        """Name of the last body frame of the kinematic tree (the tip of a serial arm)."""
-        for frame in reversed(self.model.frames):
-            if frame.type == pin.FrameType.BODY:
-                return str(frame.name)
-        raise ModelError("the model has no body frame")  # pragma: no cover
+        """Name of the end-effector frame: by name, else the last body frame of the tree.
+
+        Manufacturer descriptions name it: the last body frame whose name contains ``tcp``,
+        then ``tool0``, ``end_effector``, ``eef``, ``ee`` (as a word) or ``flange``, in that
+        order of preference, is taken. Without one, the last body frame (the tip of a serial
+        arm; on a tree, the last link Pinocchio visits).
+        """
+        import re
+
+        bodies = [str(f.name) for f in self.model.frames if f.type == pin.FrameType.BODY]
+        if not bodies:
+            raise ModelError("the model has no body frame")  # pragma: no cover
+        for pattern in _END_EFFECTOR_NAMES:
+            named = [name for name in bodies if re.search(pattern, name.lower())]
+            if named:
+                return named[-1]
+        return bodies[-1]
 
     def check_mass_matrix(self) -> None:
         """Refuse a model whose mass matrix is singular (a joint that moves no mass).
@@ -292,6 +304,10 @@ class PinocchioModel(DynamicsModel):
             package_dirs=self.package_dirs,
             locked_joints={**self.locked_joints, **positions},
         )
+
+
+#: Patterns of end-effector frame names, most specific first (see ``end_effector_frame``).
+_END_EFFECTOR_NAMES = (r"tcp", r"tool0", r"end_?effector", r"eef", r"(^|_)ee($|_)", r"flange")
 
 
 def _complete_mimic_locks(
