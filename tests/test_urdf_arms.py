@@ -265,3 +265,14 @@ def test_simulate_cli_on_continuous_joints(tmp_path: Path) -> None:
     data = json.loads(out.read_text())
     assert (data["nq"], data["nv"]) == (8, 6)
     assert max(data["max_abs_error_final"]) < 1e-3
+
+
+def test_the_panda_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    import runpy
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "panda_like_tracking.py"
+    runpy.run_path(str(example), run_name="__main__")
+    printed = capsys.readouterr().out
+    assert "verify: passed" in printed
+    nominal = next(line for line in printed.splitlines() if line.startswith("nominal"))
+    assert float(nominal.split()[1]) < 1e-3
