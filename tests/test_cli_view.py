@@ -115,3 +115,22 @@ def test_live_view_serves_on_loopback_until_interrupted(saved_run: Path) -> None
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def test_html_helpers_for_the_other_subcommands(saved_run: Path, tmp_path: Path, capsys) -> None:
+    import argparse
+
+    from tsmc_pin.cli.view import add_html_argument, write_html
+    from tsmc_pin.result import Result
+
+    parser = argparse.ArgumentParser()
+    add_html_argument(parser)
+    args = parser.parse_args(["--html", str(tmp_path / "run.html")])
+    model = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+    write_html(args.html, Result.load(saved_run), model)
+    assert "written to" in capsys.readouterr().out
+    assert (tmp_path / "run.html").stat().st_size > 500_000
+    write_html(None, Result.load(saved_run), model)  # no --html: nothing
+    assert capsys.readouterr().out == ""
+    with pytest.raises(tp.OutputError):
+        write_html(tmp_path / "run.txt", Result.load(saved_run), model)

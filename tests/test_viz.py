@@ -446,3 +446,24 @@ def test_attached_viewer_leaves_the_server_running(paper_pinocchio) -> None:
             assert live.url == server.web_url
         assert server.running
     assert not server.running
+
+
+def test_ghost_is_translucent_and_yields_to_the_arm(paper_pinocchio) -> None:
+    t, q = sine_motion(paper_pinocchio, 0.3)
+    recorder, _, _ = viz.record_scene(paper_pinocchio, viz.Trajectory(t, q, q))
+    objects = [c for c in decoded(recorder) if c["type"] == "set_object"]
+    ghost = [c for c in objects if c["path"].startswith("/meshcat/tsmc_pin/reference/")]
+    arm = [c for c in objects if c["path"].startswith("/meshcat/tsmc_pin/arm/")]
+    assert len(ghost) == 7 and len(arm) == 8  # the ghost has no base (it does not move)
+    for command in ghost:
+        (material,) = command["object"]["materials"]
+        assert material["transparent"] is True
+        assert material["opacity"] == pytest.approx(viz.ViewerStyle().ghost_rgba[3])
+        assert material["polygonOffset"] is True and material["polygonOffsetFactor"] > 0
+    for command in arm:
+        (material,) = command["object"]["materials"]
+        assert "polygonOffset" not in material and material["transparent"] is False
+    tints = [
+        c for c in decoded(recorder) if c["type"] == "set_property" and c["property"] == "color"
+    ]
+    assert {c["path"] for c in tints} == {c["path"] for c in ghost}

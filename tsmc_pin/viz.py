@@ -340,7 +340,7 @@ class ArmScene:
                     moving.addGeometryObject(obj)
             with _quiet_pinocchio():
                 self.ghost = MeshcatVisualizer(self.model, None, moving)
-                self.ghost.initViewer(viewer=viewer)
+                self.ghost.initViewer(viewer=_ghost_viewer(viewer))
                 self.ghost.loadViewerModel(
                     rootNodeName=f"{ROOT}/reference", visual_color=list(self.style.ghost_rgba)
                 )
@@ -518,6 +518,42 @@ class ArmScene:
             elif k + 1 < len(frames.t) and start + frames.t[k + 1] < time.perf_counter():
                 continue  # behind: skip to the next frame that is still due
             self.display(frames.q[k], None if frames.q_ref is None else frames.q_ref[k])
+
+
+#: Material settings of the ghost: drawn behind the arm where the two coincide (no z-fighting
+#: when the arm tracks its reference), without hiding what lies behind it.
+GHOST_MATERIAL = {
+    "polygonOffset": True,
+    "polygonOffsetFactor": 2.0,
+    "polygonOffsetUnits": 2.0,
+    "depthWrite": False,
+}
+
+
+def _ghost_viewer(viewer: Any) -> Any:
+    """A view of ``viewer`` that gives every material it sends :data:`GHOST_MATERIAL`."""
+    import meshcat
+    import meshcat.geometry as mg
+
+    class GhostVisualizer(meshcat.Visualizer):  # type: ignore[misc]
+        __slots__ = ()
+
+        def __getitem__(self, path: str) -> GhostVisualizer:
+            view = GhostVisualizer(window=self.window)
+            view.path = self.path.append(path)
+            return view
+
+        def set_object(self, geometry: Any, material: Any = None) -> Any:
+            if isinstance(geometry, mg.Object):
+                material = None
+                geometry.material.properties.update(GHOST_MATERIAL)
+            elif material is not None and hasattr(material, "properties"):
+                material.properties.update(GHOST_MATERIAL)
+            return super().set_object(geometry, material)
+
+    ghost = GhostVisualizer(window=viewer.window)
+    ghost.path = viewer.path
+    return ghost
 
 
 class _Lowered:

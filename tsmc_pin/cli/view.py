@@ -188,3 +188,40 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+# For the other subcommands: `--html FILE` on `simulate` and `replicate`.
+
+
+def add_html_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--html FILE``: also write the run's replay as one self-contained HTML file."""
+    parser.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write the run's replay (arm, reference ghost, tip paths) as one "
+        "self-contained HTML file that opens from disk (see 'tsmc-pin view')",
+    )
+
+
+def write_html(path: Path | None, result: Any, model: Any) -> None:
+    """Write ``result``'s replay to ``path`` (if given) and print where it went.
+
+    Args:
+        path: The ``--html`` argument, or None to do nothing.
+        result: The :class:`~tsmc_pin.Result` of the run.
+        model: The arm it ran on (the plant, or any model of the same URDF and locks).
+
+    Raises:
+        OutputError: If ``path`` is a folder, lacks ``.html``, or cannot be written.
+    """
+    if path is None:
+        return
+    from .. import viz
+
+    export = viz.export_result_html(result, model, viz.check_output_path(path))
+    print(
+        f"replay ({export.duration:g} s, {export.frames} frames) written to {export.path} "
+        f"({export.size / 1e6:.2f} MB)"
+    )
