@@ -276,3 +276,16 @@ def test_the_panda_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
     assert "verify: passed" in printed
     nominal = next(line for line in printed.splitlines() if line.startswith("nominal"))
     assert float(nominal.split()[1]) < 1e-3
+
+
+def test_verify_cli_locks_the_gripper(capsys: pytest.CaptureFixture[str]) -> None:
+    from tsmc_pin.cli import main
+
+    urdf = str(PACKAGE / "urdf" / "panda_like_hand.urdf")
+    assert main(["verify", "--urdf", urdf, "--samples", "20"]) == 2
+    assert "mimics" in capsys.readouterr().err
+    assert (
+        main(["verify", "--urdf", urdf, "--samples", "20", "--lock", "panda_finger_joint1=0.02"])
+        == 0
+    )
+    assert "passed: all" in capsys.readouterr().out

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from ._common import add_urdf_arguments, format_table, nonnegative_int, positive_int
+from .inspect import add_lock_argument
 
 
 def register(subparsers: Any) -> None:
@@ -18,6 +19,7 @@ def register(subparsers: Any) -> None:
         "printed model. With --urdf, run the checks that need no closed form on that arm.",
     )
     add_urdf_arguments(parser)
+    add_lock_argument(parser)
     parser.add_argument(
         "--samples",
         type=positive_int,
@@ -42,7 +44,13 @@ def run(args: argparse.Namespace) -> int:
     from ..io import write_json
     from ..verify import verify
 
-    report = verify(args.urdf, package_dirs=args.package_dir, samples=args.samples, seed=args.seed)
+    report = verify(
+        args.urdf,
+        package_dirs=args.package_dir,
+        locked_joints=dict(args.lock) or None,
+        samples=args.samples,
+        seed=args.seed,
+    )
     print(f"Verification of {report.urdf}: {report.samples} random states, seed {report.seed}")
     print()
     print(
