@@ -12,10 +12,12 @@ zero-order hold), and over that step :math:`M(q)` and :math:`C\dot q + G` move o
 :math:`\tfrac{1}{2}\,\Delta t\,M^{-1}\tfrac{d}{dt}(\dots)`, largest on light distal links
 of fast arms, and the steady tracking error is that error divided by the reaching gains
 (measured: proportional to :math:`1/k`). With the paper's gains (:math:`k_1 = k_2 = 35`,
-:math:`\beta = 3`) and a 1 ms step, the nominal final-second error is 2.5e-3 rad on the
-Panda-like arm and 3.8e-3 rad on 7- to 30-joint chains; with :data:`DEFAULT_GAINS`
-(:math:`k_1 = k_2 = 300`, :math:`\beta = 0.5`) it is below 5e-4 rad on all of them, and the
-surface is reached from a 0.1 rad offset in 0.7 s instead of 3.3 s. Larger gains lower the error
+:math:`\beta = 3`) and a 1 ms step, the nominal error over the last second of the default
+5 s run is 8.6e-4 rad on the Panda-like arm and 1.9e-3 to 3.8e-3 rad on chains of 5 to 30
+joints; with :data:`DEFAULT_GAINS` (:math:`k_1 = k_2 = 300`, :math:`\beta = 0.5`) it is 8e-5
+rad on the Panda-like arm and at most 4.6e-4 rad on every chain from 2 to 30 joints, and the
+error settles (to 1e-3 rad) from a 0.1 rad offset in 0.7 s instead of 3.3 s. Larger gains
+lower the error
 further but amplify measurement noise and, once :math:`k\beta\gamma|\dot e|^{\gamma-1}\Delta t`
 approaches 1, destabilize the sampled loop (a 30-joint chain diverges at :math:`k = 3000`,
 :math:`\beta = 3`); :math:`\beta = 0.5` keeps that product below 1 up to :math:`|\dot e|`
