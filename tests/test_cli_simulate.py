@@ -48,6 +48,8 @@ def test_replicate_options_change_the_scenario(tmp_path):
             "0.2",
             "--v0",
             "4",
+            "--control",
+            "continuous",
             "--mass-scale",
             "1.1",
             "0.9",
@@ -58,6 +60,7 @@ def test_replicate_options_change_the_scenario(tmp_path):
     )
     a = json.loads(out.read_text())["assumptions"]
     assert a["controller_model"] == "pinocchio" and a["law"] == "printed"
+    assert a["control"].startswith("continuous")
     assert a["q0"] == [0.2] * 3 and a["v0"] == [4.0] * 3 and a["mass_scale"] == [1.1, 0.9, 1.0]
 
 

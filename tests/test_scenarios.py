@@ -42,6 +42,7 @@ def test_run_carries_assumptions_and_both_controller_models_agree():
         ({"law": "typo"}, "law"),
         ({"controller": "pid"}, "controller"),
         ({"integrator": "ode45"}, "integrator"),
+        ({"control": "analog"}, "control"),
         ({"duration": 0.0}, "duration"),
         ({"dt": 0.0}, "dt"),
         ({"mass_scale": [1.1, 0.0, 1.0]}, "mass_scale"),

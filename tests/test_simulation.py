@@ -233,3 +233,30 @@ def test_progress_bar_goes_to_stderr(arm, capsys):
     captured = capsys.readouterr()
     assert captured.out == ""
     assert "step" in captured.err
+
+
+def test_continuous_control_makes_nominal_computed_torque_exact_to_rk4_accuracy(arm):
+    r = simulate(arm, ComputedTorque(arm), PAPER_REFERENCE, 2.0, control="continuous")
+    half = simulate(arm, ComputedTorque(arm), PAPER_REFERENCE, 2.0, dt=5e-4, control="continuous")
+    assert np.max(np.abs(r.e)) < 1e-9
+    assert np.max(np.abs(r.e)) / np.max(np.abs(half.e)) > 8.0  # fourth order, not first
+    assert r.metadata["control"].startswith("continuous")
+
+
+def test_continuous_control_with_limits_noise_and_disturbance_runs(arm):
+    r = simulate(
+        arm,
+        TSMC(arm),
+        PAPER_REFERENCE,
+        0.3,
+        q0=0.0,
+        v0=0.0,
+        noise=1e-4,
+        seed=0,
+        torque_limits=20.0,
+        disturbance=lambda t: np.full(3, 0.1),
+        control="continuous",
+    )
+    assert r.complete and np.max(np.abs(r.tau)) <= 20.0
+    with pytest.raises(ParameterError, match="control"):
+        simulate(arm, TSMC(arm), PAPER_REFERENCE, 0.3, control="analog")

@@ -37,7 +37,7 @@ from .errors import ParameterError
 from .models.base import DynamicsModel, FloatArray
 from .references import PAPER_REFERENCE
 from .result import Result
-from .simulation import INTEGRATORS, simulate
+from .simulation import CONTROLS, INTEGRATORS, simulate
 
 logger = logging.getLogger(__name__)
 
@@ -73,6 +73,8 @@ class PaperScenario:
         law: ``"derived"`` or ``"printed"`` form of the |ė| term.
         controller: ``"tsmc"`` (eq. 16), ``"tsmc-discontinuous"`` (eq. 14) or ``"ctc"``.
         integrator: ``"rk4"`` or ``"euler"``.
+        control: ``"zoh"`` (digital control held over each step) or ``"continuous"``
+            (re-evaluated at every RK4 stage, like a continuous Simulink block).
         gains: Gains replacing the defaults of ``controller`` (name -> value).
 
     Raises:
@@ -91,6 +93,7 @@ class PaperScenario:
     controller: str = "tsmc"
     integrator: str = "rk4"
     gains: dict[str, Any] | None = None
+    control: str = "zoh"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -99,6 +102,8 @@ class PaperScenario:
             raise ParameterError("law", self.law, " or ".join(map(repr, LAWS)))
         if self.controller not in CONTROLLERS:
             raise ParameterError("controller", self.controller, ", ".join(CONTROLLERS))
+        if self.control not in CONTROLS:
+            raise ParameterError("control", self.control, " or ".join(CONTROLS))
         if self.integrator not in INTEGRATORS:
             raise ParameterError("integrator", self.integrator, " or ".join(INTEGRATORS))
         as_vector("q0", self.q0, 3, broadcast=True)
@@ -166,7 +171,9 @@ class PaperScenario:
             "noise_distribution": "uniform in +-noise on measured q and dq/dt, every step",
             "seed": self.seed,
             "integrator": self.integrator,
-            "control": "zero-order hold at 1/dt",
+            "control": "zero-order hold at 1/dt"
+            if self.control == "zoh"
+            else "continuous (re-evaluated at every RK4 stage)",
             "plant": "Pinocchio ABA on planar_3dof.urdf with scaled link masses",
             "controller_model": self.model,
             "controller": self.controller,
@@ -198,6 +205,7 @@ class PaperScenario:
             seed=self.seed,
             integrator=self.integrator,  # type: ignore[arg-type]
             progress=progress,
+            control=self.control,  # type: ignore[arg-type]
         )
         result.metadata["assumptions"] = self.assumptions()
         result.metadata["paper_iae"] = list(PAPER_IAE)
@@ -244,6 +252,12 @@ SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("controller model", "Pinocchio instead of the closed form", {"model": "pinocchio"}),
     ("law", "printed |ė|^(2-γ) term", {"law": "printed"}),
     ("integrator", "semi-implicit Euler", {"integrator": "euler"}),
+    (
+        "integrator",
+        "control re-evaluated at every RK4 stage (continuous block)",
+        {"control": "continuous"},
+    ),
+    ("combination", "q0 = 0.2, v0 = 0, 5 s (closest natural match)", {"q0": 0.2, "duration": 5.0}),
     ("noise", "noise seed 1", {"seed": 1}),
     ("noise", "no noise", {"noise": 0.0}),
 )

@@ -49,6 +49,9 @@ from .result import Result
 logger = logging.getLogger(__name__)
 
 Integrator = Literal["rk4", "euler"]
+Control = Literal["zoh", "continuous"]
+#: How the control is applied within a step: held (zero-order hold) or re-evaluated per stage.
+CONTROLS: tuple[str, ...] = ("zoh", "continuous")
 #: The fixed-step integrators: classic Runge-Kutta 4 and semi-implicit (symplectic) Euler.
 INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
 #: A velocity whose Euclidean norm exceeds this is treated as diverged, in [rad/s] (or [m/s]).
@@ -74,6 +77,7 @@ def simulate(
     torque_limits: float | Sequence[float] | FloatArray | None = None,
     integrator: Integrator = "rk4",
     progress: bool | float = False,
+    control: Control = "zoh",
 ) -> Result:
     """Simulate ``controller`` driving ``plant`` along ``reference`` for ``duration`` seconds.
 
@@ -97,6 +101,11 @@ def simulate(
         integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit).
         progress: Show a tqdm progress bar on stderr: True, or a number of seconds after which
             to show it (so short runs show none).
+        control: ``"zoh"`` (default): the torque is computed once per step and held.
+            ``"continuous"``: with RK4, the controller is re-evaluated at every stage (at the
+            stage's state and reference, with the step's noise sample), as a continuous
+            controller block in a fixed-step Simulink model would be. Recorded torques are
+            the first stage's.
 
     Returns:
         The :class:`~tsmc_pin.Result`, with ``N = round(duration / dt) + 1`` samples.
@@ -120,6 +129,7 @@ def simulate(
         disturbance,
         torque_limits,
         integrator,
+        control,
     )
     return setup.run(progress)
 
@@ -141,6 +151,7 @@ class _Setup:
         disturbance: Disturbance | None,
         torque_limits: Any,
         integrator: str,
+        control: str = "zoh",
     ) -> None:
         if not isinstance(plant, DynamicsModel):
             raise ModelError(f"the plant must be a DynamicsModel, got {type(plant).__name__}")
@@ -158,6 +169,9 @@ class _Setup:
             raise ParameterError("reference", reference, "a callable t -> (x, v, a)")
         if integrator not in INTEGRATORS:
             raise ParameterError("integrator", integrator, " or ".join(map(repr, INTEGRATORS)))
+        if control not in CONTROLS:
+            raise ParameterError("control", control, " or ".join(map(repr, CONTROLS)))
+        self.control = control
         duration = as_finite("duration", duration)
         dt = as_finite("dt", dt)
         if duration <= 0:
@@ -193,6 +207,17 @@ class _Setup:
             self.q_ref = plant.neutral() + self.x_ref
         else:
             self.q_ref = np.array([plant.configuration(x) for x in self.x_ref])
+
+        # The reference at the RK4 half steps, for control re-evaluated at every stage.
+        self.continuous = control == "continuous" and integrator == "rk4"
+        if self.continuous:
+            x_h, self.v_ref_half, self.a_ref_half = _sample_reference(
+                reference, self.t[:-1] + 0.5 * dt, nv
+            )
+            if self.euclidean:
+                self.q_ref_half = plant.neutral() + x_h
+            else:
+                self.q_ref_half = np.array([plant.configuration(x) for x in x_h])
 
         # Initial state.
         if q0 is None:
@@ -258,6 +283,10 @@ class _Setup:
         limits = self.limits
         lower = None if limits is None else -limits
         rk4 = self.integrator == "rk4"
+        continuous = self.continuous
+        if continuous:
+            q_half, v_half, a_half = self.q_ref_half, self.v_ref_half, self.a_ref_half
+        zero_nv = np.zeros(nv)
         h, h2, h6 = dt, 0.5 * dt, dt / 6.0
         limit2 = DIVERGENCE_LIMIT**2
         bar = _progress_bar(progress, steps)
@@ -280,7 +309,33 @@ class _Setup:
                 tau_hist[k] = tau
                 if has_s:
                     s_hist[k] = controller.s
-                if rk4:
+                if continuous:
+                    # The controller at every stage; the step's noise sample is held.
+                    nq_k = noise_q[k] if noisy else zero_nv
+                    nv_k = noise_v[k] if noisy else zero_nv
+                    if disturbed:
+                        d1, d2, d4 = d_full[k], d_half[k], d_full[k + 1]
+                    else:
+                        d1 = d2 = d4 = zero_nv
+                    a1 = accel(qk, vk, tau + d1)
+                    q2, v2 = advance(qk, h2 * vk), vk + h2 * a1
+                    u = law(advance(q2, nq_k), v2 + nv_k, q_half[k], v_half[k], a_half[k])
+                    if limits is not None:
+                        np.clip(u, lower, limits, out=u)
+                    a2 = accel(q2, v2, u + d2)
+                    q3, v3 = advance(qk, h2 * v2), vk + h2 * a2
+                    u = law(advance(q3, nq_k), v3 + nv_k, q_half[k], v_half[k], a_half[k])
+                    if limits is not None:
+                        np.clip(u, lower, limits, out=u)
+                    a3 = accel(q3, v3, u + d2)
+                    q4, v4 = advance(qk, h * v3), vk + h * a3
+                    u = law(advance(q4, nq_k), v4 + nv_k, q_ref[k + 1], v_ref[k + 1], a_ref[k + 1])
+                    if limits is not None:
+                        np.clip(u, lower, limits, out=u)
+                    a4 = accel(q4, v4, u + d4)
+                    q_hist[k + 1] = advance(qk, h6 * (vk + 2.0 * (v2 + v3) + v4))
+                    v_next = vk + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+                elif rk4:
                     if disturbed:
                         u1, u2, u4 = tau + d_full[k], tau + d_half[k], tau + d_full[k + 1]
                     else:
@@ -392,7 +447,7 @@ class _Setup:
             "duration": self.steps * self.dt,
             "steps": self.steps,
             "integrator": self.integrator,
-            "control": "zero-order hold",
+            "control": "continuous (every RK4 stage)" if self.continuous else "zero-order hold",
             "q0": self.x0.tolist(),
             "v0": self.v0.tolist(),
             "noise": self.noise.tolist(),

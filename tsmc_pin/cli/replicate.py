@@ -65,6 +65,13 @@ def register(subparsers: Any) -> None:
         help="plant link-mass factors, one or per link (default: 1.1)",
     )
     parser.add_argument(
+        "--control",
+        choices=("zoh", "continuous"),
+        default="zoh",
+        help="zoh: torque held over each step (default); continuous: re-evaluated at every "
+        "RK4 stage, like a continuous Simulink block",
+    )
+    parser.add_argument(
         "--seed",
         type=nonnegative_int,
         default=0,
@@ -108,7 +115,7 @@ def build_scenario(args: argparse.Namespace) -> Any:
     """The scenario of the command line (defaults: :func:`tsmc_pin.scenarios.paper_scenario`)."""
     from ..scenarios import paper_scenario
 
-    changes: dict[str, Any] = {"law": args.law, "seed": args.seed}
+    changes: dict[str, Any] = {"law": args.law, "seed": args.seed, "control": args.control}
     for name in ("q0", "v0", "mass_scale"):
         value = _one_or_three(getattr(args, name))
         if value is not None:

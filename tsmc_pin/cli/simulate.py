@@ -92,6 +92,13 @@ def register(subparsers: Any) -> None:
         "on the paper arm, 0 on a URDF)",
     )
     parser.add_argument(
+        "--control",
+        choices=("zoh", "continuous"),
+        default="zoh",
+        help="zoh: torque held over each step (default); continuous: re-evaluated at every "
+        "RK4 stage, like a continuous Simulink block",
+    )
+    parser.add_argument(
         "--seed",
         type=nonnegative_int,
         default=0,
@@ -261,6 +268,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
             "noise": args.noise if args.noise is not None else defaults["noise"],
             "seed": args.seed,
             "integrator": args.integrator,
+            "control": args.control,
             "torque_limits": _torque_limits(plant, args.torque_limit),
         },
     }
