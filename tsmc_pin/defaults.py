@@ -27,7 +27,9 @@ on the example arms.
 **The default reference** (:func:`default_reference`) gives each joint a sinusoid centred in
 its range, with an amplitude of :data:`AMPLITUDE_FRACTION` of the half-range (capped at
 :data:`MAX_AMPLITUDE_REVOLUTE` or :data:`MAX_AMPLITUDE_PRISMATIC`; continuous and unbounded
-joints swing :data:`CONTINUOUS_AMPLITUDE` about zero), an angular frequency spread around
+joints swing :data:`CONTINUOUS_AMPLITUDE` about zero; the amplitudes of the rotating joints add
+up to at most :data:`MAX_TOTAL_SWING`, so a long chain's last link turns no faster than a 6-7 DOF
+arm's), an angular frequency spread around
 :data:`BASE_OMEGA` and a phase spread over the circle (by the golden ratio, so no two joints move
 alike), slowed down where the URDF speed limit would be exceeded.
 """
