@@ -43,6 +43,7 @@ def test_run_carries_assumptions_and_both_controller_models_agree():
         ({"controller": "pid"}, "controller"),
         ({"integrator": "ode45"}, "integrator"),
         ({"control": "analog"}, "control"),
+        ({"plant_model": "simulink"}, "plant_model"),
         ({"duration": 0.0}, "duration"),
         ({"dt": 0.0}, "dt"),
         ({"mass_scale": [1.1, 0.0, 1.0]}, "mass_scale"),
@@ -155,3 +156,12 @@ def test_eq_8_with_v_half_s_squared_equals_eq_6():
         0.5 * s0**2, 2 * k1, 2 ** ((1 + rho) / 2) * k2, (1 + rho) / 2
     )
     assert bound == pytest.approx(float(theory.fast_tsm_time(s0, k1, k2, rho)), rel=1e-12)
+
+
+def test_printed_plant_model_variant_uses_the_printed_closed_form_on_both_sides():
+    scenario = scenarios.paper_scenario(plant_model="printed", duration=0.2)
+    assert scenario.plant().variant == "printed"
+    assert scenario.controller_model().variant == "printed"
+    np.testing.assert_allclose(scenario.plant().masses, [0.55, 1.1, 0.22])
+    assert scenario.assumptions()["controller_model"] == "printed"
+    assert scenario.run().complete

@@ -53,6 +53,7 @@ COMPARISON_GAINS: dict[str, dict[str, float]] = {
     "ctc": {"kp": 100.0, "kd": 20.0},
 }
 MODELS: tuple[str, ...] = ("closed-form", "pinocchio")
+PLANT_MODELS: tuple[str, ...] = ("pinocchio", "printed")
 
 ModelChoice = Literal["closed-form", "pinocchio"]
 
@@ -76,6 +77,9 @@ class PaperScenario:
         control: ``"zoh"`` (digital control held over each step) or ``"continuous"``
             (re-evaluated at every RK4 stage, like a continuous Simulink block).
         gains: Gains replacing the defaults of ``controller`` (name -> value).
+        plant_model: ``"pinocchio"`` (default: ABA on the URDF) or ``"printed"``: the paper's
+            eq. (19) as printed, typos included, as both plant and controller model (what a
+            simulation coded from the paper would run).
 
     Raises:
         ParameterError: If a field is out of range (InvalidGainError for a gain, at build time).
@@ -94,6 +98,7 @@ class PaperScenario:
     integrator: str = "rk4"
     gains: dict[str, Any] | None = None
     control: str = "zoh"
+    plant_model: str = "pinocchio"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -102,6 +107,8 @@ class PaperScenario:
             raise ParameterError("law", self.law, " or ".join(map(repr, LAWS)))
         if self.controller not in CONTROLLERS:
             raise ParameterError("controller", self.controller, ", ".join(CONTROLLERS))
+        if self.plant_model not in PLANT_MODELS:
+            raise ParameterError("plant_model", self.plant_model, " or ".join(PLANT_MODELS))
         if self.control not in CONTROLS:
             raise ParameterError("control", self.control, " or ".join(CONTROLS))
         if self.integrator not in INTEGRATORS:
@@ -131,8 +138,11 @@ class PaperScenario:
 
     def plant(self) -> DynamicsModel:
         """Pinocchio ABA on the paper URDF with the link masses scaled (J_i kept)."""
-        from .models import PinocchioModel
+        from .models import PaperModel, PinocchioModel
         from .resources import PAPER_URDF
+
+        if self.plant_model == "printed":
+            return PaperModel("printed").with_mass_scale(self.mass_scales)
 
         return PinocchioModel.from_urdf(PAPER_URDF).with_mass_scale(self.mass_scales)
 
@@ -141,6 +151,8 @@ class PaperScenario:
         from .models import PaperModel, PinocchioModel
         from .resources import PAPER_URDF
 
+        if self.plant_model == "printed":
+            return PaperModel("printed")
         if self.model == "closed-form":
             return PaperModel("corrected")
         return PinocchioModel.from_urdf(PAPER_URDF)
@@ -174,8 +186,10 @@ class PaperScenario:
             "control": "zero-order hold at 1/dt"
             if self.control == "zoh"
             else "continuous (re-evaluated at every RK4 stage)",
-            "plant": "Pinocchio ABA on planar_3dof.urdf with scaled link masses",
-            "controller_model": self.model,
+            "plant": "Pinocchio ABA on planar_3dof.urdf with scaled link masses"
+            if self.plant_model == "pinocchio"
+            else "eq. (19) as printed (typos included) with scaled link masses",
+            "controller_model": self.model if self.plant_model == "pinocchio" else "printed",
             "controller": self.controller,
             "law": self.law,
             "gains": gains,
@@ -251,6 +265,12 @@ SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ),
     ("controller model", "Pinocchio instead of the closed form", {"model": "pinocchio"}),
     ("law", "printed |ė|^(2-γ) term", {"law": "printed"}),
+    (
+        "model as printed",
+        "eq. (19) with its typos as plant and controller model",
+        {"plant_model": "printed"},
+    ),
+    ("model as printed", "same, printed law too", {"plant_model": "printed", "law": "printed"}),
     ("integrator", "semi-implicit Euler", {"integrator": "euler"}),
     (
         "integrator",
