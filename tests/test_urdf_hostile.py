@@ -68,6 +68,7 @@ REFUSALS: dict[str, str] = {
     "missing_inertia_attribute": "<inertia> of link 'l1' has no izz",
     "triangle_inequality": "link 'l1' violates the triangle inequality",
     "nan_origin": r"<origin xyz=\"nan 0 0\"> of joint 'j1' is not finite",
+    "huge_length": r"<origin xyz=\"0 0 1e308\"> of joint 'j1' is out of range",
     "short_origin": r"<origin xyz=\"1 0\"> of joint 'j1' must be 3 numbers, got 2",
     "nan_axis": r"<axis xyz=\"nan 0 1\"> of joint 'j1' is not finite",
     "zero_axis": "the axis of joint 'j1' is the zero vector",
@@ -373,6 +374,23 @@ def test_urdfdom_errors_on_stderr_become_urdf_errors(
         tp.PinocchioModel.from_urdf(HOSTILE / "nan_mass.urdf")
     _, errors = capfd.readouterr()
     assert "Inertial" not in errors  # captured, not leaked to the terminal
+
+
+def test_non_finite_dynamics_are_refused_even_past_the_number_checks(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    # Found by the fuzz: xyz="0 0 1e308" is finite, but Pinocchio's M is NaN. The magnitude
+    # cap refuses it; without the cap, the check of the built model does.
+    text = (HOSTILE / "nan_origin.urdf").read_text()
+    text = text.replace('<origin xyz="0.1 0 0"/>', '<origin xyz="0.1 0 1e308"/>')
+    text = text.replace('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>')
+    text = text.replace('xyz="nan 0 0"', 'xyz="0 0 0"')
+    path = _write(tmp_path, text)
+    with pytest.raises(tp.UrdfError, match="out of range"):
+        tp.PinocchioModel.from_urdf(path)
+    monkeypatch.setattr(urdf_mod, "MAX_MAGNITUDE", float("inf"))
+    with pytest.raises(tp.UrdfError, match="mass matrix or the gravity torques are not finite"):
+        tp.PinocchioModel.from_urdf(path)
 
 
 def test_pinocchio_exceptions_become_urdf_errors(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -93,6 +93,12 @@ _NUMERIC_ATTRIBUTES: dict[str, dict[str, tuple[int, float | None]]] = {
     "color": {"rgba": (4, None)},
 }
 
+#: Largest magnitude of a length, angle, mass, inertia, axis or scale. Numbers beyond it are
+#: no arm's, and near the float limit they overflow Pinocchio into a NaN mass matrix
+#: (xyz="0 0 1e308" does). Limits, damping and friction are exempt: huge means "unbounded".
+MAX_MAGNITUDE = 1e9
+_UNBOUNDED_TAGS = frozenset({"limit", "safety_controller", "dynamics", "calibration"})
+
 #: Relative tolerance of the inertia checks (CAD exporters round to about 6 digits).
 _INERTIA_RTOL = 1e-6
 
@@ -417,7 +423,7 @@ def _check_link_values(path: str | Path, link: etree._Element) -> None:
 
 
 def _check_numbers(path: str | Path, element: etree._Element, where: str) -> None:
-    """Check every known numeric attribute under ``element`` (count, finite, minimum)."""
+    """Check every known numeric attribute under ``element`` (count, finite, range)."""
     for child in element.iter():
         spec = _NUMERIC_ATTRIBUTES.get(child.tag) if isinstance(child.tag, str) else None
         if not spec:
@@ -426,6 +432,12 @@ def _check_numbers(path: str | Path, element: etree._Element, where: str) -> Non
             if child.get(attribute) is None:
                 continue
             values = _numbers(path, child, attribute, count, where)
+            if child.tag not in _UNBOUNDED_TAGS and max(map(abs, values)) > MAX_MAGNITUDE:
+                raise UrdfError(
+                    path,
+                    f'<{child.tag} {attribute}="{_clip(child.get(attribute, ""))}"> of '
+                    f"{where} is out of range: no value may exceed {MAX_MAGNITUDE:g} in size",
+                )
             if minimum is not None and min(values) < minimum:
                 raise UrdfError(
                     path,
@@ -638,11 +650,23 @@ def load_urdf_model(
         loaded = cls(model, urdf_path=urdf_path, package_dirs=dirs)
         if locked_joints:
             loaded = loaded.locked(locked_joints)
+        _check_finite_dynamics(loaded)
         loaded.check_mass_matrix()
     except ModelError as err:
         raise UrdfError(urdf_path, err.reason, hint=err.hint) from None
     logger.debug("loaded %s: nq=%d nv=%d", urdf_path, loaded.nq, loaded.nv)
     return loaded
+
+
+def _check_finite_dynamics(model: PinocchioModel) -> None:
+    """Refuse a model whose mass matrix or gravity torques are not finite at the neutral q."""
+    import numpy as np
+
+    q = model.neutral()
+    if not (np.all(np.isfinite(model.mass_matrix(q))) and np.all(np.isfinite(model.gravity(q)))):
+        raise ModelError(
+            "the mass matrix or the gravity torques are not finite (numbers too large?)"
+        )
 
 
 def _check_locked_names(
