@@ -27,7 +27,7 @@ def table(headers: list[str], rows: list[list[Any]]) -> str:
     def cell(x: Any) -> str:
         if isinstance(x, float):
             return "–" if not np.isfinite(x) else (f"{x:.4g}" if abs(x) < 1e5 else f"{x:.3e}")
-        return str(x)
+        return str(x).replace("|", "\\|")
 
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     lines += ["| " + " | ".join(cell(x) for x in row) + " |" for row in rows]
