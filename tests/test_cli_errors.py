@@ -214,26 +214,90 @@ def test_bad_command_line_exits_2() -> None:
 
 
 def _interrupt(argv: list[str], ready: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    """Start ``tsmc-pin argv``, wait for ``ready`` on stderr or stdout, send SIGINT."""
+    """Start ``tsmc-pin argv``, wait until ``ready`` shows on stderr, then send SIGINT."""
+    import threading
+
     process = subprocess.Popen(
         [*TSMC_PIN, *argv],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
-        text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while data := os.read(process.stderr.fileno(), 4096):  # type: ignore[union-attr]
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
     try:
         deadline = time.monotonic() + 60
-        os.set_blocking(process.stderr.fileno(), False)  # type: ignore[union-attr]
-        seen = ""
-        while ready not in seen and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.2)
-            seen += process.stderr.read() or ""  # type: ignore[union-attr]
-        time.sleep(1.0)  # let it do some work
+        while time.monotonic() < deadline and process.poll() is None:
+            if ready.encode() in b"".join(chunks):
+                break
+            time.sleep(0.1)
+        time.sleep(0.5)  # let it do some work
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=60)
+        out = process.stdout.read()  # type: ignore[union-attr]
+        process.wait(timeout=60)
+        reader.join(timeout=10)
     finally:
         if process.poll() is None:
             process.kill()
-    return subprocess.CompletedProcess(process.args, process.returncode, out, seen + err)
+    err = b"".join(chunks).decode("utf-8", errors="replace")
+    return subprocess.CompletedProcess(process.args, process.returncode, out.decode(), err)
+
+
+@pytest.mark.skipif(not _has_command("simulate"), reason="no simulate command")
+def test_ctrl_c_during_a_long_simulation_saves_the_partial_run(tmp_path: Path) -> None:
+    out = tmp_path / "out.npz"
+    done = _interrupt(
+        ["simulate", "--duration", "1000", "--save", str(out)], "simulating", tmp_path
+    )
+    assert done.returncode == 130, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    assert "partial result saved to" in done.stderr
+    from tsmc_pin.result import Result
+
+    partial = Result.load(out)
+    assert not partial.complete
+    assert 0.0 < partial.t[-1] < 1000.0
+    assert partial.metadata["interrupted"]["t"] == pytest.approx(partial.t[-1] + 1e-3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "out.npz"]  # no temp
+
+
+def test_simulate_api_raises_run_interrupted_with_the_partial_result(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import numpy as np
+
+    from tsmc_pin.controllers import Controller
+    from tsmc_pin.errors import RunInterrupted
+    from tsmc_pin.references import Constant
+    from tsmc_pin.simulation import simulate
+
+    arm = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+
+    class CtrlC(Controller):
+        """Zero torque; 'presses Ctrl-C' at the 301st call."""
+
+        name = "ctrl-c"
+
+        def __init__(self, model: tp.DynamicsModel) -> None:
+            super().__init__(model)
+            self.calls = 0
+
+        def _torque(self, q, v, q_ref, v_ref, a_ref):  # type: ignore[no-untyped-def]
+            self.calls += 1
+            if self.calls > 300:
+                raise KeyboardInterrupt
+            return np.zeros(self.model.nv)
+
+    with pytest.raises(RunInterrupted) as stop:
+        simulate(arm, CtrlC(arm), Constant(0.0), 10.0)
+    assert stop.value.t == pytest.approx(0.3)
+    partial = stop.value.result
+    assert len(partial.t) == 300 and not partial.complete
+    assert np.all(np.isfinite(partial.q))

@@ -103,8 +103,8 @@ class Result:
 
     @property
     def complete(self) -> bool:
-        """False for the partial result of a run that diverged."""
-        return "diverged" not in self.metadata
+        """False for the partial result of a run that diverged or was interrupted."""
+        return "diverged" not in self.metadata and "interrupted" not in self.metadata
 
     # Metrics (see tsmc_pin.metrics).
 

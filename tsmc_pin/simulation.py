@@ -42,7 +42,7 @@ import numpy as np
 
 from ._validation import as_finite, as_seed, as_vector, check_range
 from .controllers.base import Controller
-from .errors import ModelError, ParameterError, SimulationDiverged
+from .errors import ModelError, ParameterError, RunInterrupted, SimulationDiverged
 from .models.base import DynamicsModel, FloatArray
 from .result import Result
 
@@ -364,6 +364,15 @@ class _Setup:
             if bar is not None:
                 bar.close()
             raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
+        except KeyboardInterrupt:  # Ctrl-C: keep the samples whose torques were applied
+            if bar is not None:
+                bar.close()
+            t_stop = float(self.t[k])
+            partial = None
+            if k > 0:
+                extra = {"interrupted": {"t": t_stop}}
+                partial = self._result(k, q_hist, v_hist, tau_hist, s_hist, 0.0, extra=extra)
+            raise RunInterrupted(t_stop, partial) from None
         finally:
             elapsed = time.perf_counter() - started
         if bar is not None:

@@ -286,7 +286,7 @@ def _urdf_defaults(model: Any, controller: str) -> tuple[Any, float, dict[str, A
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import SimulationDiverged
+    from ..errors import RunInterrupted, SimulationDiverged
     from ..io import write_json
     from ..simulation import simulate
 
@@ -315,6 +315,15 @@ def run(args: argparse.Namespace) -> int:
                 f"partial result up to t = {err.result.t[-1]:.6g} s saved to {path}",
                 file=sys.stderr,
             )
+        raise
+    except RunInterrupted as stop:  # Ctrl-C: save what was done, then exit 130
+        if args.save and stop.result is not None:
+            path = stop.result.save(args.save)
+            print(
+                f"tsmc-pin: interrupted at t = {stop.t:.6g} s; partial result saved to {path}",
+                file=sys.stderr,
+            )
+            return 130
         raise
     elapsed = time.perf_counter() - started
     summary = result.summary()
