@@ -407,20 +407,23 @@ class ArmScene:
     # Motion.
 
     def _sampled_points(self, frames: Trajectory) -> FloatArray:
+        """Corners of every geometry's bounding box at every frame (arm and ghost), world [m]."""
         import pinocchio as pin
 
         points = []
         for visualizer, qs in ((self.arm, frames.q), (self.ghost, frames.q_ref)):
             if visualizer is None or qs is None:
                 continue
+            corners = _local_corners(visualizer.visual_model)  # (ngeoms, 8, 3)
             data = visualizer.visual_data
             for q in qs:
                 pin.forwardKinematics(self.model, visualizer.data, q)
                 pin.updateGeometryPlacements(
                     self.model, visualizer.data, visualizer.visual_model, data
                 )
-                points.extend(placement.translation.copy() for placement in data.oMg)
-        return np.array(points)
+                for box, placement in zip(corners, data.oMg):
+                    points.append(box @ placement.rotation.T + placement.translation)
+        return np.concatenate(points) if points else np.zeros((0, 3))
 
     def animation(self, frames: Trajectory, fps: float) -> list[dict[str, Any]]:
         """The Meshcat animation (``SetAnimation``'s lowered clips) of resampled ``frames``.
@@ -556,6 +559,25 @@ def _ghost_viewer(viewer: Any) -> Any:
     return ghost
 
 
+def _local_corners(geometry: pin.GeometryModel) -> FloatArray:
+    """The 8 corners of each geometry's local bounding box (mesh scale applied), in [m].
+
+    A geometry without a bounding box (a plane, say) counts as its origin.
+    """
+    signs = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    out = np.zeros((len(geometry.geometryObjects), 8, 3))
+    for index, obj in enumerate(geometry.geometryObjects):
+        try:
+            obj.geometry.computeLocalAABB()
+            low = np.asarray(obj.geometry.aabb_local.min_, dtype=float)
+            high = np.asarray(obj.geometry.aabb_local.max_, dtype=float)
+        except (AttributeError, RuntimeError):  # pragma: no cover - no bounding box
+            continue
+        if np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high >= low):
+            out[index] = (low + signs * (high - low)) * np.asarray(obj.meshScale, dtype=float)
+    return out
+
+
 class _Lowered:
     """Something with a ``lower()``, as ``SetAnimation`` expects of an animation."""
 
@@ -595,8 +617,9 @@ def camera_pose(points: FloatArray, style: ViewerStyle) -> tuple[FloatArray, Flo
     target = (lower + upper) / 2
     centred = points - target
     # The normal of the plane of least spread: the last principal axis.
-    _, _, axes = np.linalg.svd(centred - centred.mean(axis=0), full_matrices=True)
-    normal = axes[-1] if len(points) >= 3 else np.array([0.0, -1.0, 0.0])
+    spread = centred - centred.mean(axis=0)
+    _, axes = np.linalg.eigh(spread.T @ spread)  # ascending eigenvalues
+    normal = axes[:, 0] if len(points) >= 3 else np.array([0.0, -1.0, 0.0])
     up = np.array([0.0, 0.0, 1.0])
     if abs(normal @ up) > 0.9:  # motion in a horizontal plane: look from the side, above
         normal = np.array([0.0, -1.0, 0.0])
@@ -615,7 +638,7 @@ def camera_pose(points: FloatArray, style: ViewerStyle) -> tuple[FloatArray, Flo
     right /= np.linalg.norm(right)
     image_up = np.cross(back, right)
     half = math.tan(math.radians(CAMERA_FOV_DEG) / 2) * style.fill
-    margin = 0.05 * float(np.max(upper - lower)) + 0.02  # the geometry around the origins
+    margin = 0.02 * float(np.max(upper - lower)) + 0.01
     u = np.abs(centred @ right) + margin
     v = np.abs(centred @ image_up) + margin
     w = centred @ back
