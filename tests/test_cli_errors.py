@@ -301,3 +301,19 @@ def test_simulate_api_raises_run_interrupted_with_the_partial_result(
     partial = stop.value.result
     assert len(partial.t) == 300 and not partial.complete
     assert np.all(np.isfinite(partial.q))
+
+
+@pytest.mark.skipif(not _has_command("sweep"), reason="no sweep command")
+def test_ctrl_c_during_a_sweep_saves_the_finished_runs(tmp_path: Path) -> None:
+    config = Path(__file__).parents[1] / "examples" / "paper_monte_carlo.toml"
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--config", str(config), "--samples", "2000", "--duration", "0.5"]
+    argv += ["--workers", "1", "--output", str(out), "--no-plots"]
+    done = _interrupt(argv, "paper-monte-carlo:", tmp_path)
+    assert done.returncode == 130, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    assert "runs finished, saved to" in done.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert "runs.csv" in names and not any(n.startswith(".") for n in names)  # no temp files
+    rows = (out / "runs.csv").read_text().strip().splitlines()
+    assert 1 < len(rows) < 2001  # a header and some, not all, of the runs
