@@ -16,7 +16,7 @@ def register(subparsers: Any) -> None:
         "replicate",
         help="run the paper's experiment and compare the IAE with Table II",
         description="Simulate Section V of the paper (Table I arm, q_d = 0.2 + 2 sin 2t, "
-        "+-10 %% mass uncertainty, +-1e-4 noise, 1 ms step, beta = 3, gamma = 1.5, "
+        "+-10 % mass uncertainty, +-1e-4 noise, 1 ms step, beta = 3, gamma = 1.5, "
         "k1 = k2 = 35, rho = 0.9) with the assumptions the paper leaves open stated, and print "
         "our IAE beside Table II. --sensitivity varies those assumptions; --evidence checks the "
         "reaching law of (17), the finite-time bounds of (6)/(8) and compares controllers.",

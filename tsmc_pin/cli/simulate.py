@@ -16,6 +16,16 @@ CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
     "ctc": ("kp", "kd"),
 }
 ALL_GAINS = ("beta", "gamma", "k1", "k2", "rho", "k", "kp", "kd")
+GAIN_HELP = {
+    "beta": "surface gain β > 0 (tsmc, tsmc-discontinuous; default 3)",
+    "gamma": "surface exponent γ in (1, 2) (tsmc, tsmc-discontinuous; default 1.5)",
+    "k1": "linear reaching gain k1 > 0 (tsmc; default 35)",
+    "k2": "power reaching gain k2 > 0 (tsmc; default 35)",
+    "rho": "power reaching exponent ρ in (0, 1) (tsmc; default 0.9)",
+    "k": "switching gain k > 0 (tsmc-discontinuous; default 35)",
+    "kp": "proportional gain Kp > 0 (ctc; default 100)",
+    "kd": "derivative gain Kd > 0 (ctc; default 20)",
+}
 
 
 def register(subparsers: Any) -> None:
@@ -24,7 +34,7 @@ def register(subparsers: Any) -> None:
         help="simulate a controller on the paper arm or any URDF arm",
         description="Run one closed-loop simulation and print IAE, RMS error, the final error "
         "and the peak torque per joint. Without --urdf it is the paper's arm and scenario "
-        "(q_d = 0.2 + 2 sin 2t, masses +10 %%, noise 1e-4, q0 = v0 = 0, 10 s); with --urdf the "
+        "(q_d = 0.2 + 2 sin 2t, masses +10 %, noise 1e-4, q0 = v0 = 0, 10 s); with --urdf the "
         "plant is Pinocchio on that URDF and the reference a sinusoid per joint inside its "
         "limits. Every setting can be changed.",
     )
@@ -131,7 +141,14 @@ def register(subparsers: Any) -> None:
     )
     gains = parser.add_argument_group("gains (scalar or one per joint)")
     for name in ALL_GAINS:
-        gains.add_argument(f"--{name}", type=finite_float, nargs="+", default=None, metavar="G")
+        gains.add_argument(
+            f"--{name}",
+            type=finite_float,
+            nargs="+",
+            default=None,
+            metavar="G",
+            help=GAIN_HELP[name],
+        )
     parser.add_argument("--json", default=None, metavar="FILE", help="write the metrics as JSON")
     parser.add_argument(
         "--plots", default=None, metavar="DIR", help="write the figures (PNG) into DIR"
