@@ -27,8 +27,15 @@ def _has_command(name: str) -> bool:
     return importlib.util.find_spec(f"tsmc_pin.cli.{name}") is not None
 
 
-#: The commands that take --urdf and load it first.
-COMMANDS = [name for name in ("verify", "inspect") if _has_command(name)]
+#: The commands that take --urdf and load it first (view writes an HTML file: no server).
+COMMANDS = [name for name in ("verify", "inspect", "simulate", "view") if _has_command(name)]
+
+
+def _argv(command: str, urdf: Path, folder: Path) -> list[str]:
+    extra = ["--html", str(folder / "replay.html")] if command == "view" else []
+    return [command, "--urdf", str(urdf), *extra]
+
+
 TSMC_PIN = [sys.executable, "-m", "tsmc_pin"]
 
 
@@ -58,12 +65,13 @@ INSPECT_REPORTS = {
 @pytest.mark.parametrize("command", COMMANDS)
 @pytest.mark.parametrize("name", sorted(REFUSALS))
 def test_hostile_urdf_exits_2_with_one_line(
-    command: str, name: str, capsys: pytest.CaptureFixture[str]
+    command: str, name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     import re
 
     path = HOSTILE / f"{name}.urdf"
-    status = main([command, "--urdf", str(path)])
+    status = main(_argv(command, path, tmp_path))
+    assert list(tmp_path.iterdir()) == []  # nothing written
     captured = capsys.readouterr()
     if command == "inspect" and name in INSPECT_REPORTS:
         assert status == 1
@@ -80,9 +88,9 @@ def test_hostile_urdf_exits_2_with_one_line(
 def test_missing_urdf_and_folder_exit_2(
     command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main([command, "--urdf", str(tmp_path / "none.urdf")]) == 2
+    assert main(_argv(command, tmp_path / "none.urdf", tmp_path)) == 2
     _assert_one_error_line(capsys.readouterr().err, "no such file")
-    assert main([command, "--urdf", str(tmp_path)]) == 2
+    assert main(_argv(command, tmp_path, tmp_path)) == 2
     _assert_one_error_line(capsys.readouterr().err, "it is a folder")
 
 
@@ -113,7 +121,7 @@ def test_external_entity_is_not_read_by_the_cli(tmp_path: Path) -> None:
         '<robot name="&s;"><link name="base"/></robot>'
     )
     for command in COMMANDS:
-        done = _run([command, "--urdf", str(urdf)])
+        done = _run(_argv(command, urdf, tmp_path))
         assert done.returncode == 2
         _assert_one_error_line(done.stderr, "DOCTYPE")
         assert "TOP-SECRET" not in done.stdout + done.stderr
