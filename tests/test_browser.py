@@ -44,7 +44,7 @@ def browser() -> Iterator[Chromium]:
             "no Chromium found (install Debian's 'chromium' or set TSMC_PIN_CHROMIUM): "
             "the browser tests cannot run"
         )
-        if os.environ.get("CI"):
+        if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
             pytest.fail(f"{message}, and under CI they must", pytrace=False)
         pytest.skip(message)
     with Chromium(executable) as chromium:
