@@ -196,3 +196,18 @@ def test_paper_gains_track_worse_under_the_zero_order_hold() -> None:
     paper = simulate(model, TSMC(model, **defaults.PAPER_GAINS), ref, 3.0)
     assert paper.max_abs_error_final().max() > 1e-3
     assert paper.max_abs_error_final().max() > 4 * ours.max_abs_error_final().max()
+
+
+def test_a_joint_without_range_is_held_with_a_warning(
+    tmp_path, caplog: pytest.LogCaptureFixture
+) -> None:
+    text = arms.planar_2dof_urdf().replace(
+        'lower="-2.8" upper="2.8" effort="30"', 'lower="0" upper="0" effort="30"'
+    )
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    model = tp.PinocchioModel.from_urdf(path)
+    with caplog.at_level(logging.WARNING, logger="tsmc_pin.defaults"):
+        ref = defaults.default_reference(model)
+    assert ref.amplitude[1] == 0.0 and ref.amplitude[0] > 0
+    assert "joint2 has no range" in caplog.text

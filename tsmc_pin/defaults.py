@@ -162,6 +162,13 @@ def default_reference(model: DynamicsModel, *, omega: float = BASE_OMEGA) -> Sin
         offset[i] = (lower[i] + upper[i]) / 2.0
         cap = MAX_AMPLITUDE_PRISMATIC if kind == "prismatic" else angle_cap
         amplitude[i] = min(AMPLITUDE_FRACTION * (upper[i] - lower[i]) / 2.0, cap)
+        if amplitude[i] <= 0:
+            logger.warning(
+                "joint %s has no range in the URDF (lower = upper = %g): the default reference "
+                "holds it there; give it <limit lower=... upper=...> or lock it",
+                model.joint_names[i] if len(model.joint_names) == n else i,
+                lower[i],
+            )
     spread = (np.arange(1, n + 1) * _GOLDEN) % 1.0
     omegas = omega * (1.0 - OMEGA_SPREAD / 2.0 + OMEGA_SPREAD * spread)
     speeds = velocity_limits(model)
