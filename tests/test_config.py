@@ -63,6 +63,7 @@ duration = 1.0
     assert isinstance(setup["reference"], Sinusoid)
     assert setup["reference"].omega == 1.5
     assert setup["kwargs"]["duration"] == 1.0
+    assert setup["kwargs"]["control"] == "zoh"
 
 
 def test_reference_leaving_the_limits_is_refused_or_clipped(tmp_path: Path) -> None:
@@ -106,6 +107,7 @@ torque_limits = 2.0
         ("[simulation]\ndt = 0.0\n", "dt"),
         ("[simulation]\nduration = -1.0\n", "duration"),
         ("[simulation]\nintegrator = 'rk45'\n", "integrator"),
+        ("[simulation]\ncontrol = 'foh'\n", "control"),
         ("[uncertainty]\nseed = -3\n", "seed"),
         ("[uncertainty]\nnoise = -1e-4\n", "noise"),
         ("[model]\nlocked_joints = 3\n", "locked_joints"),

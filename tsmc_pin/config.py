@@ -23,6 +23,7 @@ A user's experiment on their own arm is one file they can commit::
     duration = 5.0
     dt = 0.001
     integrator = "rk4"
+    control = "zoh"                    # or "continuous" (re-evaluated at every RK4 stage)
     torque_limits = "urdf"             # or a number, or one per joint; leave out for none
     # q0 = [...]; v0 = [...]           # default: the reference's start
 
@@ -64,6 +65,7 @@ _TABLES: dict[str, dict[str, str]] = {
         "duration": "duration",
         "dt": "dt",
         "integrator": "integrator",
+        "control": "control",
         "torque_limits": "torque_limits",
         "q0": "q0",
         "v0": "v0",
@@ -98,6 +100,7 @@ class ScenarioConfig:
         duration: Simulated time in [s].
         dt: Step in [s].
         integrator: ``"rk4"`` or ``"euler"``.
+        control: ``"zoh"`` (held over each step, as on a robot) or ``"continuous"``.
         torque_limits: ``"urdf"``, a number or one per joint in [N m]; None for none.
         check_torques: With torque limits, refuse a reference whose inverse dynamics needs
             more (saying which joint, when and how much) instead of running it.
@@ -119,6 +122,7 @@ class ScenarioConfig:
     duration: float | None = None
     dt: float = 1e-3
     integrator: str = "rk4"
+    control: str = "zoh"
     torque_limits: Any = None
     check_torques: bool = True
     q0: Any = None
@@ -150,6 +154,8 @@ class ScenarioConfig:
             raise ParameterError("[simulation] integrator", self.integrator, "'rk4' or 'euler'")
         if self.duration is not None and not as_finite("[simulation] duration", self.duration) > 0:
             raise ParameterError("[simulation] duration", self.duration, "> 0 [s]")
+        if self.control not in ("zoh", "continuous"):
+            raise ParameterError("[simulation] control", self.control, "'zoh' or 'continuous'")
         if not as_finite("[simulation] dt", self.dt) > 0:
             raise ParameterError("[simulation] dt", self.dt, "> 0 [s]")
         if not as_finite("[uncertainty] noise", self.noise) >= 0:
@@ -312,6 +318,7 @@ class ScenarioConfig:
                 "noise": float(self.noise),
                 "seed": self.seed,
                 "integrator": self.integrator,
+                "control": self.control,
                 "torque_limits": limits,
             },
         }
