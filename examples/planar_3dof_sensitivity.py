@@ -20,7 +20,7 @@ from tsmc_pin.models import PaperModel, PinocchioModel
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.resources import PAPER_URDF
 from tsmc_pin.simulation import simulate
-from tsmc_pin.theory import finite_time_report, reaching_law_check
+from tsmc_pin.theory import finite_time_report, reaching_law_check, surface_start
 
 
 def table(headers: list[str], rows: list[list[Any]]) -> str:
@@ -100,17 +100,40 @@ def main() -> None:
 
     print("\n## Evidence (a): the reaching law of (17) along the closed loop\n")
     evidence_a = []
+    start = surface_start(3.0, 1.5, -0.5, *PAPER_REFERENCE(0.0)[:2])
     for law in ("derived", "printed"):
         controller = TSMC(nominal, law=law)
         run = simulate(nominal, controller, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
         check = reaching_law_check(run, controller, nominal)
         random_states = reaching_law_residual(nominal, law, 1000, 0)
+        on_surface = simulate(nominal, controller, PAPER_REFERENCE, 1.0, q0=start[0], v0=start[1])
+        fd = reaching_law_check(on_surface, controller, nominal)["rms_residual_fd"]
+        two_e_dot = float(np.sqrt(np.mean((2 * np.minimum(on_surface.e_dot, 0.0)) ** 2)))
         evidence_a.append(
-            [law, check["max_residual_exact"], check["relative_exact"], random_states]
+            [
+                law,
+                check["max_residual_exact"],
+                check["relative_exact"],
+                random_states,
+                fd,
+                two_e_dot,
+                float(np.max(np.abs(on_surface.s))),
+            ]
         )
     out["reaching_law"] = evidence_a
     print(
-        table(["law", "max abs(ṡ − ṡ₁₇), run", "relative", "max, 1000 random states"], evidence_a)
+        table(
+            [
+                "law",
+                "max abs(ṡ − ṡ₁₇), run",
+                "relative",
+                "max, 1000 random states",
+                "RMS(finite diff. − ṡ₁₇), surface start",
+                "RMS 2ė⁻",
+                "max abs s, surface start",
+            ],
+            evidence_a,
+        )
     )
 
     print("\n## Evidence (b): finite-time convergence against eq. (6)/(8)\n")

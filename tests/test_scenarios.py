@@ -165,3 +165,17 @@ def test_printed_plant_model_variant_uses_the_printed_closed_form_on_both_sides(
     np.testing.assert_allclose(scenario.plant().masses, [0.55, 1.1, 0.22])
     assert scenario.assumptions()["controller_model"] == "printed"
     assert scenario.run().complete
+
+
+@pytest.mark.parametrize("law", ["derived", "printed"])
+def test_finite_differences_of_s_follow_the_reaching_law_only_for_the_derived_law(arm, law):
+    controller = TSMC(arm, law=law)
+    x0, v0 = theory.surface_start(3.0, 1.5, -0.5, *(np.full(3, c) for c in (0.2, 4.0)))
+    r = simulate(arm, controller, PAPER_REFERENCE, 1.0, q0=x0, v0=v0)
+    np.testing.assert_allclose(r.s[0], 0.0, atol=1e-12)
+    check = theory.reaching_law_check(r, controller, arm)
+    two_e_dot = float(np.sqrt(np.mean((2 * np.minimum(r.e_dot, 0.0)) ** 2)))
+    if law == "derived":
+        assert check["rms_residual_fd"] < 0.1 * two_e_dot
+    else:
+        assert check["rms_residual_fd"] == pytest.approx(two_e_dot, rel=0.05)

@@ -74,7 +74,10 @@ def reaching_law_check(
         plant's acceleration under the applied torque, at every sample; ``relative_exact`` the
         same divided by max |ṡ_(17)|; ``rms_relative_fd``: RMS of the central-difference ṡ of the
         recorded s minus ṡ_(17), divided by the RMS of ṡ_(17) (a discretization-limited
-        figure, O(dt) under zero-order hold).
+        figure, O(dt) under zero-order hold); ``rms_residual_fd`` the same without the
+        division, in [1/s]. On a run that starts on the surface with ė < 0 (see
+        :func:`surface_start`) the printed law's finite-difference residual is the RMS of 2ė,
+        the derived law's is O(dt).
 
     Raises:
         ParameterError: If the result has no sliding variable or too few samples.
@@ -95,11 +98,27 @@ def reaching_law_check(
     fd = (result.s[2:] - result.s[:-2]) / (dt[1:] + dt[:-1])[:, None]
     fd_error = fd - target[1:n]
     rms_target = float(np.sqrt(np.mean(target[1:n] ** 2))) or 1.0
+    rms_fd = float(np.sqrt(np.mean(fd_error**2)))
     return {
         "max_residual_exact": exact,
         "relative_exact": exact / scale,
-        "rms_relative_fd": float(np.sqrt(np.mean(fd_error**2))) / rms_target,
+        "rms_residual_fd": rms_fd,
+        "rms_relative_fd": rms_fd / rms_target,
     }
+
+
+def surface_start(
+    beta: float, gamma: float, e_dot0: float, x_ref0: Any, v_ref0: Any
+) -> tuple[FloatArray, FloatArray]:
+    """Initial (x0, v0) on the surface s = 0 with error rate ``e_dot0`` on every joint.
+
+    ``e0 = -β sig(ė0)^γ`` makes ``s(0) = e0 + β sig(ė0)^γ = 0``. With ``e_dot0 < 0`` the whole
+    sliding phase has ė < 0, where the printed law (16) departs from the reaching law.
+    """
+    e0 = -beta * np.copysign(abs(e_dot0) ** gamma, e_dot0)
+    x0 = np.asarray(x_ref0, dtype=np.float64) + e0
+    v0 = np.asarray(v_ref0, dtype=np.float64) + e_dot0
+    return x0, v0
 
 
 def finite_time_report(

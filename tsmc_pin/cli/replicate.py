@@ -229,17 +229,28 @@ def _evidence(scenario: Any) -> dict[str, Any]:
     from ..resources import PAPER_URDF
     from ..scenarios import comparison
     from ..simulation import simulate
-    from ..theory import finite_time_report, reaching_law_check
+    from ..theory import finite_time_report, reaching_law_check, surface_start
 
     nominal = PinocchioModel.from_urdf(PAPER_URDF)
     out: dict[str, Any] = {}
-    print("\n(a) Reaching law of (17) along a noise-free nominal run (q0 = 0, v0 = 0, 2 s):")
+    print(
+        "\n(a) Reaching law of (17), noise-free nominal runs: ṡ from eq. (12) with the "
+        "plant's acceleration (q0 = v0 = 0, 2 s), and the finite difference of the recorded "
+        "s on a run that starts on s = 0 with ė = -0.5 rad/s (1 s):"
+    )
     rows = []
+    start = surface_start(3.0, 1.5, -0.5, *PAPER_REFERENCE(0.0)[:2])
     for law in ("derived", "printed"):
         controller = TSMC(nominal, law=law)
         run = simulate(nominal, controller, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
         check = reaching_law_check(run, controller, nominal)
         check["random_states_residual"] = reaching_law_residual(nominal, law, 1000, 0)
+        on_surface = simulate(nominal, controller, PAPER_REFERENCE, 1.0, q0=start[0], v0=start[1])
+        fd = reaching_law_check(on_surface, controller, nominal)
+        check["surface_start_rms_residual_fd"] = fd["rms_residual_fd"]
+        check["surface_start_rms_two_e_dot"] = float(
+            np.sqrt(np.mean((2 * np.minimum(on_surface.e_dot, 0.0)) ** 2))
+        )
         out[f"reaching_law_{law}"] = check
         rows.append(
             (
@@ -247,11 +258,21 @@ def _evidence(scenario: Any) -> dict[str, Any]:
                 check["max_residual_exact"],
                 check["relative_exact"],
                 check["random_states_residual"],
+                check["surface_start_rms_residual_fd"],
+                check["surface_start_rms_two_e_dot"],
             )
         )
     print(
         format_table(
-            ["law", "max |ṡ - ṡ(17)| on run", "relative", "max over 1000 random states"], rows
+            [
+                "law",
+                "max |ṡ - ṡ(17)|, run",
+                "relative",
+                "max, 1000 random states",
+                "RMS finite diff. - ṡ(17)",
+                "RMS 2ė⁻",
+            ],
+            rows,
         )
     )
     print("\n(b) Finite time, noise-free nominal run from q0 = 0, v0 = 0, threshold 1e-2:")
