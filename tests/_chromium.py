@@ -43,6 +43,8 @@ FLAGS = (
     "--no-first-run",
     "--no-default-browser-check",
     "--mute-audio",
+    "--disable-breakpad",
+    "--disable-crash-reporter",
     "--hide-scrollbars",
     "--remote-debugging-address=127.0.0.1",
     "--remote-debugging-port=0",
@@ -199,6 +201,16 @@ class Chromium:
         self._loop.close()
         self._log.close()
         shutil.rmtree(self._profile, ignore_errors=True)
+
+    def leftovers(self) -> list[int]:
+        """Process ids still in the browser's process group (none after :meth:`close`)."""
+        found = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            with contextlib.suppress(OSError, IndexError, ValueError):
+                fields = stat.read_text().rsplit(") ", 1)[1].split()
+                if int(fields[2]) == self.process.pid and fields[0] != "Z":
+                    found.append(int(stat.parent.name))
+        return found
 
     def __enter__(self) -> Chromium:
         return self

@@ -49,6 +49,8 @@ def browser() -> Iterator[Chromium]:
         pytest.skip(message)
     with Chromium(executable) as chromium:
         yield chromium
+    if Path("/proc").is_dir():
+        assert chromium.leftovers() == [], "Chromium left processes behind"
 
 
 def motion(model: tp.PinocchioModel, duration: float, offset: float) -> tuple:
