@@ -211,3 +211,13 @@ def test_a_joint_without_range_is_held_with_a_warning(
         ref = defaults.default_reference(model)
     assert ref.amplitude[1] == 0.0 and ref.amplitude[0] > 0
     assert "joint2 has no range" in caplog.text
+
+
+@pytest.mark.parametrize("dof", [2, 30])
+def test_without_the_hold_any_gains_track_any_chain(dof: int) -> None:
+    """Continuous control (re-evaluated at every RK4 stage): the law linearizes exactly, so
+    even the paper's low gains track 2 and 30 joints alike, to integration accuracy."""
+    model = chain(dof)
+    ref = defaults.default_reference(model)
+    result = simulate(model, TSMC(model, **defaults.PAPER_GAINS), ref, 3.0, control="continuous")
+    assert result.max_abs_error_final().max() < 1e-6

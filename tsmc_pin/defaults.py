@@ -10,19 +10,20 @@ controller holds its torque over a sample (the simulator's zero-order hold), and
 :math:`M(q)` and :math:`C\dot q + G` move on while :math:`\tau` does not: each joint sees an
 acceleration error of about :math:`\tfrac{1}{2}\,\Delta t\,M^{-1}\tfrac{d}{dt}(\dots)`, largest
 on light distal links of fast arms, and the steady tracking error is that error divided by the
-reaching gains (measured: proportional to :math:`1/k`). With the paper's gains (:math:`k_1 = k_2
-= 35`, :math:`\beta = 3`) and a 1 ms step, the nominal error over the last second of the default
-5 s run is 8.6e-4 rad on the Panda-like arm and 1.9e-3 to 3.8e-3 rad on chains of 5 to 30
-joints; with :data:`DEFAULT_GAINS` (:math:`k_1 = k_2 = 300`, :math:`\beta = 0.5`) it is 8e-5 rad
-on the Panda-like arm and at most 4.6e-4 rad on every chain from 2 to 30 joints, and the error
-settles (to 1e-3 rad) from a 0.1 rad offset in 0.7 s instead of 3.3 s. Larger gains lower the
-error further but amplify measurement noise and, once :math:`k\beta\gamma|\dot
-e|^{\gamma-1}\Delta t` approaches 1, destabilize the sampled loop (a 30-joint chain diverges at
-:math:`k = 3000`, :math:`\beta = 3`); :math:`\beta = 0.5` keeps that product below 1 up to
-:math:`|\dot e|` of 20 rad/s. What depends on the arm is (a) the torque the law asks for, which
-must stay within the motors' efforts (:func:`check_reference_torques`), and (b) the model error
-it must reject. ``tests/test_defaults.py`` checks the tracking on chains of 2 to 30 joints and
-on the example arms.
+reaching gains (measured: proportional to :math:`1/k`; with the control re-evaluated at every
+integration stage instead, the paper's gains track 2 to 30 joints alike to about 1e-8 rad). With
+the paper's gains (:math:`k_1 = k_2 = 35`, :math:`\beta = 3`) and a 1 ms step, the nominal error
+over the last second of the default 5 s run is 8.6e-4 rad on the Panda-like arm and 1.9e-3 to
+3.8e-3 rad on chains of 5 to 30 joints; with :data:`DEFAULT_GAINS` (:math:`k_1 = k_2 = 300`,
+:math:`\beta = 0.5`) it is 8e-5 rad on the Panda-like arm and at most 4.6e-4 rad on every chain
+from 2 to 30 joints, and the error settles (to 1e-3 rad) from a 0.1 rad offset in 0.7 s instead
+of 3.3 s. Larger gains lower the error further but amplify measurement noise and, once
+:math:`k\beta\gamma|\dot e|^{\gamma-1}\Delta t` approaches 1, destabilize the sampled loop (a
+30-joint chain diverges at :math:`k = 3000`, :math:`\beta = 3`); :math:`\beta = 0.5` keeps that
+product below 1 up to :math:`|\dot e|` of 20 rad/s. What depends on the arm is (a) the torque
+the law asks for, which must stay within the motors' efforts (:func:`check_reference_torques`),
+and (b) the model error it must reject. ``tests/test_defaults.py`` checks the tracking on chains
+of 2 to 30 joints and on the example arms.
 
 **The default reference** (:func:`default_reference`) gives each joint a sinusoid centred in
 its range, with an amplitude of :data:`AMPLITUDE_FRACTION` of the half-range (capped at
