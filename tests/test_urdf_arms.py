@@ -289,3 +289,51 @@ def test_verify_cli_locks_the_gripper(capsys: pytest.CaptureFixture[str]) -> Non
         == 0
     )
     assert "passed: all" in capsys.readouterr().out
+
+
+# Manufacturer descriptions with their own meshes, when the example-robot-data package is there
+# (not a dependency; or point EXAMPLE_ROBOT_DATA_SHARE at its share/ folder).
+
+MANUFACTURER = [
+    ("panda_description/urdf/panda.urdf", {"panda_finger_joint1": 0.02}, (7, 7)),
+    ("ur_description/urdf/ur5_robot.urdf", None, (6, 6)),
+    ("kinova_description/robots/kinova.urdf", None, (9, 6)),
+    ("xarm_description/urdf/xarm7.urdf", None, (7, 7)),
+]
+
+
+def _robot_data_share() -> Path | None:
+    import importlib.metadata
+    import os
+
+    if os.environ.get("EXAMPLE_ROBOT_DATA_SHARE"):
+        return Path(os.environ["EXAMPLE_ROBOT_DATA_SHARE"])
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    return share if share.is_dir() else None
+
+
+@pytest.mark.parametrize(
+    ("relative", "locked", "sizes"), MANUFACTURER, ids=[m[0].split("/")[-1] for m in MANUFACTURER]
+)
+def test_manufacturer_urdfs_load_verify_and_track(
+    relative: str, locked: dict | None, sizes: tuple[int, int]
+) -> None:
+    from tsmc_pin import defaults
+    from tsmc_pin.controllers import TSMC
+    from tsmc_pin.simulation import simulate
+
+    share = _robot_data_share()
+    if share is None:
+        pytest.skip("example-robot-data is not installed")
+    path = share / "example-robot-data" / "robots" / relative
+    model = tp.PinocchioModel.from_urdf(path, [share], locked)
+    assert (model.nq, model.nv) == sizes
+    report = tp.verify(path, package_dirs=[share], locked_joints=locked, samples=50)
+    assert report.passed
+    reference = defaults.default_reference(model)
+    result = simulate(model, TSMC(model, **defaults.default_gains(model)), reference, 3.0)
+    assert result.max_abs_error_final().max() < 1e-3
