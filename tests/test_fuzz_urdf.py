@@ -134,10 +134,15 @@ WORKER = textwrap.dedent(
                 return "ABA not finite"
         return None
 
+    dirs = [sys.argv[2]] if len(sys.argv) > 2 and sys.argv[2] else []
+    meshes = len(sys.argv) > 3 and sys.argv[3] == "meshes"
+    loaders = (
+        ("pinocchio", lambda p: tp.PinocchioModel.from_urdf(p, package_dirs=dirs)),
+        ("yourdfpy", lambda p: load_yourdfpy(p, package_dirs=dirs, load_meshes=meshes)),
+    )
     for path in sorted(Path(sys.argv[1]).glob("*.urdf")):
         print(json.dumps({"start": path.name}), flush=True)
         outcome = {}
-        loaders = (("pinocchio", tp.PinocchioModel.from_urdf), ("yourdfpy", load_yourdfpy))
         for label, load in loaders:
             try:
                 loaded = load(path)
@@ -153,23 +158,37 @@ WORKER = textwrap.dedent(
 )
 
 
-@pytest.fixture(scope="module")
-def mutants(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("mutants")
-    original = Path(tp.PAPER_URDF).read_text(encoding="utf-8")
+EXAMPLES = Path(tp.urdf_dir()) / "examples"
+
+#: (id, URDF to mutate, number of mutants, package dir, load meshes in yourdfpy)
+BASES = [
+    ("paper_arm", Path(tp.PAPER_URDF), CASES, None, False),
+    (
+        "panda_like_with_meshes",
+        EXAMPLES / "demo_arm_description" / "urdf" / "panda_like.urdf",
+        CASES // 4,
+        EXAMPLES,
+        True,
+    ),
+]
+
+
+@pytest.mark.parametrize(("name", "base", "cases", "package_dir", "meshes"), BASES,
+                         ids=[b[0] for b in BASES])  # fmt: skip
+def test_mutants_are_refused_or_give_sane_models(
+    tmp_path: Path, name: str, base: Path, cases: int, package_dir: Path | None, meshes: bool
+) -> None:
+    original = base.read_text(encoding="utf-8")
     rng = random.Random(SEED)
-    for i in range(CASES):
-        (folder / f"mutant_{i:04d}.urdf").write_bytes(mutate(original, rng))
-    return folder
-
-
-def test_mutants_are_refused_or_give_sane_models(mutants: Path) -> None:
+    for i in range(cases):
+        (tmp_path / f"mutant_{i:04d}.urdf").write_bytes(mutate(original, rng))
+    argv = [str(tmp_path), str(package_dir or ""), "meshes" if meshes else ""]
     try:
         done = subprocess.run(
-            [sys.executable, "-c", WORKER, str(mutants)],
+            [sys.executable, "-c", WORKER, *argv],
             capture_output=True,
             text=True,
-            timeout=TIME_BOUND * CASES / 10 + 60,
+            timeout=TIME_BOUND * cases / 10 + 60,
         )
     except subprocess.TimeoutExpired as err:
         pytest.fail(f"the loader hung; last output: {(err.stdout or b'')[-500:]!r}")
@@ -177,21 +196,21 @@ def test_mutants_are_refused_or_give_sane_models(mutants: Path) -> None:
     finished = {r["done"]: r for r in records if "done" in r}
     started = [r["start"] for r in records if "start" in r]
     if done.returncode != 0:
-        crashed = next((name for name in started if name not in finished), None)
+        crashed = next((n for n in started if n not in finished), None)
         pytest.fail(
             f"the loader process died with status {done.returncode} on {crashed} "
-            f"(kept in {mutants}); stderr: {done.stderr[-800:]}"
+            f"(kept in {tmp_path}); stderr: {done.stderr[-800:]}"
         )
-    assert len(finished) == CASES
+    assert len(finished) == cases
     problems = {
-        name: r
-        for name, r in finished.items()
+        n: r
+        for n, r in finished.items()
         if not all(r[k] == "model" or r[k].startswith("refused") for k in ("pinocchio", "yourdfpy"))
     }
-    assert problems == {}, f"mutants in {mutants}: {problems}"
+    assert problems == {}, f"mutants in {tmp_path}: {problems}"
     outcomes = [r["pinocchio"] for r in finished.values()]
     # The fuzz is worth something only if it reaches both sides of the loader.
-    assert 20 < outcomes.count("model") < CASES - 20
+    assert cases // 20 < outcomes.count("model") < cases - cases // 20
 
 
 def test_mutation_is_seeded() -> None:

@@ -137,6 +137,13 @@ def test_yourdfpy_reads_what_only_dynamics_refuses(name: str) -> None:
     assert robot.base_link == "base"
 
 
+def test_unreadable_names(tmp_path: Path) -> None:
+    with pytest.raises(tp.UrdfError, match="cannot read: File name too long"):
+        tp.PinocchioModel.from_urdf(tmp_path / ("a" * 5000))
+    with pytest.raises(tp.UrdfError, match="no such file"):
+        tp.PinocchioModel.from_urdf("arm\x00.urdf")
+
+
 def test_missing_file_and_folder(tmp_path: Path) -> None:
     with pytest.raises(tp.UrdfError, match="no such file"):
         tp.PinocchioModel.from_urdf(tmp_path / "nothing.urdf")
@@ -343,6 +350,8 @@ def test_symlink_out_of_the_folder_is_refused(tmp_path: Path) -> None:
         ("/etc/passwd", "points outside"),
         ("~/.ssh/id_rsa", "points outside"),
         ("sub/../../x.stl", "points outside"),
+        ("a" * 300 + ".stl", "cannot be looked up: File name too long"),  # found by the fuzz
+        ("x\x00y.stl", "cannot be looked up: embedded null byte"),
     ],
 )
 def test_resolve_mesh_path_refuses(tmp_path: Path, uri: str, pattern: str) -> None:

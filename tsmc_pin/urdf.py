@@ -125,8 +125,11 @@ def read_urdf_text(path: str | Path) -> tuple[Path, str]:
         if not urdf_path.is_file():  # a FIFO or device would block or never end
             raise UrdfError(urdf_path, "not a regular file")
         size = urdf_path.stat().st_size
-    except OSError as err:
-        raise UrdfError(urdf_path, f"cannot read: {err.strerror or err}") from None
+    except UrdfError:
+        raise
+    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
+        why = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        raise UrdfError(urdf_path, f"cannot read: {why}") from None
     if size == 0:
         raise UrdfError(urdf_path, "the file is empty")
     if size > MAX_URDF_BYTES:
@@ -476,6 +479,29 @@ def resolve_mesh_path(
 ) -> Path:
     """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
 
+    See :func:`_resolve_mesh_path` for the rules; an OS error while looking (a name too long,
+    a loop of symbolic links) is a :class:`UrdfError` too.
+
+    Raises:
+        UrdfError: If the URI is remote, empty, escapes the allowed folders, or the file is
+            missing or cannot be looked up.
+    """
+    try:
+        return _resolve_mesh_path(uri, urdf_dir, package_dirs)
+    except (OSError, RuntimeError, ValueError) as err:  # RuntimeError: symlink loop (py<3.13)
+        if isinstance(err, UrdfError):
+            raise
+        why = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        raise UrdfError(
+            Path(urdf_dir) / "<urdf>", f"mesh {_clip(uri)!r} cannot be looked up: {why}"
+        ) from None
+
+
+def _resolve_mesh_path(
+    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
+) -> Path:
+    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+
     The allowed folders are the URDF's folder and the given package folders. ``package://NAME/
     REST`` is looked up as ``DIR/NAME/REST`` for each package folder ``DIR`` (and ``DIR/REST`` if
     ``DIR`` is itself named ``NAME``), then in the URDF's folder and its parent (the ROS layout
@@ -496,6 +522,7 @@ def resolve_mesh_path(
     base = Path(urdf_dir).expanduser().resolve()
     dirs = [Path(d).expanduser().resolve() for d in package_dirs]
     urdf_file = base / "<urdf>"
+    shown = _clip(uri, 120)
     if not uri or not uri.strip():
         raise UrdfError(urdf_file, "a <mesh> has an empty filename")
     parsed = urlparse(uri)
@@ -504,7 +531,7 @@ def resolve_mesh_path(
         package = parsed.netloc
         rest = unquote(parsed.path).lstrip("/")
         if not _PACKAGE_NAME.fullmatch(package) or not rest:
-            raise UrdfError(urdf_file, f"mesh {uri!r} is not a valid package:// URI")
+            raise UrdfError(urdf_file, f"mesh {shown!r} is not a valid package:// URI")
         roots: list[Path] = []
         for directory in dirs:
             roots.append(directory / package)
@@ -524,32 +551,32 @@ def resolve_mesh_path(
             if candidate.is_file():
                 return candidate
         if escaped:
-            raise UrdfError(urdf_file, f"mesh {uri!r} points outside its package folder")
+            raise UrdfError(urdf_file, f"mesh {shown!r} points outside its package folder")
         looked = ", ".join(str(r) for r in _unique(roots)[:4])
         raise UrdfError(
             urdf_file,
-            f"mesh {uri!r} not found (package {package!r} looked for in {looked})",
+            f"mesh {shown!r} not found (package {package!r} looked for in {looked})",
             hint="pass the folder that contains the package: --package-dir DIR "
             "(package_dirs=[DIR])",
         )
     if scheme in ("", "file") or (len(scheme) == 1 and os.name == "nt"):
         raw = unquote(parsed.path) if scheme == "file" else uri
         if scheme == "file" and parsed.netloc not in ("", "localhost"):
-            raise UrdfError(urdf_file, f"mesh {uri!r} is on another host")
+            raise UrdfError(urdf_file, f"mesh {shown!r} is on another host")
         candidate = (base / Path(raw).expanduser()).resolve()
         allowed = [base, *dirs]
         if not any(_inside(candidate, root) for root in allowed):
             raise UrdfError(
                 urdf_file,
-                f"mesh {uri!r} points outside the URDF's folder and the package folders",
+                f"mesh {shown!r} points outside the URDF's folder and the package folders",
                 hint="keep meshes next to the URDF or in a folder given as --package-dir",
             )
         if not candidate.is_file():
-            raise UrdfError(urdf_file, f"mesh {uri!r} not found ({candidate} is not a file)")
+            raise UrdfError(urdf_file, f"mesh {shown!r} not found ({candidate} is not a file)")
         return candidate
     raise UrdfError(
         urdf_file,
-        f"mesh {uri!r} uses the {scheme}:// scheme; tsmc_pin reads only local mesh files",
+        f"mesh {shown!r} uses the {scheme}:// scheme; tsmc_pin reads only local mesh files",
     )
 
 
