@@ -12,7 +12,6 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import meshcat
 import numpy as np
 import pytest
 from _chromium import Chromium, Page, find_chromium
@@ -20,6 +19,9 @@ from _chromium import Chromium, Page, find_chromium
 import tsmc_pin as tp
 from tsmc_pin import viz
 from tsmc_pin.viz_html import SceneRecorder, scene_html
+from tsmc_pin.viz_server import import_meshcat
+
+meshcat = import_meshcat()
 
 pytestmark = pytest.mark.browser
 
@@ -78,6 +80,7 @@ def show_at(page: Page, time_s: float, *, paths: bool = True) -> np.ndarray:
         f"viewer.animator.seek({time_s});"
         'viewer.scene_tree.find(["meshcat", "tsmc_pin", "paths"]).object.visible = '
         f"{'true' if paths else 'false'};"
+        'viewer.gui.domElement.style.display = "none";'  # the control panel differs
         "viewer.set_dirty(); true"
     )
     page.next_frames(3)
@@ -120,8 +123,10 @@ def test_exported_html_plays_the_arm_in_chromium(
     state = page.evaluate(
         "({actions: viewer.animator.actions.length, duration: viewer.animator.duration,"
         " playing: viewer.animator.playing, time: viewer.animator.time,"
-        " webgl: !!viewer.renderer.getContext()})"
+        " webgl: !!viewer.renderer.getContext(), panel: !viewer.gui.closed,"
+        " slider: viewer.animator.time_scrubber !== null})"
     )
+    assert state["panel"] is True and state["slider"] is True  # play, pause, time slider
     assert state["actions"] == 2 * moving  # the arm and its ghost
     assert state["duration"] == pytest.approx(export.duration, abs=1e-3)
     assert state["playing"] is True and state["webgl"] is True
@@ -140,6 +145,8 @@ def test_exported_html_plays_the_arm_in_chromium(
     baseline_page = open_page(
         browser, empty_scene(tmp_path / "empty.html", export, export.path.read_text())
     )
+    baseline_page.evaluate('viewer.gui.domElement.style.display = "none"')
+    baseline_page.next_frames(2)
     baseline = np.asarray(baseline_page.screenshot(), dtype=np.int16)
     assert baseline_page.errors() == []
 

@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-import meshcat
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -21,7 +20,9 @@ import umsgpack
 import tsmc_pin as tp
 from tsmc_pin import viz
 from tsmc_pin.viz_html import SceneRecorder, scene_html
-from tsmc_pin.viz_server import MeshcatServer, ViewerError, connect
+from tsmc_pin.viz_server import MeshcatServer, ViewerError, connect, import_meshcat
+
+meshcat = import_meshcat()
 
 EXAMPLES = tp.urdf_dir() / "examples"
 UR_LIKE = EXAMPLES / "demo_arm_description" / "urdf" / "ur_like.urdf"
@@ -221,6 +222,7 @@ def test_page_embeds_everything_and_loads_nothing() -> None:
     assert "fetch(" not in page.split("</script>", 1)[1]  # our own script fetches nothing
     blobs = re.findall(r'^"([A-Za-z0-9+/=]+)"', page, flags=re.MULTILINE)
     assert [umsgpack.unpackb(base64.b64decode(b))["path"] for b in blobs] == ["/meshcat/x"]
+    assert "if (true) {" in page and "if (false) {" in scene_html([], controls=False)
 
 
 def _animation(recorder: SceneRecorder) -> dict:

@@ -38,7 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .errors import ModelError, OutputError, ParameterError, UrdfError
-from .viz_server import LOOPBACK, MeshcatServer, ViewerError
+from .viz_server import LOOPBACK, MeshcatServer, ViewerError, import_meshcat
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -320,6 +320,8 @@ class ArmScene:
         style: ViewerStyle | None = None,
     ) -> None:
         import pinocchio as pin
+
+        import_meshcat()  # before pinocchio.visualize imports it
         from pinocchio.visualize import MeshcatVisualizer
 
         self.style = style or ViewerStyle()
@@ -535,7 +537,7 @@ GHOST_MATERIAL = {
 
 def _ghost_viewer(viewer: Any) -> Any:
     """A view of ``viewer`` that gives every material it sends :data:`GHOST_MATERIAL`."""
-    import meshcat
+    meshcat = import_meshcat()
     import meshcat.geometry as mg
 
     class GhostVisualizer(meshcat.Visualizer):  # type: ignore[misc]
@@ -703,10 +705,9 @@ def record_scene(
     Returns:
         The :class:`~tsmc_pin.viz_html.SceneRecorder`, the scene, and the recorded frames.
     """
-    import meshcat
-
     from .viz_html import SceneRecorder
 
+    meshcat = import_meshcat()
     recorder = SceneRecorder()
     scene = ArmScene(
         model,
@@ -730,6 +731,7 @@ def export_html(
     loop: bool = True,
     title: str | None = None,
     style: ViewerStyle | None = None,
+    controls: bool = True,
 ) -> HtmlExport:
     """Write a recorded replay as one self-contained HTML file.
 
@@ -747,6 +749,8 @@ def export_html(
         loop: Repeat forever (otherwise play once).
         title: Page title (default: the URDF's file name).
         style: Colours and camera placement.
+        controls: Show Meshcat's control panel opened on the animation (play, pause, reset,
+            time slider, speed).
 
     Raises:
         ParameterError: If the arrays have wrong shapes or values.
@@ -766,7 +770,9 @@ def export_html(
         caption += ", translucent: reference; red: actual tip path, blue: desired"
     else:
         caption += "; red: tip path"
-    text = scene_html(recorder.commands, title=title or f"tsmc_pin: {name}", caption=caption)
+    text = scene_html(
+        recorder.commands, title=title or f"tsmc_pin: {name}", caption=caption, controls=controls
+    )
     target = Path(path).expanduser()
     with atomic_open(target, "w", encoding="utf-8") as stream:
         stream.write(text)

@@ -27,9 +27,9 @@ logger = logging.getLogger(__name__)
 
 def _viewer_script() -> str:
     """Meshcat's bundled viewer (three.js, msgpack, dat.gui) as JavaScript text."""
-    import meshcat
+    from .viz_server import import_meshcat
 
-    path = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
+    path = Path(import_meshcat().__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
     text = path.read_text(encoding="utf-8")
     # A literal "</script" inside an inline script would end it early.
     return text.replace("</script", "<\\/script")
@@ -105,6 +105,7 @@ def scene_html(
     *,
     title: str = "tsmc_pin",
     caption: str | None = None,
+    controls: bool = True,
 ) -> str:
     """A self-contained HTML page that builds a Meshcat scene from recorded commands.
 
@@ -112,6 +113,8 @@ def scene_html(
         commands: msgpack-encoded meshcat commands, in the order to apply them.
         title: The page title.
         caption: A line of text shown in the top-left corner (the legend), if any.
+        controls: Open Meshcat's control panel on its *Animations* folder (play, pause,
+            reset, time slider, speed), with the scene tree folded.
 
     Returns:
         The page, which loads nothing over the network. ``window.viewer`` is the
@@ -154,6 +157,11 @@ window.viewer = viewer;
   }}
   for (var i = 0; i < commands.length; i++) {{
     viewer.handle_command_bytearray(decode(commands[i]));
+  }}
+  if ({"true" if controls else "false"}) {{
+    viewer.gui.open();
+    var folders = viewer.gui.__folders;
+    if (folders.Scene) {{ folders.Scene.close(); }}
   }}
   window.tsmcPinScene = {{ commands: commands.length }};
 }})();

@@ -174,6 +174,23 @@ class MeshcatServer:
             self.close()
 
 
+def import_meshcat() -> Any:
+    """Import meshcat, silencing its import-time DeprecationWarning (``zmq.eventloop.ioloop``).
+
+    meshcat 0.3.2 imports a module that pyzmq >= 17 deprecates; the warning is about meshcat's
+    code, not the caller's.
+    """
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="zmq.eventloop.ioloop is deprecated", category=DeprecationWarning
+        )
+        import meshcat
+        import meshcat.visualizer
+    return meshcat
+
+
 def _is_loopback_url(url: str) -> bool:
     return url.startswith((f"tcp://{LOOPBACK}:", "tcp://localhost:", "ipc://"))
 
@@ -191,8 +208,9 @@ def connect(zmq_url: str, *, timeout: float = 10.0) -> Any:
     Raises:
         ViewerError: If no Meshcat server answers at ``zmq_url``.
     """
-    import meshcat
     import zmq
+
+    meshcat = import_meshcat()
     from meshcat.visualizer import ViewerWindow
 
     class _Window(ViewerWindow):  # type: ignore[misc]
