@@ -186,3 +186,21 @@ def test_live_viewer_serves_the_scene_to_chromium(
         assert errors == []
         hosts = {u.split("/")[2] for u in page.requests() if u.startswith(("http:", "ws:"))}
         assert hosts == {live.url.split("/")[2]}
+
+
+@pytest.mark.parametrize("urdf", [None, PACKAGE / "ur_like.urdf"], ids=["paper", "ur_like"])
+def test_view_html_from_the_command_line_plays_in_chromium(
+    browser: Chromium, tmp_path: Path, urdf: Path | None
+) -> None:
+    from tsmc_pin.cli import main
+
+    out = tmp_path / "arm.html"
+    argv = ["view", "--html", str(out)] + ([] if urdf is None else ["--urdf", str(urdf)])
+    assert main(argv) == 0  # simulates the default run first
+    page = open_page(browser, out)
+    assert page.evaluate("viewer.animator.playing") is True
+    assert page.evaluate("viewer.animator.actions.length") > 0
+    early = show_at(page, 0.2)
+    late = show_at(page, 1.7)
+    assert changed(early, late).sum() > 0.001 * early[..., 0].size, "the arm did not move"
+    assert page.errors() == []
