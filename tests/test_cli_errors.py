@@ -325,3 +325,41 @@ def test_ctrl_c_during_a_sweep_saves_the_finished_runs(tmp_path: Path) -> None:
     assert "runs.csv" in names and not any(n.startswith(".") for n in names)  # no temp files
     rows = (out / "runs.csv").read_text().strip().splitlines()
     assert 1 < len(rows) < 2001  # a header and some, not all, of the runs
+
+
+@pytest.mark.skipif(not _has_command("simulate"), reason="no simulate command")
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["--dt", "0"], r"dt = 0.0 is not allowed: expected > 0 s"),
+        (["--dt", "20"], r"dt = 20.0 is not allowed: expected <= duration \(10 s\)"),
+        (["--duration", "-1"], r"duration = -1.0 is not allowed: expected > 0 s"),
+        (["--duration", "nan"], r"--duration: 'nan' is not finite"),
+        (["--gamma", "2.5"], r"gamma = 2.5 is not allowed: expected \(1, 2\)"),
+        (["--gamma", "1.5", "1.5"], r"gamma = .* \(got shape \(2,\)\)"),
+        (["--rho", "1"], r"rho = 1.0 is not allowed: expected \(0, 1\)"),
+        (["--beta", "-1"], r"beta = -1.0 is not allowed: expected > 0"),
+        (["--k1", "inf"], r"--k1: 'inf' is not finite"),
+        (["--q0", "1", "2"], r"q0 = \[1. 2.\] is not allowed: expected a scalar or 3 numbers"),
+        (["--v0", "inf"], r"--v0: 'inf' is not finite"),
+        (["--mass-scale", "0"], r"mass scale = 0.0 is not allowed"),
+        (["--noise", "-1"], r"noise = -1.0 is not allowed: expected >= 0"),
+        (["--seed", "-1"], r"--seed: -1 is not >= 0"),
+        (["--torque-limit", "nan"], r"torque_limits = nan is not allowed"),
+        (["--lock", "joint1=nan"], r"'nan' in 'joint1=nan' is not finite|joint1 = nan"),
+        (["--dt", "1e-9", "--duration", "100"], r"expected at most 20000000 steps"),
+    ],
+)
+def test_simulate_refuses_bad_parameters_in_one_line(
+    args: list[str], pattern: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import re
+
+    try:
+        status = main(["simulate", *args])
+    except SystemExit as stop:  # argparse refuses the value itself
+        status = stop.code  # type: ignore[assignment]
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and re.search(pattern, err[0]), err
+    assert "Traceback" not in "\n".join(err)
