@@ -363,3 +363,16 @@ def test_simulate_refuses_bad_parameters_in_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert err and re.search(pattern, err[0]), err
     assert "Traceback" not in "\n".join(err)
+
+
+def test_ctrl_c_while_starting_exits_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tsmc_pin.cli as cli
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert main(["verify"]) == 130
+    assert capsys.readouterr().err == "tsmc-pin: interrupted\n"
