@@ -363,6 +363,8 @@ def listening_addresses(pid: int) -> list[tuple[str, int]]:
             inodes.add(target[8:-1])
     found = []
     for table, family in (("tcp", socket.AF_INET), ("tcp6", socket.AF_INET6)):
+        if not Path(f"/proc/net/{table}").exists():  # IPv6 off
+            continue
         for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
             fields = line.split()
             local, state, inode = fields[1], fields[3], fields[9]

@@ -326,8 +326,9 @@ class ArmScene:
 
         self.style = style or ViewerStyle()
         self.viewer = viewer
-        self.model, geometry = visual_model(model)
-        self.end_effector = _as_pinocchio(model).end_effector_frame()
+        pmodel = _as_pinocchio(model)
+        self.model, geometry = visual_model(pmodel)
+        self.end_effector = pmodel.end_effector_frame()
         self._ee_id = self.model.getFrameId(self.end_effector)
         self.camera: tuple[FloatArray, FloatArray] | None = None
         with _quiet_pinocchio():
@@ -392,8 +393,8 @@ class ArmScene:
     def frame_camera(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Aim the camera so that ``points`` (world, in [m], shape ``(N, 3)``) fill the view.
 
-        The camera looks along the normal of the plane the points spread least across (the
-        plane of a planar arm's motion), raised by ``style.elevation_deg`` and turned by
+        The camera looks along the direction in which the points spread least (the normal
+        of a planar arm's plane of motion), raised by ``style.elevation_deg`` and turned by
         ``style.azimuth_deg``, from the distance at which every point is in view with the
         swept volume spanning ``style.fill`` of the smaller side of the window.
 
@@ -618,7 +619,7 @@ def camera_pose(points: FloatArray, style: ViewerStyle) -> tuple[FloatArray, Flo
     lower, upper = points.min(axis=0), points.max(axis=0)
     target = (lower + upper) / 2
     centred = points - target
-    # The normal of the plane of least spread: the last principal axis.
+    # The direction of least spread (the normal of a planar motion): the last principal axis.
     spread = centred - centred.mean(axis=0)
     _, axes = np.linalg.eigh(spread.T @ spread)  # ascending eigenvalues
     normal = axes[:, 0] if len(points) >= 3 else np.array([0.0, -1.0, 0.0])
