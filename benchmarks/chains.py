@@ -2,7 +2,9 @@
 
 Each link is a solid aluminium-like cylinder along its local z axis; lengths shrink from
 0.40 m to 0.15 m and masses from 4 kg to 0.3 kg along the chain, like a real arm. The joint
-axes cycle z, y, y, x so the chain is spatial (not planar) and every joint carries load.
+axes alternate y, x (perpendicular to the links), so the chain is spatial and every joint
+swings the links after it (an axis along a thin link would move almost no inertia and make the
+dynamics stiff).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import math
 
 #: Joint axes, cycled along the chain.
-AXES = ("0 0 1", "0 1 0", "0 1 0", "1 0 0")
+AXES = ("0 1 0", "1 0 0")
 #: Cylinder radius of every link in [m].
 RADIUS = 0.04
 
