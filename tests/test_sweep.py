@@ -338,3 +338,23 @@ def test_cli_bad_config_is_exit_2(tmp_path, capsys):
     config.write_text("[sweep]\nsamples = -3\n")
     assert main(["sweep", "--config", str(config)]) == 2
     assert "samples = -3" in capsys.readouterr().err
+
+
+def test_reference_defaults_per_arm():
+    import tsmc_pin as tp
+    from tsmc_pin.defaults import default_reference
+    from tsmc_pin.sweep import build_reference
+
+    paper = build_reference(SweepConfig(), None)
+    assert (paper.offset, paper.amplitude, paper.omega, paper.phase) == (0.2, 2.0, 2.0, 0.0)
+    assert build_reference(SweepConfig(omega=1.0), None).omega == 1.0
+    urdf = tp.urdf_dir() / "examples" / "planar_2dof.urdf"
+    model = tp.PinocchioModel.from_urdf(urdf)
+    config = SweepConfig(urdf=str(urdf), amplitude=0.1)
+    reference = build_reference(config, model)
+    expected = default_reference(model)
+    np.testing.assert_array_equal(reference.offset, expected.offset)
+    np.testing.assert_array_equal(reference.omega, expected.omega)
+    assert reference.amplitude == 0.1
+    with pytest.raises(ParameterError, match="offset"):
+        SweepConfig(offset="high")

@@ -147,8 +147,10 @@ class SweepConfig:
         dt: Step (control period) in [s].
         integrator: ``"rk4"`` or ``"euler"``.
         torque_limits: Largest |tau| in [N m], or None.
-        offset: Reference offset in [rad] (the reference is ``offset + amplitude sin(omega t +
-            phase)`` per joint, the paper's ``0.2 + 2 sin 2t`` by default).
+        offset: Reference offset in [rad]: the reference is ``offset + amplitude sin(omega t +
+            phase)`` per joint. Unset values come from the paper's ``0.2 + 2 sin 2t`` on the
+            paper arm, and from :func:`tsmc_pin.defaults.default_reference` (inside the joint
+            limits) on any other arm.
         amplitude: Reference amplitude in [rad].
         omega: Reference angular frequency in [rad/s].
         phase: Reference phase in [rad].
@@ -178,10 +180,10 @@ class SweepConfig:
     dt: float = 1e-3
     integrator: str = "rk4"
     torque_limits: float | None = None
-    offset: float | tuple[float, ...] = 0.2
-    amplitude: float | tuple[float, ...] = 2.0
-    omega: float | tuple[float, ...] = 2.0
-    phase: float | tuple[float, ...] = 0.0
+    offset: float | tuple[float, ...] | None = None
+    amplitude: float | tuple[float, ...] | None = None
+    omega: float | tuple[float, ...] | None = None
+    phase: float | tuple[float, ...] | None = None
     mass_scale: tuple[float, float] = (0.9, 1.1)
     scale_inertia: bool = False
     noise: float = 1e-4
@@ -250,8 +252,13 @@ class SweepConfig:
                 raise ParameterError("torque_limits", self.torque_limits, "a number > 0 [N m]")
         for name in ("offset", "amplitude", "omega", "phase"):
             value = getattr(self, name)
-            if isinstance(value, (list, tuple)):
-                set_(self, name, tuple(float(v) for v in value))
+            try:
+                if isinstance(value, (list, tuple)):
+                    set_(self, name, tuple(float(v) for v in value))
+                elif value is not None:
+                    set_(self, name, float(value))
+            except (TypeError, ValueError):
+                raise ParameterError(name, value, "a number or a list of numbers") from None
         set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
         if not isinstance(self.noise, (int, float)) or not (0 <= self.noise < math.inf):
             raise ParameterError("noise", self.noise, "a finite number >= 0")
@@ -513,6 +520,24 @@ def build_controller(config: SweepConfig, model: Any, gains: Mapping[str, Any]) 
     return ComputedTorque(model, **values)
 
 
+def build_reference(config: SweepConfig, model: Any) -> Any:
+    """The configured :class:`~tsmc_pin.Sinusoid`; unset parameters from the arm's default."""
+    from .references import Sinusoid
+
+    if config.urdf is None:
+        base = Sinusoid(0.2, 2.0, 2.0)  # the paper's q_d = 0.2 + 2 sin(2 t)
+    else:
+        from .defaults import default_reference
+
+        base = default_reference(model)
+    given = {
+        name: getattr(config, name)
+        for name in ("offset", "amplitude", "omega", "phase")
+        if getattr(config, name) is not None
+    }
+    return dataclasses.replace(base, **given) if given else base
+
+
 def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     """The default runner: simulate one task and summarize it.
 
@@ -522,7 +547,6 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
     A diverged run has infinite ``iae`` and ``max_abs_e``.
     """
-    from .references import Sinusoid
     from .simulation import simulate
 
     started = time.perf_counter()
@@ -537,7 +561,7 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
         )
     )
     controller = build_controller(config, model, dict(task.gains))
-    reference = Sinusoid(config.offset, config.amplitude, config.omega, config.phase)
+    reference = build_reference(config, plant_nominal)
     status = "ok"
     try:
         result = simulate(
