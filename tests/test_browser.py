@@ -154,7 +154,7 @@ def test_exported_html_plays_the_arm_in_chromium(
     rows, cols = np.nonzero(arm)
     assert rows.size > 0.002 * arm.size, f"the arm covers only {rows.size} pixels"
     extent = max(rows.max() - rows.min(), cols.max() - cols.min())
-    assert extent > 0.2 * min(WIDTH, HEIGHT), f"the arm spans only {extent} px: a speck"
+    assert extent > 0.25 * min(WIDTH, HEIGHT), f"the arm spans only {extent} px: a speck"
     centre = np.array([rows.mean() / HEIGHT, cols.mean() / WIDTH])
     assert np.all((centre > 0.15) & (centre < 0.85)), f"the arm is off-centre: {centre}"
     assert changed(early, late).sum() > 0.001 * arm.size, "the arm did not move"
