@@ -15,7 +15,9 @@ Measured, for the paper arm (controller on Pinocchio and on the closed form) and
 * ``law``: one call of the controller's hot path (``Controller._torque``), and of the public
   ``Controller.torque`` (with input checks), against the cost of the Pinocchio calls it makes;
 * ``step``: ``simulate()`` time per step (a 10 s run at 1 kHz, set-up included), against the
-  floor, and the real-time factor (simulated time / wall time);
+  floor (``step/floor``: best step over best floor; ``paired``: the median over repeats of
+  each run against the floor timed right around it, robust to a changing load), and the
+  real-time factor (simulated time / wall time);
 * ``dof``: the same for generated serial chains of 2 to 30 joints;
 * ``memory``: the size of a 10 s, 7-DOF :class:`tsmc_pin.Result`;
 * ``sweep`` (unless ``--no-sweep``): sweep throughput with 1 and 2 worker processes.
@@ -121,18 +123,63 @@ def law_loop(controller: Any, samples: list[tuple], public: bool = False) -> Any
     return loop
 
 
+def kernel_loop(controller: Any, samples: list[tuple]) -> Any:
+    """``loop(n)``: n calls of the kernel the simulator uses (``Controller._kernel``)."""
+    kernel = controller._kernel()[0]
+    n = controller.model.nv
+    prepared = []
+    for q, v, q_ref, v_ref, a in samples:
+        x = np.concatenate([q, v])
+        prepared.append((x, x[:n], x[n:], np.concatenate([q_ref, v_ref]), a))
+    count = len(prepared)
+
+    def loop(calls: int) -> None:
+        for i in range(calls):
+            kernel(*prepared[i % count])
+
+    return loop
+
+
+def inverse_loop(model: Any, samples: list[tuple]) -> Any:
+    """``loop(n)``: n calls of the model's inverse dynamics as the kernels call it."""
+    inverse = model._dynamics_kernels()[1]
+    count = len(samples)
+
+    def loop(calls: int) -> None:
+        for i in range(calls):
+            q, v, _, _, a = samples[i % count]
+            inverse(q, v, a)
+
+    return loop
+
+
 def step_time(
-    plant: Any, controller: Any, reference: Any, duration: float, repeats: int
-) -> tuple[float, float, Any]:
-    """(min, median) wall time per step of ``simulate`` (set-up included), and the result."""
+    plant: Any,
+    controller: Any,
+    reference: Any,
+    duration: float,
+    repeats: int,
+    floor: Any,
+    calls: int,
+) -> tuple[float, float, float, Any]:
+    """Wall time per step of ``simulate`` (set-up included) and its ratio to the floor.
+
+    Each repeat times the floor loop right before and right after the run and divides the
+    run's step time by the smaller of the two, so a change of the machine's load between
+    repeats cancels out. Returns (min step, median step, median ratio, the last result).
+    """
     result = None
-    samples = []
+    samples, ratios = [], []
     steps = round(duration / 1e-3)
     for _ in range(repeats):
+        before = timeit(floor, calls, 1)[0]
         started = time.perf_counter()
         result = simulate(plant, controller, reference, duration, 1e-3, noise=1e-4, seed=1)
-        samples.append((time.perf_counter() - started) / steps)
-    return min(samples), statistics.median(samples), result
+        step = (time.perf_counter() - started) / steps
+        after = timeit(floor, calls, 1)[0]
+        samples.append(step)
+        ratios.append(step / min(before, after))
+    return min(samples), statistics.median(samples), statistics.median(ratios), result
 
 
 def reference_for(model: Any) -> Any:
@@ -152,8 +199,12 @@ def measure_arm(
     duration: float,
     repeats: int,
     calls: int,
+    perturb: bool = True,
 ) -> dict[str, Any]:
-    """Floor, control law and simulate step of one arm, measured back to back."""
+    """Floor, control law and simulate step of one arm, measured back to back.
+
+    The plant's link masses are scaled by 0.9 .. 1.1 unless ``perturb`` is False.
+    """
     reference = reference_for(plant)
     samples = states(plant, reference)
     controller = TSMC(controller_model)
@@ -162,8 +213,13 @@ def measure_arm(
     rnea = timeit(calls_loop(plant, samples, "rnea"), calls, repeats)
     law = timeit(law_loop(controller, samples), calls, repeats)
     law_public = timeit(law_loop(controller, samples, public=True), calls, repeats)
-    perturbed = plant.with_mass_scale(np.linspace(0.9, 1.1, len(plant.body_names)))
-    step_min, step_median, result = step_time(perturbed, controller, reference, duration, repeats)
+    kernel = timeit(kernel_loop(controller, samples), calls, repeats)
+    own = timeit(inverse_loop(controller_model, samples), calls, repeats)
+    scale = np.linspace(0.9, 1.1, len(plant.body_names)) if perturb else 1.0
+    perturbed = plant.with_mass_scale(scale)
+    step_min, step_median, paired, result = step_time(
+        perturbed, controller, reference, duration, repeats, floor_loop(plant, samples), calls
+    )
     floor_again = timeit(floor_loop(plant, samples), calls, repeats)  # drift check
     floor_min = min(floor[0], floor_again[0])
     closed_form = not isinstance(controller_model, tp.PinocchioModel)
@@ -179,9 +235,15 @@ def measure_arm(
         "law_median_us": 1e6 * law[1],
         "law_checked_us": 1e6 * law_public[0],
         "law_over_crba_nle": law[0] / crba_nle[0],
+        "kernel_us": 1e6 * kernel[0],
+        "kernel_median_us": 1e6 * kernel[1],
+        "own_calls_us": 1e6 * own[0],
+        "kernel_over_own_calls": kernel[0] / own[0],
+        "kernel_over_crba_nle": kernel[0] / crba_nle[0],
         "step_us": 1e6 * step_min,
         "step_median_us": 1e6 * step_median,
         "step_over_floor": step_min / floor_min,
+        "step_over_floor_paired": paired,
         "duration_s": duration,
         "real_time_factor": 1e-3 / step_min,
         "result_bytes": result_nbytes(result),
@@ -203,7 +265,8 @@ def measure_dof(sizes: list[int], duration: float, repeats: int, calls: int) -> 
     rows = []
     for n in sizes:
         model = chain_model(n)
-        row = measure_arm(f"chain-{n}", model, model, duration, repeats, calls)
+        # The nominal plant: the paper's gains are not meant for 30 light links at 1 kHz.
+        row = measure_arm(f"chain-{n}", model, model, duration, repeats, calls, perturb=False)
         rows.append(row)
         print(
             f"  chain {n:2d}: floor {row['floor_us']:7.2f} us, step {row['step_us']:7.2f} us "
@@ -285,9 +348,12 @@ def table(rows: list[dict]) -> str:
         "ctrl model",
         "floor us",
         "law us",
+        "law/own",
         "law/(CRBA+NLE)",
+        "torque() us",
         "step us",
         "step/floor",
+        "paired",
         "RT factor",
     )
     lines = [
@@ -296,10 +362,13 @@ def table(rows: list[dict]) -> str:
             r["nv"],
             r["controller_model"],
             f"{r['floor_us']:.2f}",
-            f"{r['law_us']:.2f}",
-            f"{r['law_over_crba_nle']:.2f}",
+            f"{r['kernel_us']:.2f}",
+            f"{r['kernel_over_own_calls']:.2f}",
+            f"{r['kernel_over_crba_nle']:.2f}",
+            f"{r['law_checked_us']:.2f}",
             f"{r['step_us']:.2f}",
             f"{r['step_over_floor']:.2f}",
+            f"{r['step_over_floor_paired']:.2f}",
             f"{r['real_time_factor']:.0f}",
         )
         for r in rows

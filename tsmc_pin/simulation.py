@@ -261,6 +261,156 @@ class _Setup:
             self.limits = check_range("torque_limits", torque_limits, nv, low=0.0)
 
     def run(self, progress: bool | float) -> Result:
+        if self.euclidean and self.integrator == "rk4" and not getattr(self, "continuous", False):
+            return self._run_lean(progress)
+        return self._run_general(progress)
+
+    def _run_lean(self, progress: bool | float) -> Result:
+        """:meth:`_run_general` for RK4 with zero-order hold when ``nq == nv``: the same
+        arithmetic in the same order (the same numbers, bit for bit) on preallocated arrays.
+
+        Per step: the measurement (one add), the controller's kernel (a dozen ufunc calls with
+        ``out=`` and one inverse-dynamics call), four forward-dynamics calls, and eleven ufunc
+        calls for the RK4 stages, with no array created except the two the dynamics return.
+        The four stages live in one array whose row ``i`` is ``(q_i, v_i, a_i)``, so the stage
+        state ``(q_i, v_i)`` and the slope ``k_i = (v_i, a_i)`` are two overlapping views and
+        nothing is copied between them. The divergence check runs once per block of steps on
+        the recorded velocities (and then reports the same step :meth:`_run_general` would).
+        """
+        plant, controller, steps, dt = self.plant, self.controller, self.steps, self.dt
+        n = plant.nv
+        two = 2 * n
+        x_hist = np.empty((steps + 1, two))  # row k: (q_k, v_k)
+        x_hist[0, :n] = self.q0
+        x_hist[0, n:] = self.v0
+        q_hist, v_hist = x_hist[:, :n], x_hist[:, n:]
+        tau_hist = np.empty((steps + 1, n))
+        has_s = _has_sliding_variable(controller)
+        s_hist = np.empty((steps + 1, n)) if has_s else None
+        kernel, s_buffer = controller._kernel()
+        copy_s = has_s and s_buffer is None  # a kernel without its own s array sets .s
+
+        x_ref = np.hstack([self.q_ref, self.v_ref])
+        a_ref = self.a_ref
+        noisy = self.noise_q is not None
+        noise = np.hstack([self.noise_q, self.noise_v]) if noisy else x_ref[:0]
+        d_full, d_half = self.d_full, self.d_half
+        disturbed = d_full is not None
+        limits = self.limits
+        lower = None if limits is None else -limits
+        clip = np.clip
+
+        stages = np.zeros((4, 3 * n))
+        x = stages[0, :two]  # the state at t_k; the step's result is written back into it
+        x[:] = x_hist[0]
+        q1, v1, a1 = stages[0, :n], stages[0, n:two], stages[0, two:]
+        q2, v2, a2 = stages[1, :n], stages[1, n:two], stages[1, two:]
+        q3, v3, a3 = stages[2, :n], stages[2, n:two], stages[2, two:]
+        q4, v4, a4 = stages[3, :n], stages[3, n:two], stages[3, two:]
+        x2, x3, x4 = stages[1, :two], stages[2, :two], stages[3, :two]
+        k1, k2, k3, k4 = stages[0, n:], stages[1, n:], stages[2, n:], stages[3, n:]
+        half, full = np.full(two, 0.5 * dt), np.full(two, dt)
+        two_s, sixth = np.full(two, 2.0), np.full(two, dt / 6.0)
+        slope = np.empty(two)
+        measured = np.empty(two)
+        q_m, v_m = measured[:n], measured[n:]
+        forward = plant._dynamics_kernels()[0]
+        add, multiply = np.add, np.multiply
+
+        limit2 = DIVERGENCE_LIMIT**2
+        bar = _progress_bar(progress, steps)
+        block = 64  # steps between two divergence checks (and progress updates)
+        started = time.perf_counter()
+        start = k = 0
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                for start in range(0, steps, block):
+                    stop = min(start + block, steps)
+                    try:
+                        for k in range(start, stop):
+                            if noisy:
+                                add(x, noise[k], measured)
+                                tau = kernel(measured, q_m, v_m, x_ref[k], a_ref[k])
+                            else:
+                                tau = kernel(x, q1, v1, x_ref[k], a_ref[k])
+                            if limits is not None:
+                                clip(tau, lower, limits, out=tau)
+                            tau_hist[k] = tau
+                            if has_s:
+                                s_hist[k] = controller.s if copy_s else s_buffer
+                            if disturbed:
+                                u1 = tau + d_full[k]
+                                u2 = tau + d_half[k]
+                                u4 = tau + d_full[k + 1]
+                            else:
+                                u1 = u2 = u4 = tau
+                            a1[...] = forward(q1, v1, u1)
+                            multiply(k1, half, slope)
+                            add(x, slope, x2)
+                            a2[...] = forward(q2, v2, u2)
+                            multiply(k2, half, slope)
+                            add(x, slope, x3)
+                            a3[...] = forward(q3, v3, u2)
+                            multiply(k3, full, slope)
+                            add(x, slope, x4)
+                            a4[...] = forward(q4, v4, u4)
+                            add(k2, k3, slope)
+                            multiply(slope, two_s, slope)
+                            add(k1, slope, slope)
+                            add(slope, k4, slope)
+                            multiply(slope, sixth, slope)
+                            add(x, slope, x)
+                            x_hist[k + 1] = x
+                    except Exception:
+                        # Arithmetic on a diverged state may fail (a singular solve...): report
+                        # the divergence if there is one, else the error.
+                        _check_block(v_hist, start, k, limit2)
+                        raise
+                    _check_block(v_hist, start, stop, limit2)
+                    if bar is not None:
+                        bar.update(stop - start)
+        except _Diverged as div:
+            if bar is not None:
+                bar.close()
+            raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
+        except KeyboardInterrupt:  # Ctrl-C: keep the samples whose torques were applied
+            if bar is not None:
+                bar.close()
+            try:  # the per-step check would have stopped at a divergence before this step
+                _check_block(v_hist, start, k, limit2)
+            except _Diverged as div:
+                raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
+            t_stop = float(self.t[k])
+            partial = None
+            if k > 0:
+                extra = {"interrupted": {"t": t_stop}}
+                partial = self._result(k, q_hist, v_hist, tau_hist, s_hist, 0.0, extra=extra)
+            raise RunInterrupted(t_stop, partial) from None
+        finally:
+            elapsed = time.perf_counter() - started
+        if bar is not None:
+            bar.close()
+
+        # The control at the final state, recorded (not applied), as in _run_general.
+        qn, vn = q_hist[steps], v_hist[steps]
+        if noisy:
+            qn, vn = qn + self.noise_q[steps], vn + self.noise_v[steps]
+        tau_n = controller._torque(qn, vn, self.q_ref[steps], self.v_ref[steps], a_ref[steps])
+        if limits is not None:
+            clip(tau_n, lower, limits, out=tau_n)
+        tau_hist[steps] = tau_n
+        if has_s:
+            s_hist[steps] = controller.s
+        logger.info(
+            "simulated %d steps of %g s in %.3f s (%.2f us/step)",
+            steps,
+            dt,
+            elapsed,
+            1e6 * elapsed / steps,
+        )
+        return self._result(steps + 1, q_hist, v_hist, tau_hist, s_hist, elapsed)
+
+    def _run_general(self, progress: bool | float) -> Result:
         plant, controller, steps, dt = self.plant, self.controller, self.steps, self.dt
         nq, nv = plant.nq, plant.nv
         q_hist = np.empty((steps + 1, nq))
@@ -501,6 +651,23 @@ class _Setup:
 class _Diverged(Exception):
     def __init__(self, index: int) -> None:
         self.index = index
+
+
+def _check_block(v_hist: FloatArray, start: int, stop: int, limit2: float) -> None:
+    """Raise :class:`_Diverged` at the first sample in ``start + 1 .. stop`` whose velocity
+    is bad, by the per-step test of :meth:`_Setup._run_general` (``not v.dot(v) < limit2``).
+
+    The squared norms of the block are computed at once; the rows they flag (or leave within
+    rounding of the limit) are then tested one by one exactly as the per-step check does.
+    """
+    rows = v_hist[start + 1 : stop + 1]
+    norms = np.einsum("ij,ij->i", rows, rows)
+    if not len(norms) or norms.max() < limit2 * (1.0 - 1e-9):  # NaN fails the test too
+        return
+    for offset in np.flatnonzero(~(norms < limit2 * (1.0 - 1e-9))):
+        row = rows[offset]
+        if not row.dot(row) < limit2:
+            raise _Diverged(start + 1 + int(offset))
 
 
 def _has_sliding_variable(controller: Controller) -> bool:

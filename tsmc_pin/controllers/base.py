@@ -23,12 +23,16 @@ After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sli
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ..errors import ModelError
 from ..models.base import DynamicsModel, FloatArray
+
+#: ``kernel(x, q, v, x_ref, a_ref) -> tau``, see :meth:`Controller._kernel`.
+Kernel = Callable[[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
 
 
 class Controller(ABC):
@@ -106,6 +110,29 @@ class Controller(ABC):
     def describe(self) -> dict[str, Any]:
         """Name, model and parameters, for result metadata."""
         return {"name": self.name, "model": repr(self.model), **self.parameters()}
+
+    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+        """The law for the simulator's hot loop on a model with ``nq == nv``.
+
+        Returns ``(kernel, s)``: ``kernel(x, q, v, x_ref, a_ref) -> tau`` takes the stacked
+        measured state ``x = (q, v)`` with ``q`` and ``v`` views of it, the stacked reference
+        ``x_ref = (q_ref, v_ref)`` and ``a_ref``, and returns the same torque as
+        :meth:`_torque` (its numbers, bit for bit). ``s`` is the array the kernel writes the
+        sliding variable into at each call (reused: copy it to keep it), or None, in which
+        case :attr:`s` is set as by :meth:`_torque`. The kernel may reuse its output and
+        scratch arrays between calls.
+
+        The default wraps :meth:`_torque`; the built-in controllers compute the law on
+        preallocated arrays instead.
+        """
+        law, n = self._torque, self.model.nv
+
+        def kernel(
+            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+        ) -> FloatArray:
+            return law(q, v, x_ref[:n], x_ref[n:], a_ref)
+
+        return kernel, None
 
     @abstractmethod
     def _torque(

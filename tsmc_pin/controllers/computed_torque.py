@@ -12,9 +12,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from .._validation import check_range
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, gain_to_json
+from .base import Controller, Kernel, gain_to_json
 from .tsmc import Gain
 
 
@@ -47,8 +49,30 @@ class ComputedTorque(Controller):
     ) -> FloatArray:
         e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
         acc = a_ref - self.kp * e - self.kd * (v - v_ref)
-        model = self.model
-        return model.mass_matrix(q).dot(acc) + model.nonlinear_effects(q, v)
+        return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
+
+    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+        if not self._euclidean:
+            return super()._kernel()
+        n = self.model.nv
+        kp, kd = self.kp, self.kd
+        inverse = self.model._dynamics_kernels()[1]
+        error = np.empty(2 * n)
+        e, de = error[:n], error[n:]
+        p_term, d_term, acc = np.empty(n), np.empty(n), np.empty(n)
+        subtract, multiply = np.subtract, np.multiply
+
+        def kernel(
+            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+        ) -> FloatArray:
+            subtract(x, x_ref, error)
+            multiply(kp, e, p_term)
+            multiply(kd, de, d_term)
+            subtract(a_ref, p_term, acc)
+            subtract(acc, d_term, acc)
+            return inverse(q, v, acc)
+
+        return kernel, None
 
     def parameters(self) -> dict[str, Any]:
         return {"kp": gain_to_json(self.kp), "kd": gain_to_json(self.kd)}

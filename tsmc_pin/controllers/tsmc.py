@@ -42,7 +42,7 @@ derivation, ``law="printed"`` the formula as printed, so the two can be compared
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -50,7 +50,7 @@ import numpy as np
 from .._validation import check_range
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, gain_to_json
+from .base import Controller, Kernel, gain_to_json
 
 Law = Literal["derived", "printed"]
 #: The two forms of the |ė| term: the derivation's sig(ė)^(2-γ), and the paper's |ė|^(2-γ).
@@ -113,8 +113,54 @@ class _TerminalSlidingMode(Controller):
         else:
             correction = self._inv_beta_gamma * np.copysign(ade**self._two_minus_gamma, de)
         acc = a_ref - self._reach(s) - correction
-        model = self.model
-        return model.mass_matrix(q).dot(acc) + model.nonlinear_effects(q, v)
+        return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
+
+    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+        # _torque on preallocated arrays: the same operations in the same order (so the same
+        # numbers), as 13 ufunc calls with out= and one inverse-dynamics call. The two powers
+        # of |ė| (γ and 2 − γ) are taken in one call on a (2, n) array, and so is the product
+        # of (s, sig(s)^ρ) with (k1, k2) in the TSMC's reaching law.
+        if not self._euclidean:
+            return super()._kernel()
+        n = self.model.nv
+        exponents = np.vstack([self.gamma, self._two_minus_gamma])
+        factors = np.vstack([self.beta, self._inv_beta_gamma])
+        printed = self._printed
+        inverse = self.model._dynamics_kernels()[1]
+        s_pair = np.empty((2, n))  # (s, scratch of the reaching law)
+        s = s_pair[0]
+        reach = self._reach_kernel(s_pair)
+        error = np.empty(2 * n)
+        e, de = error[:n], error[n:]
+        ade, r, acc = np.empty(n), np.empty(n), np.empty(n)
+        powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
+        scaled_sig, correction = powers[0], powers[1]
+        subtract, add, multiply = np.subtract, np.add, np.multiply
+        absolute, power, copysign = np.abs, np.power, np.copysign
+
+        def kernel(
+            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+        ) -> FloatArray:
+            subtract(x, x_ref, error)
+            absolute(de, ade)
+            power(ade, exponents, powers)
+            if printed:
+                copysign(scaled_sig, de, scaled_sig)
+            else:
+                copysign(powers, de, powers)
+            multiply(factors, powers, powers)
+            add(e, scaled_sig, s)
+            reach(r)
+            subtract(a_ref, r, acc)
+            subtract(acc, correction, acc)
+            return inverse(q, v, acc)
+
+        return kernel, s
+
+    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
+        """``reach(out)``: :meth:`_reach` of ``s = pair[0]`` written into ``out`` (the same
+        numbers); ``pair[1]`` is scratch space. ``pair`` has shape ``(2, nv)``."""
+        raise NotImplementedError  # pragma: no cover
 
 
 class TSMC(_TerminalSlidingMode):
@@ -162,6 +208,28 @@ class TSMC(_TerminalSlidingMode):
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
+
+    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
+        gains = np.vstack([self.k1, self.k2])
+        s, scratch = pair[0], pair[1]
+        rho = self.rho
+        products = np.empty((2, self.model.nv))
+        add, multiply, absolute, power, copysign = (
+            np.add,
+            np.multiply,
+            np.abs,
+            np.power,
+            np.copysign,
+        )
+
+        def reach(out: FloatArray) -> None:
+            absolute(s, scratch)
+            power(scratch, rho, scratch)
+            copysign(scratch, s, scratch)  # pair = (s, sig(s)^rho)
+            multiply(gains, pair, products)  # (k1 s, k2 sig(s)^rho)
+            add(products[0], products[1], out)
+
+        return reach
 
     def parameters(self) -> dict[str, Any]:
         return {
@@ -212,6 +280,16 @@ class DiscontinuousTSMC(_TerminalSlidingMode):
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k * np.sign(s)
+
+    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
+        k, sign, multiply = self.k, np.sign, np.multiply
+        s = pair[0]
+
+        def reach(out: FloatArray) -> None:
+            sign(s, out)
+            multiply(k, out, out)
+
+        return reach
 
     def parameters(self) -> dict[str, Any]:
         return {

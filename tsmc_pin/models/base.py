@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -82,6 +82,20 @@ class DynamicsModel(ABC):
     def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
         """Joint effort M a + C v + G, shape ``(nv,)``."""
         return self.mass_matrix(q) @ a + self.nonlinear_effects(q, v)
+
+    def _dynamics_kernels(
+        self,
+    ) -> tuple[
+        Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+        Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+    ]:
+        """``(forward, inverse)``: the fastest callables of :meth:`forward_dynamics` and
+        :meth:`inverse_dynamics`, for hot loops (the simulator, the controllers' kernels).
+
+        They take ``(q, v, tau)`` and ``(q, v, a)``, check nothing and return exactly what the
+        two methods return. Subclasses override this to skip a Python call layer.
+        """
+        return self.forward_dynamics, self.inverse_dynamics
 
     @abstractmethod
     def with_mass_scale(

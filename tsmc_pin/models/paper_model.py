@@ -33,7 +33,7 @@ verification can point at the wrong term: :meth:`PaperModel.mass_matrix_terms`,
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -52,6 +52,21 @@ GRAVITY_FACTORS = ("cos(q1)", "cos(q1+q2)", "cos(q1+q2+q3)")
 
 # d(phi_t)/dq for the angles phi = (q2, q2 + q3, q3) of the mass matrix's cosines.
 _PHI_JACOBIAN = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
+# Every angle of eq. (19) as a linear map of q: 0 (cos 0 = 1, the constant term), then the
+# mass matrix's q2, q2 + q3, q3, then the gravity's q1, q1 + q2, q1 + q2 + q3.
+_ANGLES = np.array(
+    [[0, 0, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1], [1, 0, 0], [1, 1, 0], [1, 1, 1]], dtype=np.float64
+)
+_MASS_ANGLES = _ANGLES[:4]
+_GRAVITY_ANGLES = _ANGLES[4:]
+_SINE_ANGLES = _ANGLES[1:4]
+# The corrected C(q, v) v as quadratic forms: C_i = sum_t sin(phi_t) v^T (b_t Q_it) v, with
+# v2 (2 v1 + v2), (2 v1 + v2 + v3)(v2 + v3), v3 (2 v1 + 2 v2 + v3), v1^2 and (v1 + v2)^2:
+_Q_A = np.array([[0, 1, 0], [1, 1, 0], [0, 0, 0]], dtype=np.float64)
+_Q_B = np.array([[0, 1, 1], [1, 1, 1], [1, 1, 1]], dtype=np.float64)
+_Q_C = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 1]], dtype=np.float64)
+_Q_11 = np.diag([1.0, 0.0, 0.0])
+_Q_D = np.array([[1, 1, 0], [1, 1, 0], [0, 0, 0]], dtype=np.float64)
 
 
 def coefficients(params: PaperParameters, variant: Variant = "corrected") -> dict[str, float]:
@@ -123,6 +138,22 @@ class PaperModel(DynamicsModel):
         k1, k2, k3 = c["k1"], c["k2"], c["k3"]
         printed_g2 = k1 if variant == "printed" else k2  # the paper prints k1 in G2
         self._gravity_table = np.array([[k1, k2, k3], [0.0, printed_g2, k3], [0.0, 0.0, k3]])
+        # The corrected inverse dynamics as one matrix product, tau = Phi f, on the features
+        # f = (cos(phi_t) a_j, sin(phi_t) v_j v_k, cos(q1), cos(q1 + q2), cos(q1 + q2 + q3)).
+        quadratic = np.zeros((3, 3, 9))
+        quadratic[0] = [-b1 * _Q_A.ravel(), -b2 * _Q_B.ravel(), -b3 * _Q_C.ravel()]
+        quadratic[1] = [b1 * _Q_11.ravel(), b2 * _Q_11.ravel(), -b3 * _Q_C.ravel()]
+        quadratic[2, 1:] = [b2 * _Q_11.ravel(), b3 * _Q_D.ravel()]
+        self._phi = np.concatenate(
+            [
+                self._mass_table.transpose(0, 2, 1).reshape(3, 12),
+                quadratic.reshape(3, 27),
+                self._gravity_table,
+            ],
+            axis=1,
+        )
+        self._phi_nle = np.ascontiguousarray(self._phi[:, 12:])
+        self._phi_coriolis = np.ascontiguousarray(self._phi[:, 12:39])
 
     # Term tables: what the verification compares, term by term.
 
@@ -167,15 +198,41 @@ class PaperModel(DynamicsModel):
 
     # The model interface.
 
+    # The interface methods evaluate eq. (19) with a handful of vectorized operations (a few
+    # microseconds): the controller calls them at every step. The term tables above stay the
+    # reference that tests and the verification compare against.
+
     def mass_matrix(self, q: FloatArray) -> FloatArray:
-        factors = np.array([1.0, np.cos(q[1]), np.cos(q[1] + q[2]), np.cos(q[2])])
-        return self._mass_table @ factors
+        return self._mass_table @ np.cos(_MASS_ANGLES @ q)
 
     def coriolis(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        return self.coriolis_terms(q, v).sum(axis=1)
+        if self.variant == "printed":  # one printed term is not quadratic in v: use the terms
+            return self.coriolis_terms(q, v).sum(axis=1)
+        return self._phi_coriolis @ self._quadratic_features(q, v)
 
     def gravity(self, q: FloatArray) -> FloatArray:
-        return self._gravity_table @ np.cos(np.cumsum(q))
+        return self._gravity_table @ np.cos(_GRAVITY_ANGLES @ q)
+
+    def _quadratic_features(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """sin(phi_t) v_j v_k for t = (q2, q2 + q3, q3) and all j, k: 27 values."""
+        velocity = np.asarray(v, dtype=np.float64)
+        return np.multiply.outer(
+            np.sin(_SINE_ANGLES @ q), np.multiply.outer(velocity, velocity)
+        ).ravel()
+
+    def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        if self.variant == "printed":
+            return self.mass_matrix(q) @ a + self.nonlinear_effects(q, v)
+        angles = _ANGLES @ q
+        cosines = np.cos(angles)
+        features = np.concatenate(
+            [
+                np.multiply.outer(cosines[:4], a).ravel(),
+                self._quadratic_features(q, v),
+                cosines[4:],
+            ]
+        )
+        return self._phi @ features
 
     def coriolis_matrix(self, q: FloatArray, v: FloatArray) -> FloatArray:
         """The Christoffel matrix of the corrected M(q).
@@ -198,8 +255,39 @@ class PaperModel(DynamicsModel):
             - np.einsum("kij,i->kj", d_mass, v)
         )
 
+    def _dynamics_kernels(self) -> tuple[Any, Any]:
+        if self.variant == "printed":
+            return self.forward_dynamics, self.inverse_dynamics
+        # inverse_dynamics on scratch arrays owned by the closure (the same operations in the
+        # same order, so the same numbers; the model itself stays thread-safe and picklable).
+        angles, features = np.empty(7), np.empty(42)
+        mass_part = features[:12].reshape(4, 3)
+        coriolis_part = features[12:39].reshape(3, 9)
+        gravity_part = features[39:]
+        cosines, sines, velocities = np.empty(4), np.empty(3), np.empty((3, 3))
+        cosine_column, sine_column = cosines[:, None], sines[:, None]
+        velocity_flat = velocities.reshape(9)
+        first, angle_gravity, angle_sines = angles[:4], angles[4:], angles[1:4]
+        matmul, cos, sin, multiply = np.matmul, np.cos, np.sin, np.multiply
+        phi = self._phi
+
+        def inverse(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+            matmul(_ANGLES, q, angles)
+            cos(first, cosines)
+            cos(angle_gravity, gravity_part)
+            sin(angle_sines, sines)
+            multiply(cosine_column, a, mass_part)
+            multiply(v[:, None], v, velocities)
+            multiply(sine_column, velocity_flat, coriolis_part)
+            return matmul(phi, features)
+
+        return self.forward_dynamics, inverse
+
     def nonlinear_effects(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        return self.coriolis(q, v) + self.gravity(q)
+        if self.variant == "printed":
+            return self.coriolis(q, v) + self.gravity(q)
+        features = np.concatenate([self._quadratic_features(q, v), np.cos(_GRAVITY_ANGLES @ q)])
+        return self._phi_nle @ features
 
     @property
     def masses(self) -> FloatArray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -118,6 +119,13 @@ class PinocchioModel(DynamicsModel):
 
     def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
         return pin.rnea(self.model, self.data, q, v, a)
+
+    def _dynamics_kernels(self) -> tuple[Any, Any]:
+        # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++.
+        return (
+            functools.partial(pin.aba, self.model, self.data),
+            functools.partial(pin.rnea, self.model, self.data),
+        )
 
     # Configuration space, on Pinocchio's Lie groups (continuous joints have nq = 2, nv = 1).
 

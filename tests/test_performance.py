@@ -1,0 +1,180 @@
+"""The lean hot paths compute exactly what the straightforward code computes (no timing here).
+
+* every controller's kernel returns the torque (and sliding variable) of its ``_torque``, bit
+  for bit, on seeded random states;
+* the lean RK4 loop of ``simulate`` gives the same arrays, bit for bit, as the general loop,
+  with noise, disturbances, torque limits, both controller models, and on divergence;
+* the closed form's vectorized M, C, G and inverse dynamics agree with its term tables and with
+  Pinocchio.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import tsmc_pin as tp
+from tsmc_pin.controllers import TSMC, ComputedTorque, Controller, DiscontinuousTSMC
+from tsmc_pin.errors import SimulationDiverged
+from tsmc_pin.references import PAPER_REFERENCE
+from tsmc_pin.simulation import _Setup
+
+ARRAYS = ("t", "q", "v", "x", "e", "tau", "s")
+
+
+class Damper(Controller):
+    """A user-defined controller without a kernel of its own: tau = -k v."""
+
+    name = "damper"
+
+    def _torque(self, q, v, q_ref, v_ref, a_ref):
+        return -2.0 * v
+
+
+@pytest.fixture(scope="module")
+def pinocchio_arm():
+    return tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+
+
+def _controllers(model):
+    return [
+        TSMC(model),
+        TSMC(model, law="printed"),
+        TSMC(model, beta=[1.0, 2.0, 3.0], k1=[10.0, 20.0, 30.0], rho=[0.5, 0.7, 0.9]),
+        DiscontinuousTSMC(model),
+        DiscontinuousTSMC(model, law="printed"),
+        ComputedTorque(model, kp=[50.0, 60.0, 70.0]),
+        Damper(model),
+    ]
+
+
+@pytest.mark.parametrize("variant", ["pinocchio", "corrected", "printed"])
+def test_kernels_equal_torque_bit_for_bit(variant, pinocchio_arm):
+    model = pinocchio_arm if variant == "pinocchio" else tp.PaperModel(variant)
+    rng = np.random.default_rng(61)
+    for controller in _controllers(model):
+        kernel, s_out = controller._kernel()
+        for _ in range(100):
+            q, q_ref = rng.uniform(-np.pi, np.pi, (2, 3))
+            v, v_ref = rng.uniform(-5, 5, (2, 3))
+            a_ref = rng.uniform(-20, 20, 3)
+            x, x_ref = np.concatenate([q, v]), np.concatenate([q_ref, v_ref])
+            tau = kernel(x, x[:3], x[3:], x_ref, a_ref).copy()
+            s = None if s_out is None else s_out.copy()
+            expected = controller._torque(q, v, q_ref, v_ref, a_ref)
+            np.testing.assert_array_equal(tau, expected, err_msg=repr(controller))
+            if s is not None:
+                np.testing.assert_array_equal(s, controller.s, err_msg=repr(controller))
+
+
+def _run_both(plant, controller, duration, **options):
+    runs = []
+    for method in ("_run_lean", "_run_general"):
+        setup = _Setup(
+            plant,
+            controller,
+            PAPER_REFERENCE,
+            duration,
+            1e-3,
+            None,
+            None,
+            options.get("noise", 0.0),
+            options.get("seed"),
+            options.get("disturbance"),
+            options.get("torque_limits"),
+            "rk4",
+        )
+        try:
+            runs.append(getattr(setup, method)(False))
+        except SimulationDiverged as err:
+            runs.append(err)
+    return runs
+
+
+CASES = {
+    "noise": dict(noise=1e-4, seed=3),
+    "limits": dict(noise=1e-4, seed=1, torque_limits=[20.0, 10.0, 5.0]),
+    "disturbance": dict(disturbance=lambda t: np.array([0.5, -0.2, np.sin(3 * t)])),
+    "plain": {},
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("controller_model", ["pinocchio", "closed-form"])
+def test_lean_loop_equals_general_loop(case, controller_model, pinocchio_arm):
+    plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
+    model = pinocchio_arm if controller_model == "pinocchio" else tp.PaperModel()
+    for controller in (TSMC(model), ComputedTorque(model), Damper(model)):
+        lean, general = _run_both(plant, controller, 0.7, **CASES[case])
+        for name in ARRAYS:
+            a, b = getattr(lean, name), getattr(general, name)
+            if b is None:
+                assert a is None
+            else:
+                np.testing.assert_array_equal(a, b, err_msg=f"{controller!r} {name}")
+        assert lean.metadata["steps"] == general.metadata["steps"]
+
+
+def test_lean_loop_on_a_closed_form_plant():
+    plant = tp.PaperModel().with_mass_scale([0.95, 1.05, 1.1])
+    lean, general = _run_both(plant, TSMC(tp.PaperModel()), 0.5, noise=1e-4, seed=9)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(lean, name), getattr(general, name))
+
+
+def test_lean_loop_diverges_at_the_same_step(pinocchio_arm):
+    plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
+    lean, general = _run_both(plant, TSMC(pinocchio_arm, k1=1e9, k2=1e9), 0.5)
+    assert isinstance(lean, SimulationDiverged) and isinstance(general, SimulationDiverged)
+    assert (lean.t, lean.joint, lean.reason) == (general.t, general.joint, general.reason)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(lean.result, name), getattr(general.result, name))
+    np.testing.assert_array_equal(lean.state[1], general.state[1])
+
+
+def test_closed_form_vectorized_equals_terms_and_pinocchio(pinocchio_arm):
+    rng = np.random.default_rng(62)
+    model = tp.PaperModel("corrected")
+    inverse = model._dynamics_kernels()[1]
+    for _ in range(200):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        v = rng.uniform(-5, 5, 3)
+        a = rng.uniform(-20, 20, 3)
+        np.testing.assert_allclose(
+            model.coriolis(q, v), model.coriolis_terms(q, v).sum(axis=1), rtol=0, atol=1e-13
+        )
+        np.testing.assert_allclose(
+            model.mass_matrix(q), model.mass_matrix_terms(q).sum(axis=-1), rtol=0, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            model.gravity(q), model.gravity_terms(q).sum(axis=1), rtol=0, atol=1e-13
+        )
+        np.testing.assert_allclose(
+            model.nonlinear_effects(q, v),
+            pinocchio_arm.nonlinear_effects(q, v),
+            rtol=0,
+            atol=1e-12,
+        )
+        expected = pinocchio_arm.inverse_dynamics(q, v, a)
+        np.testing.assert_allclose(model.inverse_dynamics(q, v, a), expected, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(inverse(q, v, a), model.inverse_dynamics(q, v, a))
+
+
+def test_closed_form_is_still_picklable_and_copyable():
+    import copy
+    import pickle
+
+    model = tp.PaperModel()
+    q, v, a = np.array([0.1, 0.2, 0.3]), np.array([1.0, -2.0, 0.5]), np.ones(3)
+    for clone in (pickle.loads(pickle.dumps(model)), copy.deepcopy(model)):
+        np.testing.assert_array_equal(
+            clone.inverse_dynamics(q, v, a), model.inverse_dynamics(q, v, a)
+        )
+
+
+def test_pinocchio_kernels_are_aba_and_rnea(pinocchio_arm):
+    forward, inverse = pinocchio_arm._dynamics_kernels()
+    rng = np.random.default_rng(63)
+    q, v, tau = rng.uniform(-1, 1, (3, 3))
+    np.testing.assert_array_equal(forward(q, v, tau), pinocchio_arm.forward_dynamics(q, v, tau))
+    np.testing.assert_array_equal(inverse(q, v, tau), pinocchio_arm.inverse_dynamics(q, v, tau))
