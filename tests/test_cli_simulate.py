@@ -171,3 +171,37 @@ def test_diverged_run_exits_2_says_when_and_saves_the_partial_result(tmp_path, c
     partial = Result.load(save)
     assert not partial.complete
     assert partial.metadata["diverged"]["t"] > 0
+
+
+def test_simulate_runs_a_config_file_and_writes_html(tmp_path, capsys) -> None:
+    import tsmc_pin as tp
+    from tsmc_pin.cli import main
+
+    config = tmp_path / "scenario.toml"
+    urdf = tp.urdf_dir() / "examples" / "planar_2dof.urdf"
+    config.write_text(
+        f'[model]\nurdf = "{urdf}"\n[simulation]\nduration = 1.0\n[uncertainty]\nnoise = 0.0\n'
+    )
+    html = tmp_path / "run.html"
+    assert main(["simulate", "--config", str(config), "--html", str(html)]) == 0
+    out = capsys.readouterr().out
+    assert str(config) in out
+    assert html.stat().st_size > 100_000
+
+
+def test_simulate_refuses_run_options_beside_a_config(tmp_path, capsys) -> None:
+    from tsmc_pin.cli import main
+
+    config = tmp_path / "scenario.toml"
+    config.write_text("[simulation]\nduration = 1.0\n")
+    assert main(["simulate", "--config", str(config), "--dt", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "--dt" in err and len(err.strip().splitlines()) == 1
+
+
+def test_simulate_warns_when_torque_limits_will_clip(capsys) -> None:
+    from tsmc_pin.cli import main
+
+    code = main(["simulate", "--duration", "0.2", "--torque-limit", "5", "--noise", "0"])
+    assert code == 0
+    assert "warning: the torque limits will clip" in capsys.readouterr().err

@@ -172,3 +172,10 @@ def test_positive_definiteness_check_catches_a_singular_mass_matrix(
     monkeypatch.setattr(tp.PinocchioModel, "check_mass_matrix", lambda self: None)
     failed = _failed(tp.verify(tp.PAPER_URDF, samples=20))
     assert "Property I: M(q) positive definite (min eigenvalue > 0)" in failed
+
+
+def test_control_law_erratum_is_measured(report: tp.VerificationReport) -> None:
+    control = next(e for e in report.errata if e.equation == "(14), (16)")
+    assert control.max_abs_error_printed is not None
+    assert control.max_abs_error_printed > 1.0  # 2|ė| where ė < 0
+    assert "derived law gives" in control.note

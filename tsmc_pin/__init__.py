@@ -4,45 +4,102 @@ Typical use::
 
     import tsmc_pin as tp
 
-    model = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+    plant = tp.PinocchioModel.from_urdf(tp.PAPER_URDF).with_mass_scale(1.1)
+    controller = tp.TSMC(tp.PaperModel("corrected"), beta=3, gamma=1.5, k1=35, k2=35, rho=0.9)
+    result = tp.simulate(plant, controller, tp.PAPER_REFERENCE, duration=10.0, noise=1e-4)
+    print(result.iae())
+
     report = tp.verify()            # closed form vs Pinocchio, model checks, errata
 """
 
 from __future__ import annotations
 
+from .config import ScenarioConfig, load_scenario
+from .controllers import TSMC, ComputedTorque, Controller, DiscontinuousTSMC, reaching_law_residual
+from .defaults import (
+    DEFAULT_GAINS,
+    check_reference_limits,
+    check_reference_torques,
+    default_gains,
+    default_reference,
+    mass_scales,
+    torque_limits_from_urdf,
+)
 from .errors import (
     InvalidGainError,
     ModelError,
     OutputError,
     ParameterError,
+    RunInterrupted,
     SimulationDiverged,
     SimulationError,
     TsmcPinError,
     UrdfError,
 )
+from .inspect import Inspection, inspect_urdf
+from .meshes import mesh_references
 from .models import DynamicsModel, PaperModel, PinocchioModel
 from .parameters import PaperParameters
+from .references import PAPER_REFERENCE, Constant, Sinusoid
 from .resources import PAPER_URDF, urdf_dir
+from .result import Result
+from .scenarios import PAPER_IAE, PaperScenario, paper_scenario
+from .simulation import simulate
 from .verify import VerificationReport, verify
+from .viz import ArmScene, LiveViewer, ViewerStyle, export_html, export_result_html
+from .viz_server import MeshcatServer, ViewerError
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "DEFAULT_GAINS",
+    "PAPER_IAE",
+    "PAPER_REFERENCE",
     "PAPER_URDF",
+    "TSMC",
+    "ArmScene",
+    "ComputedTorque",
+    "Constant",
+    "Controller",
+    "DiscontinuousTSMC",
     "DynamicsModel",
+    "Inspection",
     "InvalidGainError",
+    "LiveViewer",
+    "MeshcatServer",
     "ModelError",
     "OutputError",
     "PaperModel",
     "PaperParameters",
+    "PaperScenario",
     "ParameterError",
     "PinocchioModel",
+    "Result",
+    "RunInterrupted",
+    "ScenarioConfig",
     "SimulationDiverged",
     "SimulationError",
+    "Sinusoid",
     "TsmcPinError",
     "UrdfError",
     "VerificationReport",
+    "ViewerError",
+    "ViewerStyle",
     "__version__",
+    "check_reference_limits",
+    "check_reference_torques",
+    "default_gains",
+    "default_reference",
+    "export_html",
+    "export_result_html",
+    "inspect_urdf",
+    "load_scenario",
+    "mass_scales",
+    "mesh_references",
+    "paper_scenario",
+    "reaching_law_residual",
+    "simulate",
+    "torque_limits_from_urdf",
     "urdf_dir",
     "verify",
 ]

@@ -175,9 +175,7 @@ def verify(
         raise ParameterError("seed", seed, "an integer >= 0")
     paper = urdf is None
     path = Path(PAPER_URDF if urdf is None else urdf)
-    model = PinocchioModel.from_urdf(
-        path, package_dirs=package_dirs, locked_joints=locked_joints
-    )
+    model = PinocchioModel.from_urdf(path, package_dirs=package_dirs, locked_joints=locked_joints)
     report = VerificationReport(urdf=str(path), samples=int(samples), seed=int(seed))
     q, v = sample_states(model, samples, seed)
     rng = np.random.default_rng(seed + 1)
@@ -577,6 +575,11 @@ def derivation_errata(model: PinocchioModel, q: FloatArray, v: FloatArray) -> li
         mdot = mass_matrix_derivative(model, qi, vi)
         c = model.coriolis_matrix(qi, vi)
         printed_form = max(printed_form, abs(float(x @ (0.5 * mdot - 2.0 * c) @ x)))
+    from .controllers import reaching_law_residual
+
+    samples = min(len(q), 1000)
+    printed_law = reaching_law_residual(model, "printed", samples, 0)
+    derived_law = reaching_law_residual(model, "derived", samples, 0)
     return [
         Erratum(
             term="Property II",
@@ -603,10 +606,12 @@ def derivation_errata(model: PinocchioModel, q: FloatArray, v: FloatArray) -> li
             equation="(14), (16)",
             printed="... + β⁻¹γ⁻¹ |ė|^(2−γ)",
             corrected="... + β⁻¹γ⁻¹ sig(ė)^(2−γ)",
-            max_abs_error_printed=None,
+            max_abs_error_printed=printed_law,
             found="derivation",
             note="with |ė| the term cancels ė in ṡ (12) only while ė ≥ 0; for ė < 0 it "
-            "leaves 2ė, so (17) does not follow",
+            "leaves 2ė, so (17) does not follow. The figure is max |ṡ − ṡ(17)| of the printed "
+            f"law over {samples} random states (speeds up to 5 rad/s); the derived law gives "
+            f"{derived_law:.2g}",
         ),
         Erratum(
             term="Lyapunov derivative",

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ._common import finite_float, format_table, nonnegative_int
+from .view import add_html_argument, write_html
 
 
 def register(subparsers: Any) -> None:
@@ -102,6 +103,7 @@ def register(subparsers: Any) -> None:
         help="also check the theory: reaching law, finite-time bounds, "
         "controller comparison (~5 s)",
     )
+    add_html_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -185,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
 
         paths = plot_result(result, args.plots, title="TSMC (16), paper scenario")
         print(f"\nfigures written: {', '.join(str(p) for p in paths)}")
+    write_html(args.html, result, scenario.plant())
     if args.json:
         write_json(args.json, report)
         print(f"\nreport written to {args.json}")

@@ -8,6 +8,7 @@ import time
 from typing import Any
 
 from ._common import add_urdf_arguments, finite_float, format_table, nonnegative_int
+from .view import add_html_argument, write_html
 
 #: Gains each controller takes, as command-line names.
 CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
@@ -39,6 +40,15 @@ def register(subparsers: Any) -> None:
         "limits. Every setting can be changed.",
     )
     add_urdf_arguments(parser)
+    parser.add_argument(
+        "--config",
+        type=str,
+        default=None,
+        metavar="FILE.toml",
+        help="run the scenario of a TOML file (URDF, locked joints, reference, gains, "
+        "uncertainty, duration; see examples/panda_like_gripper.toml); only the output "
+        "options go with it",
+    )
     parser.add_argument(
         "--lock",
         action="append",
@@ -160,6 +170,7 @@ def register(subparsers: Any) -> None:
         help="save the arrays (.npz, and a .json summary beside it); a run "
         "that diverges saves its partial result",
     )
+    add_html_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -226,6 +237,58 @@ def _torque_limits(model: Any, spec: list[str] | None) -> Any:
     return values[0] if len(values) == 1 else values
 
 
+#: Options that describe the run, with their defaults: --config replaces them all.
+RUN_OPTION_DEFAULTS: dict[str, Any] = {
+    "urdf": None,
+    "package_dir": [],
+    "lock": [],
+    "controller": "tsmc",
+    "law": "derived",
+    "model": None,
+    "duration": None,
+    "dt": 1e-3,
+    "integrator": "rk4",
+    "mass_scale": None,
+    "noise": None,
+    "control": "zoh",
+    "seed": 0,
+    "q0": None,
+    "v0": None,
+    "torque_limit": None,
+    **{name: None for name in ALL_GAINS},
+}
+
+
+def _from_config(args: argparse.Namespace) -> dict[str, Any]:
+    """The run of a ``--config`` TOML scenario; refuses run options given beside it."""
+    from ..config import load_scenario
+    from ..errors import ParameterError
+
+    extra = [
+        f"--{name.replace('_', '-')}"
+        for name, default in RUN_OPTION_DEFAULTS.items()
+        if getattr(args, name) != default
+    ]
+    if extra:
+        raise ParameterError(
+            "--config",
+            args.config,
+            f"no run options beside it (got {', '.join(extra)}): put them in the file",
+        )
+    return load_scenario(args.config).build()
+
+
+def _warn_torque_demand(nominal: Any, reference: Any, duration: float, limits: Any) -> None:
+    """Say up front when perfect tracking needs more torque than the limits allow."""
+    from ..defaults import check_reference_torques
+    from ..errors import ParameterError
+
+    try:
+        check_reference_torques(nominal, reference, duration, torque_limits=limits)
+    except ParameterError as err:
+        print(f"warning: the torque limits will clip: {err}", file=sys.stderr)
+
+
 def build_run(args: argparse.Namespace) -> dict[str, Any]:
     """Plant, controller, reference and simulate() keyword arguments from the command line."""
     from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
@@ -233,6 +296,8 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
     from ..models import PaperModel, PinocchioModel
     from ..resources import PAPER_URDF
 
+    if args.config:
+        return _from_config(args)
     locks = _locks(args.lock)
     if args.urdf is None:
         from ..references import PAPER_REFERENCE
@@ -271,6 +336,10 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
         controller = ComputedTorque(cmodel, **gains)
     q0 = _vector(args.q0)
     v0 = _vector(args.v0)
+    duration = args.duration if args.duration is not None else defaults["duration"]
+    torque_limits = _torque_limits(plant, args.torque_limit)
+    if torque_limits is not None:
+        _warn_torque_demand(nominal, reference, duration, torque_limits)
     return {
         "plant": plant,
         "controller": controller,
@@ -278,7 +347,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
         "model": model_choice,
         "mass_scale": scale,
         "kwargs": {
-            "duration": args.duration if args.duration is not None else defaults["duration"],
+            "duration": duration,
             "dt": args.dt,
             "q0": q0 if q0 is not None else defaults["q0"],
             "v0": v0 if v0 is not None else defaults["v0"],
@@ -286,7 +355,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
             "seed": args.seed,
             "integrator": args.integrator,
             "control": args.control,
-            "torque_limits": _torque_limits(plant, args.torque_limit),
+            "torque_limits": torque_limits,
         },
     }
 
@@ -310,7 +379,7 @@ def run(args: argparse.Namespace) -> int:
     setup = build_run(args)
     plant, controller = setup["plant"], setup["controller"]
     kwargs = setup["kwargs"]
-    where = args.urdf or "the paper arm"
+    where = args.config or args.urdf or "the paper arm"
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "
         f"{plant.nv} DOF, {kwargs['duration']:g} s at dt = {kwargs['dt']:g} s, "
@@ -332,6 +401,8 @@ def run(args: argparse.Namespace) -> int:
                 f"partial result up to t = {err.result.t[-1]:.6g} s saved to {path}",
                 file=sys.stderr,
             )
+        if args.html and err.result is not None and len(err.result.t) > 1:
+            write_html(args.html, err.result, plant)
         raise
     except RunInterrupted as stop:  # Ctrl-C: save what was done, then exit 130
         if args.save and stop.result is not None:
@@ -377,6 +448,7 @@ def run(args: argparse.Namespace) -> int:
 
         paths = plot_result(result, args.plots)
         print(f"figures written: {', '.join(str(p) for p in paths)}")
+    write_html(args.html, result, plant)
     if args.json:
         write_json(
             args.json,
