@@ -191,6 +191,13 @@ def _chain(links: int, moving: int) -> str:
     return "".join(parts)
 
 
+def test_too_many_tags_are_refused_before_parsing(tmp_path: Path) -> None:
+    # 20 MiB of tiny elements would make lxml build a tree of half a gigabyte first.
+    text = '<robot name="r">' + "<a/>" * (urdf_mod.MAX_XML_TAGS + 1) + "</robot>"
+    with pytest.raises(tp.UrdfError, match=r"XML tags, more than the limit of 200000"):
+        tp.PinocchioModel.from_urdf(_write(tmp_path, text))
+
+
 def test_too_many_links_are_refused_before_urdfdom_overflows_its_stack(tmp_path: Path) -> None:
     # urdfdom walks the tree recursively: a chain of ~5000 links kills the process (SIGSEGV).
     path = _write(tmp_path, _chain(urdf_mod.MAX_LINKS + 1, 3))

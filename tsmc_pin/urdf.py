@@ -59,6 +59,10 @@ MAX_LINKS = 1000
 #: 200 MB at 128 degrees of freedom, 1.8 GB at 300.
 MAX_DOF = 128
 
+#: Most XML tags (counted as ``<`` characters before parsing) accepted. A real URDF has a few
+#: thousand; 20 MiB of tiny elements would make lxml build a tree of half a gigabyte.
+MAX_XML_TAGS = 200_000
+
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 
 #: Degrees of freedom of each supported joint type.
@@ -176,6 +180,11 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
             path,
             "the file declares a DOCTYPE or entities, which a URDF never needs",
             hint="remove the <!DOCTYPE ...> block; tsmc_pin does not expand XML entities",
+        )
+    tags = text.count("<")
+    if tags > MAX_XML_TAGS:
+        raise UrdfError(
+            path, f"the file has {tags} XML tags, more than the limit of {MAX_XML_TAGS} for a URDF"
         )
     parser = etree.XMLParser(
         resolve_entities=False,
