@@ -426,3 +426,27 @@ def test_the_paper_arm_passes_every_check() -> None:
     assert root.get("name") == "planar_3dof"
     assert meshes == {}
     assert "<!--" not in urdf_mod.canonical_text(root)
+
+
+def test_loading_from_many_threads_keeps_stderr(capfd: pytest.CaptureFixture[str]) -> None:
+    # Each load redirects file descriptor 2 to capture urdfdom; concurrent loads must not
+    # leave stderr pointing at another load's temporary file.
+    import threading
+
+    errors: list[BaseException] = []
+
+    def load() -> None:
+        try:
+            for _ in range(5):
+                tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+        except BaseException as err:  # pragma: no cover - reported below
+            errors.append(err)
+
+    threads = [threading.Thread(target=load) for _ in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    os.write(2, b"still-stderr\n")
+    assert "still-stderr" in capfd.readouterr().err

@@ -34,6 +34,7 @@ import os
 import re
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -761,27 +762,33 @@ def _native_stderr() -> Iterator[list[str]]:
     """Capture what C++ code writes to file descriptor 2 (urdfdom's error messages).
 
     The lines are appended to the yielded list when the block ends. File descriptor 2 is
-    process-wide, so another thread's stderr output during the block is captured too.
+    process-wide, so another thread's stderr output during the block is captured too, and
+    captures are serialized by a lock: two threads redirecting at once would otherwise restore
+    each other's temporary file as stderr.
     """
     lines: list[str] = []
-    try:
-        saved = os.dup(2)
-    except OSError:  # pragma: no cover - no stderr at all
-        yield lines
-        return
-    try:
-        with tempfile.TemporaryFile() as capture:
-            sys.stderr.flush()
-            os.dup2(capture.fileno(), 2)
-            try:
-                yield lines
-            finally:
-                os.dup2(saved, 2)
-                capture.seek(0)
-                text = capture.read(1 << 20).decode("utf-8", errors="replace")
-                lines.extend(line.strip() for line in text.splitlines() if line.strip())
-    finally:
-        os.close(saved)
+    with _STDERR_LOCK:
+        try:
+            saved = os.dup(2)
+        except OSError:  # pragma: no cover - no stderr at all
+            yield lines
+            return
+        try:
+            with tempfile.TemporaryFile() as capture:
+                sys.stderr.flush()
+                os.dup2(capture.fileno(), 2)
+                try:
+                    yield lines
+                finally:
+                    os.dup2(saved, 2)
+                    capture.seek(0)
+                    text = capture.read(1 << 20).decode("utf-8", errors="replace")
+                    lines.extend(line.strip() for line in text.splitlines() if line.strip())
+        finally:
+            os.close(saved)
+
+
+_STDERR_LOCK = threading.Lock()
 
 
 def _one_line(text: str) -> str:
