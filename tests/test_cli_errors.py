@@ -58,7 +58,7 @@ INSPECT_REPORTS = {
     "no_inertia",
     "massless_last_joint",
     "unlocked_mimic",
-    *(name for name in REFUSALS if name.startswith("mesh_")),
+    *(name for name in REFUSALS if "mesh_" in name or name.startswith("texture_")),
 }
 
 

@@ -82,6 +82,8 @@ REFUSALS: dict[str, str] = {
     "mesh_remote": "uses the http:// scheme; tsmc_pin reads only local mesh files",
     "mesh_package_escape": "points outside its package folder",
     "mesh_package_hidden": "is not a valid package:// URI",
+    "texture_outside": "link 'l1': texture '/etc/shadow' points outside",
+    "gazebo_mesh_outside": "a <robot> child: mesh '.*' points outside",
 }
 
 #: Cases yourdfpy may accept: it builds kinematics only, so a singular mass matrix and an

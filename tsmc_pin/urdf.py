@@ -593,28 +593,33 @@ def _resolve_mesh_path(
 def check_meshes(
     path: str | Path, root: etree._Element, package_dirs: Sequence[str | Path] | None = None
 ) -> dict[str, Path]:
-    """Resolve every ``<mesh filename>`` of the URDF with :func:`resolve_mesh_path`.
+    """Resolve every ``<mesh filename>`` and ``<texture filename>`` with :func:`resolve_mesh_path`.
+
+    Every one in the file counts, also those outside a ``<link>`` (in a ``<gazebo>`` block,
+    say): a viewer or another tool may read them.
 
     Returns:
         The resolved file of each distinct filename.
 
     Raises:
-        UrdfError: For the first mesh that is missing, remote or outside the allowed folders,
+        UrdfError: For the first file that is missing, remote or outside the allowed folders,
             naming the URDF and the link.
     """
     urdf_path = Path(path)
     resolved: dict[str, Path] = {}
-    for link in root.iter("link"):
-        for mesh in link.iter("mesh"):
-            uri = mesh.get("filename") or ""
-            if uri in resolved:
-                continue
-            try:
-                resolved[uri] = resolve_mesh_path(uri, urdf_path.parent, package_dirs or ())
-            except UrdfError as err:
-                raise UrdfError(
-                    urdf_path, f"link {link.get('name')!r}: {err.reason}", hint=err.hint
-                ) from None
+    for element in root.iter("mesh", "texture"):
+        uri = element.get("filename") or ""
+        if uri in resolved:
+            continue
+        try:
+            resolved[uri] = resolve_mesh_path(uri, urdf_path.parent, package_dirs or ())
+        except UrdfError as err:
+            owner = next((a for a in element.iterancestors("link")), None)
+            where = f"link {owner.get('name')!r}" if owner is not None else "a <robot> child"
+            reason = err.reason
+            if element.tag == "texture":
+                reason = reason.replace("mesh ", "texture ", 1).replace("a <mesh>", "a <texture>")
+            raise UrdfError(urdf_path, f"{where}: {reason}", hint=err.hint) from None
     return resolved
 
 

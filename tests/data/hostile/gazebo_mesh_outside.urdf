@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<!-- a mesh outside the folder, in a gazebo block (not a link) -->
+<robot name="hostile">
+  <link name="base"/>
+  <link name="l1">
+    <inertial>
+      <origin xyz="0.1 0 0"/>
+      <mass value="1"/>
+      <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
+    </inertial>
+  </link>
+  <joint name="j1" type="revolute">
+    <parent link="base"/>
+    <child link="l1"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/>
+  </joint>
+  <gazebo reference="l1"><visual><geometry><mesh filename="../../../../../../../etc/passwd"/></geometry></visual></gazebo>
+</robot>
