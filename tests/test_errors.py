@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.errors import RunInterrupted
+from tsmc_pin.errors import InputError, RunInterrupted
 
 ERRORS = [
     tp.UrdfError("/robots/arm.urdf", "the file is empty", hint="write a URDF"),
@@ -18,6 +18,7 @@ ERRORS = [
     tp.SimulationError("the controller returned 2 torques for 3 joints"),
     tp.SimulationDiverged(1.25, (np.zeros(2), np.array([np.nan, 0.0])), "v is not finite", "j1"),
     tp.OutputError("/out/run.npz", "No space left on device", hint="free some space"),
+    InputError("/runs/old.npz", "not a tsmc_pin result file (missing ['q'])"),
 ]
 
 
@@ -49,7 +50,7 @@ def test_bad_values_are_value_errors() -> None:
     assert issubclass(tp.InvalidGainError, tp.ParameterError)
     assert issubclass(tp.SimulationDiverged, tp.SimulationError)
     assert issubclass(tp.SimulationError, RuntimeError)
-    assert issubclass(tp.OutputError, OSError)
+    assert issubclass(tp.OutputError, OSError) and issubclass(InputError, OSError)
 
 
 def test_messages_carry_the_data() -> None:
@@ -62,6 +63,7 @@ def test_messages_carry_the_data() -> None:
     assert str(diverged) == "simulation diverged at t = 1.25 s at joint 'j1': v is not finite"
     assert (diverged.t, diverged.joint, diverged.result) == (1.25, "j1", None)
     assert str(ERRORS[6]) == "cannot write /out/run.npz: No space left on device"
+    assert str(ERRORS[7]) == "cannot read /runs/old.npz: not a tsmc_pin result file (missing ['q'])"
 
 
 def test_long_and_multi_dimensional_values_are_shortened_onto_one_line() -> None:

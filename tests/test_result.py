@@ -9,7 +9,7 @@ import pytest
 
 from tsmc_pin import PAPER_URDF, PinocchioModel
 from tsmc_pin.controllers import TSMC, ComputedTorque
-from tsmc_pin.errors import OutputError, ParameterError
+from tsmc_pin.errors import InputError, OutputError, ParameterError
 from tsmc_pin.io import to_jsonable
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.result import Result
@@ -87,16 +87,21 @@ def test_save_appends_npz_and_result_without_s(tmp_path):
 
 
 def test_load_refuses_missing_and_foreign_files(tmp_path):
-    with pytest.raises(OutputError, match="no such file"):
+    with pytest.raises(InputError, match="no such file"):
         Result.load(tmp_path / "missing.npz")
     foreign = tmp_path / "foreign.npz"
     np.savez(foreign, a=np.zeros(3))
-    with pytest.raises(OutputError, match="not a tsmc_pin result"):
+    with pytest.raises(InputError, match="not a tsmc_pin result"):
         Result.load(foreign)
     junk = tmp_path / "junk.npz"
     junk.write_text("hello")
-    with pytest.raises(OutputError):
+    with pytest.raises(InputError):
         Result.load(junk)
+    truncated = tmp_path / "truncated.npz"  # what a non-atomic writer leaves when killed
+    np.savez(truncated, t=np.zeros(1000), q=np.ones(1000))
+    truncated.write_bytes(truncated.read_bytes()[:900])
+    with pytest.raises(InputError, match="not a tsmc_pin result"):
+        Result.load(truncated)
 
 
 def test_save_into_a_folder_path_is_refused(result, tmp_path):

@@ -14,7 +14,8 @@ The hierarchy::
     │   └── InvalidGainError
     ├── SimulationError                          (also RuntimeError)
     │   └── SimulationDiverged(t, state, reason, joint, result)
-    └── OutputError(path, reason, hint)          (also OSError)
+    ├── OutputError(path, reason, hint)          (also OSError)
+    └── InputError(path, reason, hint)           (also OSError: a result file that is not one)
 
     RunInterrupted(t, result)                    (a KeyboardInterrupt: Ctrl-C with the part done)
 """
@@ -140,6 +141,28 @@ class OutputError(TsmcPinError, OSError):
 
     def __str__(self) -> str:  # OSError's own __str__ would show its errno fields
         return f"cannot write {self.path}: {self.reason}"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.hint))
+
+
+class InputError(TsmcPinError, OSError):
+    """An input file (a saved result, a configuration) is missing, unreadable or not what it
+    should be.
+
+    Attributes:
+        path: The file.
+        reason: Why it cannot be used.
+    """
+
+    def __init__(self, path: str | Path, reason: str, hint: str | None = None) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.hint = hint
+        super().__init__(f"cannot read {self.path}: {reason}")
+
+    def __str__(self) -> str:  # OSError's own __str__ would show its errno fields
+        return f"cannot read {self.path}: {self.reason}"
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from . import metrics
-from .errors import OutputError, ParameterError
+from .errors import InputError, ParameterError
 from .models.base import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -195,20 +195,22 @@ class Result:
         """Read a result written by :meth:`save`.
 
         Raises:
-            OutputError: If the file is missing or not a result file.
+            InputError: If the file is missing, truncated or not a result file.
         """
+        import zipfile
+
         source = Path(path).expanduser()
         try:
             with np.load(source, allow_pickle=False) as data:
                 header = json.loads(str(data["header"]))
                 arrays = {name: np.array(data[name]) for name in ARRAYS if name in data.files}
         except FileNotFoundError:
-            raise OutputError(source, "no such file") from None
-        except (OSError, ValueError, KeyError) as err:
-            raise OutputError(source, f"not a tsmc_pin result file ({err})") from None
+            raise InputError(source, "no such file") from None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+            raise InputError(source, f"not a tsmc_pin result file ({err})") from None
         missing = [name for name in ARRAYS if name not in arrays and name != "s"]
         if missing:
-            raise OutputError(source, f"not a tsmc_pin result file (missing {missing})")
+            raise InputError(source, f"not a tsmc_pin result file (missing {missing})")
         return cls(
             **arrays,
             joint_names=tuple(header.get("joint_names", ())),
