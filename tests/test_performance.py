@@ -1,9 +1,11 @@
 """The lean hot paths compute exactly what the straightforward code computes (no timing here).
 
-* every controller's kernel returns the torque (and sliding variable) of its ``_torque``, bit
-  for bit, on seeded random states;
-* the lean RK4 loop of ``simulate`` gives the same arrays, bit for bit, as the general loop,
-  with noise, disturbances, torque limits, both controller models, and on divergence;
+* every controller's numpy kernel returns the torque (and sliding variable) of its
+  ``_torque``, bit for bit, on seeded random states; the compiled (numba) kernels agree to
+  the last bits;
+* with the numpy kernels, the lean RK4 loop of ``simulate`` gives the same arrays, bit for bit,
+  as the general loop, with noise, disturbances, torque limits, both controller models, and on
+  divergence; with the compiled kernels, to rounding;
 * the closed form's vectorized M, C, G and inverse dynamics agree with its term tables and with
   Pinocchio.
 """
@@ -31,6 +33,18 @@ class Damper(Controller):
         return -2.0 * v
 
 
+@pytest.fixture()
+def numpy_kernels(monkeypatch):
+    """simulate() with the numpy kernels (bit-for-bit comparable with the general loop)."""
+    monkeypatch.setenv("TSMC_PIN_JIT", "0")
+
+
+def _has_jit():
+    from tsmc_pin import _jit
+
+    return _jit.laws() is not None
+
+
 @pytest.fixture(scope="module")
 def pinocchio_arm():
     return tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
@@ -48,12 +62,15 @@ def _controllers(model):
     ]
 
 
+@pytest.mark.parametrize("jit", [False, True])
 @pytest.mark.parametrize("variant", ["pinocchio", "corrected", "printed"])
-def test_kernels_equal_torque_bit_for_bit(variant, pinocchio_arm):
+def test_kernels_equal_torque(variant, jit, pinocchio_arm):
+    if jit and not _has_jit():
+        pytest.skip("numba is not installed")
     model = pinocchio_arm if variant == "pinocchio" else tp.PaperModel(variant)
     rng = np.random.default_rng(61)
     for controller in _controllers(model):
-        kernel, s_out = controller._kernel()
+        kernel, s_out = controller._kernel(jit=jit)
         for _ in range(100):
             q, q_ref = rng.uniform(-np.pi, np.pi, (2, 3))
             v, v_ref = rng.uniform(-5, 5, (2, 3))
@@ -62,6 +79,12 @@ def test_kernels_equal_torque_bit_for_bit(variant, pinocchio_arm):
             tau = kernel(x, x[:3], x[3:], x_ref, a_ref).copy()
             s = None if s_out is None else s_out.copy()
             expected = controller._torque(q, v, q_ref, v_ref, a_ref)
+            if jit:  # LLVM's pow may differ from numpy's in the last bit
+                scale = 1e-13 * max(1.0, float(np.max(np.abs(expected))))
+                np.testing.assert_allclose(tau, expected, rtol=0, atol=scale)
+                if s is not None:
+                    np.testing.assert_allclose(s, controller.s, rtol=0, atol=1e-13)
+                continue
             np.testing.assert_array_equal(tau, expected, err_msg=repr(controller))
             if s is not None:
                 np.testing.assert_array_equal(s, controller.s, err_msg=repr(controller))
@@ -101,7 +124,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("controller_model", ["pinocchio", "closed-form"])
-def test_lean_loop_equals_general_loop(case, controller_model, pinocchio_arm):
+def test_lean_loop_equals_general_loop(case, controller_model, pinocchio_arm, numpy_kernels):
     plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
     model = pinocchio_arm if controller_model == "pinocchio" else tp.PaperModel()
     for controller in (TSMC(model), ComputedTorque(model), Damper(model)):
@@ -115,14 +138,14 @@ def test_lean_loop_equals_general_loop(case, controller_model, pinocchio_arm):
         assert lean.metadata["steps"] == general.metadata["steps"]
 
 
-def test_lean_loop_on_a_closed_form_plant():
+def test_lean_loop_on_a_closed_form_plant(numpy_kernels):
     plant = tp.PaperModel().with_mass_scale([0.95, 1.05, 1.1])
     lean, general = _run_both(plant, TSMC(tp.PaperModel()), 0.5, noise=1e-4, seed=9)
     for name in ARRAYS:
         np.testing.assert_array_equal(getattr(lean, name), getattr(general, name))
 
 
-def test_lean_loop_diverges_at_the_same_step(pinocchio_arm):
+def test_lean_loop_diverges_at_the_same_step(pinocchio_arm, numpy_kernels):
     plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
     lean, general = _run_both(plant, TSMC(pinocchio_arm, k1=1e9, k2=1e9), 0.5)
     assert isinstance(lean, SimulationDiverged) and isinstance(general, SimulationDiverged)
@@ -132,10 +155,37 @@ def test_lean_loop_diverges_at_the_same_step(pinocchio_arm):
     np.testing.assert_array_equal(lean.state[1], general.state[1])
 
 
+@pytest.mark.parametrize("controller_model", ["pinocchio", "closed-form"])
+def test_lean_loop_with_compiled_kernels_agrees(controller_model, pinocchio_arm, monkeypatch):
+    if not _has_jit():
+        pytest.skip("numba is not installed")
+    monkeypatch.setenv("TSMC_PIN_JIT", "1")
+    plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
+    model = pinocchio_arm if controller_model == "pinocchio" else tp.PaperModel()
+    for controller in (TSMC(model), DiscontinuousTSMC(model), ComputedTorque(model)):
+        lean, general = _run_both(plant, controller, 1.0, noise=1e-4, seed=4)
+        for name in ("q", "v", "e", "s"):
+            a, b = getattr(lean, name), getattr(general, name)
+            if b is not None:
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-10, err_msg=name)
+        np.testing.assert_allclose(lean.tau, general.tau, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(lean.iae(), general.iae(), rtol=1e-9)
+
+
+def test_jit_can_be_switched_off(monkeypatch):
+    from tsmc_pin import _jit
+
+    monkeypatch.setenv("TSMC_PIN_JIT", "0")
+    assert not _jit.enabled()
+    assert not _jit.enabled(False)
+    assert _jit.enabled(True) == _has_jit()
+
+
 def test_closed_form_vectorized_equals_terms_and_pinocchio(pinocchio_arm):
     rng = np.random.default_rng(62)
     model = tp.PaperModel("corrected")
-    inverse = model._dynamics_kernels()[1]
+    inverse = model._dynamics_kernels(jit=False)[1]
+    compiled = model._dynamics_kernels(jit=True)[1]  # numpy's again without numba
     for _ in range(200):
         q = rng.uniform(-np.pi, np.pi, 3)
         v = rng.uniform(-5, 5, 3)
@@ -158,6 +208,7 @@ def test_closed_form_vectorized_equals_terms_and_pinocchio(pinocchio_arm):
         expected = pinocchio_arm.inverse_dynamics(q, v, a)
         np.testing.assert_allclose(model.inverse_dynamics(q, v, a), expected, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(inverse(q, v, a), model.inverse_dynamics(q, v, a))
+        np.testing.assert_allclose(compiled(q, v, a), expected, rtol=0, atol=1e-12)
 
 
 def test_closed_form_is_still_picklable_and_copyable():

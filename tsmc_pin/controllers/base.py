@@ -111,7 +111,7 @@ class Controller(ABC):
         """Name, model and parameters, for result metadata."""
         return {"name": self.name, "model": repr(self.model), **self.parameters()}
 
-    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
         """The law for the simulator's hot loop on a model with ``nq == nv``.
 
         Returns ``(kernel, s)``: ``kernel(x, q, v, x_ref, a_ref) -> tau`` takes the stacked
@@ -123,7 +123,9 @@ class Controller(ABC):
         scratch arrays between calls.
 
         The default wraps :meth:`_torque`; the built-in controllers compute the law on
-        preallocated arrays instead.
+        preallocated arrays instead, in one compiled call when numba is installed (``jit``
+        None: unless ``TSMC_PIN_JIT=0``; see :mod:`tsmc_pin._jit`, whose results may differ
+        from :meth:`_torque` in the last bit), else with numpy (the same numbers, bit for bit).
         """
         law, n = self._torque, self.model.nv
 

@@ -51,12 +51,24 @@ class ComputedTorque(Controller):
         acc = a_ref - self.kp * e - self.kd * (v - v_ref)
         return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
 
-    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
         if not self._euclidean:
-            return super()._kernel()
+            return super()._kernel(jit)
+        from .. import _jit
+
         n = self.model.nv
         kp, kd = self.kp, self.kd
-        inverse = self.model._dynamics_kernels()[1]
+        inverse = self.model._dynamics_kernels(jit)[1]
+        if _jit.enabled(jit):
+            law, out = _jit.laws()["ctc"], np.empty(n)  # type: ignore[index]
+
+            def compiled(
+                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+            ) -> FloatArray:
+                law(x, x_ref, a_ref, kp, kd, out)
+                return inverse(q, v, out)
+
+            return compiled, None
         error = np.empty(2 * n)
         e, de = error[:n], error[n:]
         p_term, d_term, acc = np.empty(n), np.empty(n), np.empty(n)

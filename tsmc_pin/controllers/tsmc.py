@@ -115,24 +115,44 @@ class _TerminalSlidingMode(Controller):
         acc = a_ref - self._reach(s) - correction
         return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
 
-    def _kernel(self) -> tuple[Kernel, FloatArray | None]:
+    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
         # _torque on preallocated arrays: the same operations in the same order (so the same
-        # numbers), as 13 ufunc calls with out= and one inverse-dynamics call. The two powers
-        # of |ė| (γ and 2 − γ) are taken in one call on a (2, n) array, and so is the product
-        # of (s, sig(s)^ρ) with (k1, k2) in the TSMC's reaching law.
+        # numbers), as 13 ufunc calls with out= and one inverse-dynamics call. ė is kept twice,
+        # so that both powers of |ė| (γ and 2 − γ) are one call on a (2, n) array, and so is
+        # the product of (s, sig(s)^ρ) with (k1, k2) in the TSMC's reaching law. (Same-shape
+        # operands: broadcasting a (n,) against a (2, n) costs more than two calls.)
         if not self._euclidean:
-            return super()._kernel()
+            return super()._kernel(jit)
+        from .. import _jit
+
         n = self.model.nv
+        inverse = self.model._dynamics_kernels(jit)[1]
+        if _jit.enabled(jit):
+            law, s_out, acc_out = _jit.laws()["tsm"], np.empty(n), np.empty(n)  # type: ignore[index]
+            beta, gamma, two_minus_gamma = self.beta, self.gamma, self._two_minus_gamma
+            inv_beta_gamma, printed = self._inv_beta_gamma, self._printed
+            continuous, gain1, gain2, exponent = self._jit_reach()
+
+            def compiled(
+                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+            ) -> FloatArray:
+                law(
+                    x, x_ref, a_ref, beta, gamma, two_minus_gamma, inv_beta_gamma, printed,
+                    continuous, gain1, gain2, exponent, s_out, acc_out,
+                )  # fmt: skip
+                return inverse(q, v, acc_out)
+
+            return compiled, s_out
         exponents = np.vstack([self.gamma, self._two_minus_gamma])
         factors = np.vstack([self.beta, self._inv_beta_gamma])
         printed = self._printed
-        inverse = self.model._dynamics_kernels()[1]
         s_pair = np.empty((2, n))  # (s, scratch of the reaching law)
         s = s_pair[0]
         reach = self._reach_kernel(s_pair)
-        error = np.empty(2 * n)
-        e, de = error[:n], error[n:]
-        ade, r, acc = np.empty(n), np.empty(n), np.empty(n)
+        error = np.empty(3 * n)  # (e, ė, ė)
+        e, de, de_copy = error[:n], error[n : 2 * n], error[2 * n :]
+        e_and_de, de_twice = error[: 2 * n], error[n:].reshape(2, n)
+        ade_twice, r, acc = np.empty((2, n)), np.empty(n), np.empty(n)
         powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
         scaled_sig, correction = powers[0], powers[1]
         subtract, add, multiply = np.subtract, np.add, np.multiply
@@ -141,13 +161,14 @@ class _TerminalSlidingMode(Controller):
         def kernel(
             x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
         ) -> FloatArray:
-            subtract(x, x_ref, error)
-            absolute(de, ade)
-            power(ade, exponents, powers)
+            subtract(x, x_ref, e_and_de)
+            de_copy[...] = de
+            absolute(de_twice, ade_twice)
+            power(ade_twice, exponents, powers)
             if printed:
                 copysign(scaled_sig, de, scaled_sig)
             else:
-                copysign(powers, de, powers)
+                copysign(powers, de_twice, powers)
             multiply(factors, powers, powers)
             add(e, scaled_sig, s)
             reach(r)
@@ -160,6 +181,10 @@ class _TerminalSlidingMode(Controller):
     def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
         """``reach(out)``: :meth:`_reach` of ``s = pair[0]`` written into ``out`` (the same
         numbers); ``pair[1]`` is scratch space. ``pair`` has shape ``(2, nv)``."""
+        raise NotImplementedError  # pragma: no cover
+
+    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
+        """The reaching law for :mod:`tsmc_pin._jit`: (continuous, k1 or k, k2, rho)."""
         raise NotImplementedError  # pragma: no cover
 
 
@@ -208,6 +233,9 @@ class TSMC(_TerminalSlidingMode):
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
+
+    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
+        return True, self.k1, self.k2, self.rho
 
     def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
         gains = np.vstack([self.k1, self.k2])
@@ -280,6 +308,10 @@ class DiscontinuousTSMC(_TerminalSlidingMode):
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k * np.sign(s)
+
+    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
+        zeros = np.zeros_like(self.k)
+        return False, self.k, zeros, zeros
 
     def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
         k, sign, multiply = self.k, np.sign, np.multiply

@@ -84,7 +84,7 @@ class DynamicsModel(ABC):
         return self.mass_matrix(q) @ a + self.nonlinear_effects(q, v)
 
     def _dynamics_kernels(
-        self,
+        self, jit: bool | None = None
     ) -> tuple[
         Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
         Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
@@ -93,7 +93,8 @@ class DynamicsModel(ABC):
         :meth:`inverse_dynamics`, for hot loops (the simulator, the controllers' kernels).
 
         They take ``(q, v, tau)`` and ``(q, v, a)``, check nothing and return exactly what the
-        two methods return. Subclasses override this to skip a Python call layer.
+        two methods return (with ``jit``, see :mod:`tsmc_pin._jit`: possibly compiled, equal
+        to the last bits). Subclasses override this to skip a Python call layer.
         """
         return self.forward_dynamics, self.inverse_dynamics
 

@@ -255,9 +255,18 @@ class PaperModel(DynamicsModel):
             - np.einsum("kij,i->kj", d_mass, v)
         )
 
-    def _dynamics_kernels(self) -> tuple[Any, Any]:
+    def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
         if self.variant == "printed":
             return self.forward_dynamics, self.inverse_dynamics
+        from .. import _jit
+
+        if _jit.enabled(jit):
+            compiled, phi, scratch = _jit.laws()["paper_inverse"], self._phi, np.empty(42)  # type: ignore[index]
+
+            def inverse_compiled(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+                return compiled(q, v, a, phi, scratch)  # type: ignore[no-any-return]
+
+            return self.forward_dynamics, inverse_compiled
         # inverse_dynamics on scratch arrays owned by the closure (the same operations in the
         # same order, so the same numbers; the model itself stays thread-safe and picklable).
         angles, features = np.empty(7), np.empty(42)

@@ -120,7 +120,7 @@ class PinocchioModel(DynamicsModel):
     def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
         return pin.rnea(self.model, self.data, q, v, a)
 
-    def _dynamics_kernels(self) -> tuple[Any, Any]:
+    def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
         # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++.
         return (
             functools.partial(pin.aba, self.model, self.data),

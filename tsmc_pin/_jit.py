@@ -1,0 +1,118 @@
+"""Optional compiled control laws (numba) for the simulator's hot loop.
+
+With numba installed, :meth:`Controller._kernel` computes the arithmetic of the built-in laws
+in one compiled call instead of a dozen numpy calls (each numpy call costs ~0.3 us whatever the
+array size, which dominates on small arms). The compiled laws evaluate the same formulas, joint
+by joint; ``x ** p`` goes through LLVM's ``pow`` instead of numpy's, so a result may differ from
+the numpy kernels in the last bit (about 1e-16 relative) -- not between runs on the same
+installation. Set the environment variable ``TSMC_PIN_JIT=0`` to use the numpy kernels.
+
+numba is imported (and the laws compiled, or loaded from numba's cache) on first use only, so
+``import tsmc_pin`` stays fast and numba stays optional.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+_laws: dict[str, Callable[..., None]] | None = None
+_failed = False
+
+
+def enabled(jit: bool | None = None) -> bool:
+    """Whether compiled laws are used: ``jit`` if given, else unless ``TSMC_PIN_JIT=0``."""
+    if jit is not None:
+        return bool(jit) and laws() is not None
+    if os.environ.get("TSMC_PIN_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        return False
+    return laws() is not None
+
+
+def laws() -> dict[str, Callable[..., None]] | None:
+    """The compiled functions by name (``"tsm"``, ``"ctc"``: control laws;
+    ``"paper_inverse"``: the closed form's inverse dynamics), or None without numba."""
+    global _laws, _failed
+    if _laws is not None or _failed:
+        return _laws
+    try:
+        _laws = _compile()
+    except Exception as err:  # no numba, or it cannot compile here: use numpy
+        _failed = True
+        logger.debug("compiled control laws unavailable (%s); using numpy kernels", err)
+    return _laws
+
+
+def _compile() -> dict[str, Callable[..., None]]:
+    import numpy as np
+    from numba import njit
+
+    @njit(cache=True, nogil=True)
+    def tsm(
+        x: Any,
+        x_ref: Any,
+        a_ref: Any,
+        beta: Any,
+        gamma: Any,
+        two_minus_gamma: Any,
+        inv_beta_gamma: Any,
+        printed: bool,
+        continuous: bool,
+        k1: Any,
+        k2: Any,
+        rho: Any,
+        s: Any,
+        acc: Any,
+    ) -> None:  # pragma: no cover - compiled
+        n = a_ref.shape[0]
+        for i in range(n):
+            e = x[i] - x_ref[i]
+            de = x[n + i] - x_ref[n + i]
+            ade = abs(de)
+            si = e + beta[i] * np.copysign(ade ** gamma[i], de)
+            s[i] = si
+            p = ade ** two_minus_gamma[i]
+            if not printed:
+                p = np.copysign(p, de)
+            correction = inv_beta_gamma[i] * p
+            if continuous:  # k1 s + k2 sig(s)^rho (eq. 16)
+                r = k1[i] * si + k2[i] * np.copysign(abs(si) ** rho[i], si)
+            else:  # k sign(s) (eq. 14), k in k1
+                r = k1[i] * np.sign(si)
+            acc[i] = (a_ref[i] - r) - correction
+
+    @njit(cache=True, nogil=True)
+    def ctc(x: Any, x_ref: Any, a_ref: Any, kp: Any, kd: Any, acc: Any) -> None:  # pragma: no cover
+        n = a_ref.shape[0]
+        for i in range(n):
+            acc[i] = (a_ref[i] - kp[i] * (x[i] - x_ref[i])) - kd[i] * (x[n + i] - x_ref[n + i])
+
+    @njit(cache=True, nogil=True)
+    def paper_inverse(q: Any, v: Any, a: Any, phi: Any, features: Any) -> Any:  # pragma: no cover
+        # The closed form's tau = Phi f (see PaperModel.__init__), features written in place.
+        q1, q2, q3 = q[0], q[1], q[2]
+        cosines = (1.0, np.cos(q2), np.cos(q2 + q3), np.cos(q3))
+        sines = (np.sin(q2), np.sin(q2 + q3), np.sin(q3))
+        for t in range(4):
+            for j in range(3):
+                features[3 * t + j] = cosines[t] * a[j]
+        for t in range(3):
+            for j in range(3):
+                for k in range(3):
+                    features[12 + 9 * t + 3 * j + k] = sines[t] * (v[j] * v[k])
+        features[39] = np.cos(q1)
+        features[40] = np.cos(q1 + q2)
+        features[41] = np.cos(q1 + q2 + q3)
+        out = np.empty(3)
+        for i in range(3):
+            total = 0.0
+            for m in range(42):
+                total += phi[i, m] * features[m]
+            out[i] = total
+        return out
+
+    return {"tsm": tsm, "ctc": ctc, "paper_inverse": paper_inverse}
