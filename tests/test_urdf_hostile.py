@@ -66,7 +66,6 @@ REFUSALS: dict[str, str] = {
     "not_psd_inertia": "inertia tensor of link 'l1' is not positive semi-definite",
     "nan_inertia": r"<inertia ixx=\"nan\"> of link 'l1' is not finite",
     "missing_inertia_attribute": "<inertia> of link 'l1' has no izz",
-    "triangle_inequality": "link 'l1' violates the triangle inequality",
     "nan_origin": r"<origin xyz=\"nan 0 0\"> of joint 'j1' is not finite",
     "huge_length": r"<origin xyz=\"0 0 1e308\"> of joint 'j1' is out of range",
     "short_origin": r"<origin xyz=\"1 0\"> of joint 'j1' must be 3 numbers, got 2",
@@ -144,6 +143,65 @@ def test_unreadable_names(tmp_path: Path) -> None:
         tp.PinocchioModel.from_urdf(tmp_path / ("a" * 5000))
     with pytest.raises(tp.UrdfError, match="no such file"):
         tp.PinocchioModel.from_urdf("arm\x00.urdf")
+
+
+def test_triangle_inequality_violation_is_a_warning(caplog: pytest.LogCaptureFixture) -> None:
+    # No rigid body has principal moments (0.1, 0.1, 1), but many real URDFs do (PR2's
+    # sensor mount, Allegro, Romeo in example-robot-data) and M stays positive definite.
+    path = HOSTILE / "accepted" / "triangle_inequality.urdf"
+    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+        model = tp.PinocchioModel.from_urdf(path)
+    assert model.nv == 1
+    assert any(
+        "link 'l1' violates the triangle inequality" in r.getMessage()
+        and "0.1 + 0.1 < 1" in r.getMessage()
+        for r in caplog.records
+    )
+
+
+def test_a_bad_inertia_that_never_moves_is_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # TIAGo's antennas are welded to the root: their (non-PSD) inertia never enters M(q).
+    text = (HOSTILE / "not_psd_inertia.urdf").read_text()
+    welded = text.replace('type="revolute"', 'type="fixed"').replace(
+        "</robot>",
+        '<link name="l2"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" '
+        'iyy="0.1" iyz="0" izz="0.1"/></inertial></link><joint name="j2" type="continuous">'
+        '<parent link="l1"/><child link="l2"/><axis xyz="0 0 1"/></joint></robot>',
+    )
+    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+        model = tp.PinocchioModel.from_urdf(_write(tmp_path, welded))
+    assert model.joint_names == ("j2",)
+    assert any("the link never moves, so it is ignored" in r.getMessage() for r in caplog.records)
+
+
+def test_an_empty_texture_filename_means_no_texture(tmp_path: Path) -> None:
+    # iCub writes <texture filename=""/>.
+    text = (HOSTILE / "texture_outside.urdf").read_text().replace("/etc/shadow", "")
+    assert tp.PinocchioModel.from_urdf(_write(tmp_path, text)).nv == 1
+
+
+def test_tiny_inertias_get_an_absolute_tolerance(tmp_path: Path) -> None:
+    # iCub writes a zero tensor as ixy = +-2.4e-35: not a negative moment.
+    text = (HOSTILE / "nan_inertia.urdf").read_text()
+    text = text.replace('ixx="nan" ixy="0"', 'ixx="0" ixy="2.40741e-35"').replace(
+        'iyy="nan"', 'iyy="0"'
+    )
+    text = text.replace('izz="nan"', 'izz="0"')  # so the relative tolerance is ~1e-41
+    model = tp.PinocchioModel.from_urdf(_write(tmp_path, text))
+    assert model.nv == 1
+
+
+def test_package_uri_with_an_empty_host(tmp_path: Path) -> None:
+    # package:///NAME/REST, as Talos writes it in example-robot-data.
+    mesh = tmp_path / "pkgs" / "my_arm" / "meshes" / "l1.stl"
+    mesh.parent.mkdir(parents=True)
+    mesh.write_text("solid x\nendsolid x\n")
+    found = resolve_mesh_path("package:///my_arm/meshes/l1.stl", tmp_path, [tmp_path / "pkgs"])
+    assert found == mesh.resolve()
+    with pytest.raises(tp.UrdfError, match="not a valid package"):
+        resolve_mesh_path("package:///", tmp_path, [tmp_path / "pkgs"])
 
 
 def test_missing_file_and_folder(tmp_path: Path) -> None:
@@ -387,7 +445,7 @@ def test_urdfdom_errors_on_stderr_become_urdf_errors(
 ) -> None:
     # Skip our checks to hand urdfdom a mass it cannot read: it prints an error, drops the
     # inertial and returns a model anyway. The loader must refuse it, not pass it on.
-    monkeypatch.setattr(urdf_mod, "_check_link_values", lambda path, link: None)
+    monkeypatch.setattr(urdf_mod, "_check_link_values", lambda path, link, moves=True: None)
     with pytest.raises(tp.UrdfError, match=r"urdfdom\) refuses it: Inertial: mass \[nan\]"):
         tp.PinocchioModel.from_urdf(HOSTILE / "nan_mass.urdf")
     _, errors = capfd.readouterr()

@@ -16,7 +16,8 @@ of them sees the text, this module:
    most :data:`MAX_LINKS` links and :data:`MAX_DOF` degrees of freedom, only fixed-base joint
    types, no unlocked mimic joint;
 4. checks every number: finite, the right count (``xyz`` has 3), masses >= 0, inertia tensors
-   positive semi-definite and obeying the triangle inequality, non-zero axes, limits with
+   positive semi-definite (a triangle-inequality violation, common in real URDFs, is logged
+   as a warning), non-zero axes, limits with
    ``lower <= upper`` and non-negative effort and velocity, non-negative geometry sizes;
 5. resolves every mesh to a file inside the URDF's folder or a given package folder
    (:func:`resolve_mesh_path`); remote URIs and paths that escape those folders are refused.
@@ -104,8 +105,10 @@ _NUMERIC_ATTRIBUTES: dict[str, dict[str, tuple[int, float | None]]] = {
 MAX_MAGNITUDE = 1e9
 _UNBOUNDED_TAGS = frozenset({"limit", "safety_controller", "dynamics", "calibration"})
 
-#: Relative tolerance of the inertia checks (CAD exporters round to about 6 digits).
+#: Tolerances of the inertia checks: relative (CAD exporters round to about 6 digits) and
+#: absolute in [kg m^2] (iCub writes a zero tensor as +-2e-35).
 _INERTIA_RTOL = 1e-6
+_INERTIA_ATOL = 1e-15
 
 #: A package name as ROS allows it (no path separators, no leading dot).
 _PACKAGE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
@@ -250,6 +253,7 @@ def check_urdf_tree(
         )
     dof = 0
     parent_of: dict[str, tuple[str, str]] = {}  # child link -> (parent link, joint)
+    kinds: dict[str, str] = {}  # joint -> type
     for joint in joints:
         name = joint.get("name", "")
         kind = _joint_type(path, joint, locked)
@@ -266,6 +270,7 @@ def check_urdf_tree(
                 "as child (a URDF is a tree)",
             )
         parent_of[child] = (parent, name)
+        kinds[name] = kind
         _check_joint_values(path, joint, kind)
     _check_tree_shape(path, link_names, parent_of)
     if dof == 0:
@@ -274,8 +279,9 @@ def check_urdf_tree(
         raise UrdfError(
             path, f"the URDF has {dof} degrees of freedom, more than the limit of {MAX_DOF}"
         )
+    welded = _welded_to_root(link_names, parent_of, kinds)
     for link in links:
-        _check_link_values(path, link)
+        _check_link_values(path, link, moves=link.get("name") not in welded)
     for material in (el for el in root if el.tag == "material"):
         _check_numbers(path, material, f"material {material.get('name')!r}")
 
@@ -389,7 +395,21 @@ def _check_joint_values(path: str | Path, joint: etree._Element, kind: str) -> N
             raise UrdfError(path, f"{where} has lower limit {lower:g} > upper limit {upper:g}")
 
 
-def _check_link_values(path: str | Path, link: etree._Element) -> None:
+def _welded_to_root(
+    link_names: list[str], parent_of: Mapping[str, tuple[str, str]], kinds: Mapping[str, str]
+) -> set[str]:
+    """Links attached to the root by fixed joints only: their inertia never enters M(q)."""
+    welded: set[str] = set()
+    for name in link_names:
+        chain = [name]
+        while chain[-1] in parent_of and kinds[parent_of[chain[-1]][1]] == "fixed":
+            chain.append(parent_of[chain[-1]][0])
+        if chain[-1] not in parent_of:  # reached the root through fixed joints only
+            welded.update(chain)
+    return welded
+
+
+def _check_link_values(path: str | Path, link: etree._Element, moves: bool = True) -> None:
     import numpy as np
 
     name = link.get("name", "")
@@ -418,20 +438,32 @@ def _check_link_values(path: str | Path, link: etree._Element) -> None:
     )
     moments = np.linalg.eigvalsh(tensor)  # ascending principal moments
     scale = float(np.max(np.abs(moments)))
-    tol = _INERTIA_RTOL * scale
+    tol = _INERTIA_RTOL * scale + _INERTIA_ATOL
     if moments[0] < -tol:
+        reason = (
+            f"the inertia tensor of {where} is not positive semi-definite (principal moments "
+            f"{_fmt(moments)} kg m^2)"
+        )
+        if not moves:  # fixed to the world (TIAGo's antennas): it never enters the dynamics
+            logger.warning("%s: %s; the link never moves, so it is ignored", path, reason)
+            return
         raise UrdfError(
             path,
-            f"the inertia tensor of {where} is not positive semi-definite (principal moments "
-            f"{_fmt(moments)} kg m^2)",
+            reason,
             hint="inertias are about the centre of mass; check the signs of ixx, iyy, izz",
         )
     if moments[0] + moments[1] < moments[2] - tol:
-        raise UrdfError(
+        # No rigid body has such an inertia, but many manufacturers' URDFs do (PR2, Allegro,
+        # Romeo in example-robot-data) and the dynamics stay well defined: warn, not refuse.
+        logger.warning(
+            "%s: the inertia tensor of %s violates the triangle inequality: principal moments "
+            "%s kg m^2, but %.6g + %.6g < %.6g, which no rigid body has",
             path,
-            f"the inertia tensor of {where} violates the triangle inequality: principal "
-            f"moments {_fmt(moments)} kg m^2, but {moments[0]:.6g} + {moments[1]:.6g} < "
-            f"{moments[2]:.6g}, which no rigid body has",
+            where,
+            _fmt(moments),
+            moments[0],
+            moments[1],
+            moments[2],
         )
 
 
@@ -540,6 +572,8 @@ def _resolve_mesh_path(
     if scheme == "package":
         package = parsed.netloc
         rest = unquote(parsed.path).lstrip("/")
+        if not package:  # package:///NAME/REST (Talos in example-robot-data): the same thing
+            package, _, rest = rest.partition("/")
         if not _PACKAGE_NAME.fullmatch(package) or not rest:
             raise UrdfError(urdf_file, f"mesh {shown!r} is not a valid package:// URI")
         roots: list[Path] = []
@@ -609,8 +643,8 @@ def check_meshes(
     resolved: dict[str, Path] = {}
     for element in root.iter("mesh", "texture"):
         uri = element.get("filename") or ""
-        if uri in resolved:
-            continue
+        if uri in resolved or (element.tag == "texture" and not uri.strip()):
+            continue  # an empty texture filename means no texture (iCub writes them)
         try:
             resolved[uri] = resolve_mesh_path(uri, urdf_path.parent, package_dirs or ())
         except UrdfError as err:

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- principal moments 0.1, 0.1, 1: 0.1 + 0.1 < 1 -->
+<!-- principal moments 0.1, 0.1, 1: 0.1 + 0.1 < 1 (no rigid body; many real URDFs): accepted with a warning -->
 <robot name="hostile">
   <link name="base"/>
   <link name="l1">
