@@ -123,9 +123,9 @@ def law_loop(controller: Any, samples: list[tuple], public: bool = False) -> Any
     return loop
 
 
-def kernel_loop(controller: Any, samples: list[tuple]) -> Any:
+def kernel_loop(controller: Any, samples: list[tuple], jit: bool) -> Any:
     """``loop(n)``: n calls of the kernel the simulator uses (``Controller._kernel``)."""
-    kernel = controller._kernel()[0]
+    kernel = controller._kernel(jit)[0]
     n = controller.model.nv
     prepared = []
     for q, v, q_ref, v_ref, a in samples:
@@ -140,9 +140,9 @@ def kernel_loop(controller: Any, samples: list[tuple]) -> Any:
     return loop
 
 
-def inverse_loop(model: Any, samples: list[tuple]) -> Any:
+def inverse_loop(model: Any, samples: list[tuple], jit: bool) -> Any:
     """``loop(n)``: n calls of the model's inverse dynamics as the kernels call it."""
-    inverse = model._dynamics_kernels()[1]
+    inverse = model._dynamics_kernels(jit)[1]
     count = len(samples)
 
     def loop(calls: int) -> None:
@@ -200,11 +200,17 @@ def measure_arm(
     repeats: int,
     calls: int,
     perturb: bool = True,
+    jit: bool | None = None,
 ) -> dict[str, Any]:
     """Floor, control law and simulate step of one arm, measured back to back.
 
-    The plant's link masses are scaled by 0.9 .. 1.1 unless ``perturb`` is False.
+    The plant's link masses are scaled by 0.9 .. 1.1 unless ``perturb`` is False. ``jit``:
+    compiled (numba) or numpy kernels; None: compiled when numba is installed.
     """
+    from tsmc_pin import _jit
+
+    jit = _jit.enabled(True) if jit is None else jit and _jit.enabled(True)
+    os.environ["TSMC_PIN_JIT"] = "1" if jit else "0"
     reference = reference_for(plant)
     samples = states(plant, reference)
     controller = TSMC(controller_model)
@@ -213,8 +219,8 @@ def measure_arm(
     rnea = timeit(calls_loop(plant, samples, "rnea"), calls, repeats)
     law = timeit(law_loop(controller, samples), calls, repeats)
     law_public = timeit(law_loop(controller, samples, public=True), calls, repeats)
-    kernel = timeit(kernel_loop(controller, samples), calls, repeats)
-    own = timeit(inverse_loop(controller_model, samples), calls, repeats)
+    kernel = timeit(kernel_loop(controller, samples, jit), calls, repeats)
+    own = timeit(inverse_loop(controller_model, samples, jit), calls, repeats)
     scale = np.linspace(0.9, 1.1, len(plant.body_names)) if perturb else 1.0
     perturbed = plant.with_mass_scale(scale)
     step_min, step_median, paired, result = step_time(
@@ -227,6 +233,7 @@ def measure_arm(
         "arm": label,
         "nv": plant.nv,
         "controller_model": "closed-form" if closed_form else "pinocchio",
+        "kernels": "numba" if jit else "numpy",
         "floor_us": 1e6 * floor_min,
         "floor_median_us": 1e6 * floor[1],
         "crba_nle_us": 1e6 * crba_nle[0],
@@ -346,6 +353,7 @@ def table(rows: list[dict]) -> str:
         "arm",
         "nv",
         "ctrl model",
+        "kernels",
         "floor us",
         "law us",
         "law/own",
@@ -361,6 +369,7 @@ def table(rows: list[dict]) -> str:
             r["arm"],
             r["nv"],
             r["controller_model"],
+            r["kernels"],
             f"{r['floor_us']:.2f}",
             f"{r['kernel_us']:.2f}",
             f"{r['kernel_over_own_calls']:.2f}",
@@ -397,19 +406,37 @@ def main(argv: list[str] | None = None) -> int:
     paper = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
     seven = tp.PinocchioModel.from_urdf(SEVEN_DOF) if SEVEN_DOF.exists() else chain_model(7)
     print("measuring the paper arm and the 7-DOF arm...", file=sys.stderr)
+    from tsmc_pin import _jit
+
+    modes = [True, False] if _jit.enabled(True) else [False]
     arms = [
-        measure_arm("paper 3-DOF", paper, paper, duration, repeats, calls),
-        measure_arm("paper 3-DOF", paper, tp.PaperModel("corrected"), duration, repeats, calls),
-        measure_arm(f"{SEVEN_DOF.stem} 7-DOF", seven, seven, duration, repeats, calls),
+        row
+        for jit in modes
+        for row in (
+            measure_arm("paper 3-DOF", paper, paper, duration, repeats, calls, jit=jit),
+            measure_arm(
+                "paper 3-DOF",
+                paper,
+                tp.PaperModel("corrected"),
+                duration,
+                repeats,
+                calls,
+                jit=jit,
+            ),
+            measure_arm(f"{SEVEN_DOF.stem} 7-DOF", seven, seven, duration, repeats, calls, jit=jit),
+        )
     ]
+    os.environ.pop("TSMC_PIN_JIT", None)
     print("measuring generated chains...", file=sys.stderr)
     dof = measure_dof(sizes, min(duration, 1.0), repeats, calls)
+    os.environ.pop("TSMC_PIN_JIT", None)
     report: dict[str, Any] = {
         "machine": machine(),
         "quick": args.quick,
         "arms": arms,
         "dof": dof,
         "memory": measure_memory(seven),
+        "jit_available": _jit.enabled(True),
     }
     if not args.no_sweep:
         print("measuring sweep throughput with 1 and 2 workers...", file=sys.stderr)

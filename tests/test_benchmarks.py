@@ -28,10 +28,11 @@ def test_quick_benchmark_writes_valid_json(tmp_path):
     assert report["quick"] is True
     assert {"cpu", "cores", "pinocchio", "numpy"} <= set(report["machine"])
     arms = report["arms"]
-    assert [(a["nv"], a["controller_model"]) for a in arms] == [
-        (3, "pinocchio"),
-        (3, "closed-form"),
-        (7, "pinocchio"),
+    kernels = ["numba", "numpy"] if report["jit_available"] else ["numpy"]
+    assert [(a["nv"], a["controller_model"], a["kernels"]) for a in arms] == [
+        row
+        for kind in kernels
+        for row in ((3, "pinocchio", kind), (3, "closed-form", kind), (7, "pinocchio", kind))
     ]
     for row in arms + report["dof"]:
         for key in ("floor_us", "law_us", "step_us", "step_over_floor", "real_time_factor"):
