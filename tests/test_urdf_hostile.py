@@ -510,3 +510,44 @@ def test_loading_from_many_threads_keeps_stderr(capfd: pytest.CaptureFixture[str
     assert errors == []
     os.write(2, b"still-stderr\n")
     assert "still-stderr" in capfd.readouterr().err
+
+
+def _robot_data_share() -> Path | None:
+    import importlib.metadata
+
+    if os.environ.get("EXAMPLE_ROBOT_DATA_SHARE"):
+        return Path(os.environ["EXAMPLE_ROBOT_DATA_SHARE"])
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    return share if share.is_dir() else None
+
+
+#: Why a real URDF may be refused: none of these is the checks being too strict.
+REAL_REFUSALS = (
+    "mimics",  # lock the gripper
+    "no moving joint",  # a drone body
+    "<robot> element has no name",  # urdfdom refuses it too
+    "is not positive semi-definite",  # a moving link with a negative principal moment
+)
+
+
+def test_real_urdfs_load_or_are_refused_for_a_real_reason() -> None:
+    # The checks against every URDF of example-robot-data (88 robots from 30 makers): none is
+    # refused for a number or a mesh, nothing raises anything but a toolkit error.
+    share = _robot_data_share()
+    if share is None:
+        pytest.skip("example-robot-data is not installed")
+    robots = sorted((share / "example-robot-data" / "robots").glob("*/*/*.urdf"))
+    assert len(robots) > 50
+    loaded, refused = [], {}
+    for path in robots:
+        try:
+            loaded.append(tp.PinocchioModel.from_urdf(path, [share]).nv)
+        except tp.UrdfError as err:
+            refused[path.name] = err.reason
+    unexpected = {n: r for n, r in refused.items() if not any(k in r for k in REAL_REFUSALS)}
+    assert unexpected == {}
+    assert len(loaded) > 0.7 * len(robots)
