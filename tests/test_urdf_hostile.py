@@ -535,7 +535,7 @@ REAL_REFUSALS = (
 
 
 def test_real_urdfs_load_or_are_refused_for_a_real_reason() -> None:
-    # The checks against every URDF of example-robot-data (88 robots from 30 makers): none is
+    # The checks against every URDF of example-robot-data (69 files): none is
     # refused for a number or a mesh, nothing raises anything but a toolkit error.
     share = _robot_data_share()
     if share is None:
