@@ -26,6 +26,7 @@ from .defaults import (
     torque_limits_from_urdf,
 )
 from .errors import (
+    InputError,
     InvalidGainError,
     ModelError,
     OutputError,
@@ -63,6 +64,7 @@ __all__ = [
     "Controller",
     "DiscontinuousTSMC",
     "DynamicsModel",
+    "InputError",
     "Inspection",
     "InvalidGainError",
     "LiveViewer",
