@@ -551,3 +551,16 @@ def test_real_urdfs_load_or_are_refused_for_a_real_reason() -> None:
     unexpected = {n: r for n, r in refused.items() if not any(k in r for k in REAL_REFUSALS)}
     assert unexpected == {}
     assert len(loaded) > 0.7 * len(robots)
+
+
+def test_a_xacro_file_is_refused_with_the_command_to_expand_it(tmp_path: Path) -> None:
+    xacro = tmp_path / "arm.urdf.xacro"
+    xacro.write_text(
+        '<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+        '<xacro:property name="l" value="0.5"/>'
+        '<xacro:macro name="link" params="n"><link name="${n}"/></xacro:macro>'
+        '<xacro:link n="base"/></robot>'
+    )
+    with pytest.raises(tp.UrdfError, match="xacro file") as raised:
+        tp.PinocchioModel.from_urdf(xacro)
+    assert raised.value.hint is not None and "xacro arm.urdf.xacro" in raised.value.hint

@@ -210,7 +210,19 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
         raise UrdfError(path, "the file declares a DOCTYPE, which a URDF never needs")
     if root.tag != "robot":
         raise UrdfError(path, f"the root element is <{root.tag}>, a URDF needs <robot>")
+    # Expanded URDFs often keep xmlns:xacro on <robot>; only xacro elements mean unexpanded.
+    xacro_tag = f"{{{_XACRO_NAMESPACE}}}"
+    if any(isinstance(e.tag, str) and e.tag.startswith(xacro_tag) for e in root.iter()):
+        raise UrdfError(
+            path,
+            "this is a xacro file (it has xacro: elements), not a plain URDF",
+            hint=f"expand it first: xacro {Path(path).name} > robot.urdf",
+        )
     return root
+
+
+#: The namespace of xacro macros; a URDF that still uses it must be expanded first.
+_XACRO_NAMESPACE = "http://www.ros.org/wiki/xacro"
 
 
 def canonical_text(root: etree._Element) -> str:
