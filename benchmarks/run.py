@@ -401,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         sweep_samples, sweep_duration = 2, 0.1
     else:
         duration, repeats, calls, sizes = 10.0, 5, 5000, [2, 3, 5, 7, 10, 15, 20, 30]
-        sweep_samples, sweep_duration = 40, 10.0
+        sweep_samples, sweep_duration = 100, 10.0
 
     paper = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
     seven = tp.PinocchioModel.from_urdf(SEVEN_DOF) if SEVEN_DOF.exists() else chain_model(7)

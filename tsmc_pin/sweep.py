@@ -769,9 +769,12 @@ class SweepResult:
             ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
             ax.set_xlabel(keys[1])
             ax.set_ylabel(keys[0])
+            finite = grid[np.isfinite(grid)]
+            middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
             for (i, j), value in np.ndenumerate(grid):
                 text = f"{value:.3g}" if np.isfinite(value) else "div."
-                ax.text(j, i, text, ha="center", va="center", color="w", fontsize=8)
+                color = "k" if np.isfinite(value) and value > middle else "w"  # viridis: light
+                ax.text(j, i, text, ha="center", va="center", color=color, fontsize=8)
             fig.colorbar(image, ax=ax, label=column)
         ax.set_title(f"{self.config.name}: {column} over {self.config.samples} samples")
         return _save(fig, path)
