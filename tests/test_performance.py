@@ -50,6 +50,25 @@ def pinocchio_arm():
     return tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
 
 
+class ShiftedTSMC(TSMC):
+    """A subclass with a law of its own: its kernel must follow it."""
+
+    def _torque(self, q, v, q_ref, v_ref, a_ref):
+        return super()._torque(q, v, q_ref, v_ref, a_ref) + 1.0
+
+
+class SoftTSMC(TSMC):
+    """A subclass with its own reaching law."""
+
+    def _reach(self, s):
+        return 2.0 * s
+
+
+class SlowCTC(ComputedTorque):
+    def _torque(self, q, v, q_ref, v_ref, a_ref):
+        return 0.5 * super()._torque(q, v, q_ref, v_ref, a_ref)
+
+
 def _controllers(model):
     return [
         TSMC(model),
@@ -59,6 +78,9 @@ def _controllers(model):
         DiscontinuousTSMC(model, law="printed"),
         ComputedTorque(model, kp=[50.0, 60.0, 70.0]),
         Damper(model),
+        ShiftedTSMC(model),
+        SoftTSMC(model),
+        SlowCTC(model),
     ]
 
 
@@ -170,6 +192,23 @@ def test_lean_loop_with_compiled_kernels_agrees(controller_model, pinocchio_arm,
                 np.testing.assert_allclose(a, b, rtol=0, atol=1e-10, err_msg=name)
         np.testing.assert_allclose(lean.tau, general.tau, rtol=0, atol=1e-8)
         np.testing.assert_allclose(lean.iae(), general.iae(), rtol=1e-9)
+
+
+def test_metadata_names_the_loop(pinocchio_arm, monkeypatch):
+    from tsmc_pin.simulation import simulate
+
+    monkeypatch.setenv("TSMC_PIN_JIT", "0")
+    run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01)
+    assert run.metadata["loop"] == "lean, numpy"
+    run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01, integrator="euler")
+    assert run.metadata["loop"] == "general"
+    if _has_jit():
+        monkeypatch.setenv("TSMC_PIN_JIT", "1")
+        run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01)
+        assert run.metadata["loop"] == "lean, compiled laws"
+        for controller in (Damper(pinocchio_arm), ShiftedTSMC(pinocchio_arm)):
+            run = simulate(pinocchio_arm, controller, PAPER_REFERENCE, 0.01)
+            assert run.metadata["loop"] == "lean, numpy"
 
 
 def test_jit_can_be_switched_off(monkeypatch):

@@ -252,6 +252,7 @@ def test_save_writes_tables_report_and_plots(tmp_path):
     report = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert report["runs"] == report["expected_runs"] == 6 * 9
     assert report["summary"] == json.loads(json.dumps(result.summary()))
+    assert {"numpy", "pinocchio", "compiled_laws"} <= set(report["environment"])
     for png in ("iae_histogram.png", "gain_heatmap.png"):
         assert (tmp_path / "out" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with np.load(tmp_path / "out" / "trajectories.npz") as data:
@@ -358,3 +359,18 @@ def test_reference_defaults_per_arm():
     assert reference.amplitude == 0.1
     with pytest.raises(ParameterError, match="offset"):
         SweepConfig(offset="high")
+
+
+def test_unreachable_scheduler_is_a_parameter_error(monkeypatch):
+    import socket
+
+    import tsmc_pin.sweep as sweep
+
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(sweep, "DASK_CONNECT_TIMEOUT", "1s")
+    with socket.socket() as probe:  # a port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(ParameterError) as info:
+        run_sweep(SweepConfig(samples=1), scheduler=f"tcp://127.0.0.1:{port}", runner=surrogate)
+    assert info.value.name == "scheduler"

@@ -263,6 +263,7 @@ class _Setup:
     def run(self, progress: bool | float) -> Result:
         if self.euclidean and self.integrator == "rk4" and not getattr(self, "continuous", False):
             return self._run_lean(progress)
+        self.loop = "general"
         return self._run_general(progress)
 
     def _run_lean(self, progress: bool | float) -> Result:
@@ -289,6 +290,8 @@ class _Setup:
         s_hist = np.empty((steps + 1, n)) if has_s else None
         kernel, s_buffer = controller._kernel()
         copy_s = has_s and s_buffer is None  # a kernel without its own s array sets .s
+        compiled = getattr(kernel, "compiled", False)
+        self.loop = "lean, compiled laws" if compiled else "lean, numpy"
 
         x_ref = np.hstack([self.q_ref, self.v_ref])
         a_ref = self.a_ref
@@ -605,6 +608,7 @@ class _Setup:
             "dt": self.dt,
             "duration": self.steps * self.dt,
             "steps": self.steps,
+            "loop": getattr(self, "loop", "general"),
             "integrator": self.integrator,
             "control": "continuous (every RK4 stage)" if self.continuous else "zero-order hold",
             "q0": self.x0.tolist(),

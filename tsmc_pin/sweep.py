@@ -70,6 +70,8 @@ CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
 CONTROLLER_MODELS: tuple[str, ...] = ("pinocchio", "closed-form")
 #: Percentiles reported by :meth:`SweepResult.summary`.
 PERCENTILES: tuple[float, ...] = (50.0, 90.0, 95.0, 99.0)
+#: How long to try to reach a Dask scheduler before giving up.
+DASK_CONNECT_TIMEOUT = "10s"
 #: Number of the nominal run of each grid point in the ``sample`` column.
 NOMINAL = -1
 _NOMINAL_KEY = 2**32 - 1
@@ -708,6 +710,7 @@ class SweepResult:
             "workers": self.workers,
             "backend": self.backend,
             "throughput": self.throughput,
+            "environment": _environment(),
         }
 
     # Plots (matplotlib, Agg backend; files written atomically).
@@ -813,6 +816,26 @@ class SweepResult:
             if 1 <= len(self.config.grid) <= 2:
                 written.append(self.plot_heatmap(folder / "gain_heatmap.png"))
         return written
+
+
+def _environment() -> dict[str, Any]:
+    """Versions that decide the numbers' last bits (see :mod:`tsmc_pin._jit`)."""
+    import pinocchio
+
+    from . import __version__, _jit
+
+    numba_version = None
+    if _jit.enabled():
+        import numba
+
+        numba_version = numba.__version__
+    return {
+        "tsmc_pin": __version__,
+        "numpy": np.__version__,
+        "pinocchio": pinocchio.__version__,
+        "compiled_laws": numba_version is not None,
+        "numba": numba_version,
+    }
 
 
 def _write_csv(stream: Any, rows: list[dict[str, Any]]) -> None:
@@ -1016,7 +1039,18 @@ def _run_dask(
     from distributed import Client, as_completed
 
     own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
+    if own:
+        try:
+            client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ParameterError(
+                "scheduler",
+                scheduler,
+                "the address of a reachable Dask scheduler, tcp://HOST:PORT",
+                hint=f"is 'dask scheduler' running there? ({type(err).__name__}: {err})",
+            ) from None
+    else:
+        client = scheduler
     try:
         result.workers = max(1, sum(client.nthreads().values()))
         futures = client.map(

@@ -52,8 +52,8 @@ class ComputedTorque(Controller):
         return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
 
     def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
-        if not self._euclidean:
-            return super()._kernel(jit)
+        if not self._euclidean or type(self)._torque is not ComputedTorque._torque:
+            return super()._kernel(jit)  # continuous joints, or a subclass's own law
         from .. import _jit
 
         n = self.model.nv
@@ -68,6 +68,7 @@ class ComputedTorque(Controller):
                 law(x, x_ref, a_ref, kp, kd, out)
                 return inverse(q, v, out)
 
+            compiled.compiled = True  # type: ignore[attr-defined]
             return compiled, None
         error = np.empty(2 * n)
         e, de = error[:n], error[n:]

@@ -121,7 +121,12 @@ class _TerminalSlidingMode(Controller):
         # so that both powers of |ė| (γ and 2 − γ) are one call on a (2, n) array, and so is
         # the product of (s, sig(s)^ρ) with (k1, k2) in the TSMC's reaching law. (Same-shape
         # operands: broadcasting a (n,) against a (2, n) costs more than two calls.)
-        if not self._euclidean:
+        cls = type(self)
+        if (
+            not self._euclidean
+            or cls._torque is not _TerminalSlidingMode._torque
+            or cls._reach not in (TSMC._reach, DiscontinuousTSMC._reach)
+        ):  # continuous joints, or a subclass with a law of its own: wrap its _torque
             return super()._kernel(jit)
         from .. import _jit
 
@@ -142,6 +147,7 @@ class _TerminalSlidingMode(Controller):
                 )  # fmt: skip
                 return inverse(q, v, acc_out)
 
+            compiled.compiled = True  # type: ignore[attr-defined]
             return compiled, s_out
         exponents = np.vstack([self.gamma, self._two_minus_gamma])
         factors = np.vstack([self.beta, self._inv_beta_gamma])
