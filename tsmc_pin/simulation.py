@@ -28,6 +28,12 @@ study (:mod:`tsmc_pin.scenarios`).
 **Divergence.** A step whose state is not finite, or whose velocity norm exceeds
 :data:`DIVERGENCE_LIMIT`, stops the run with :class:`~tsmc_pin.errors.SimulationDiverged`
 carrying the time, the bad state, the first bad joint and the partial :class:`Result`.
+
+**Speed.** RK4 with zero-order hold on a model with ``nq == nv`` runs a lean loop
+(:meth:`_Setup._run_lean`): the controller's kernel (:meth:`Controller._kernel`, compiled
+with numba when it is installed, see :mod:`tsmc_pin._jit`), ABA and RNEA bound to their data,
+and the RK4 stages on preallocated arrays. With the numpy kernels it computes exactly what the
+general loop computes. ``docs/performance.md`` has the measurements.
 """
 
 from __future__ import annotations
