@@ -274,11 +274,13 @@ class _Setup:
 
     def _run_lean(self, progress: bool | float) -> Result:
         """:meth:`_run_general` for RK4 with zero-order hold when ``nq == nv``: the same
-        arithmetic in the same order (the same numbers, bit for bit) on preallocated arrays.
+        arithmetic in the same order on preallocated arrays (with the numpy kernels, the same
+        numbers bit for bit; with compiled laws, equal to the last bits).
 
-        Per step: the measurement (one add), the controller's kernel (a dozen ufunc calls with
-        ``out=`` and one inverse-dynamics call), four forward-dynamics calls, and eleven ufunc
-        calls for the RK4 stages, with no array created except the two the dynamics return.
+        Per step: the measurement (one add), the controller's kernel (one compiled call, or a
+        dozen ufunc calls with ``out=``, and one inverse-dynamics call), four forward-dynamics
+        calls, and twelve ufunc calls for the RK4 stages; no array is created but the ones the
+        dynamics return.
         The four stages live in one array whose row ``i`` is ``(q_i, v_i, a_i)``, so the stage
         state ``(q_i, v_i)`` and the slope ``k_i = (v_i, a_i)`` are two overlapping views and
         nothing is copied between them. The divergence check runs once per block of steps on
