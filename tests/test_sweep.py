@@ -374,3 +374,19 @@ def test_unreachable_scheduler_is_a_parameter_error(monkeypatch):
     with pytest.raises(ParameterError) as info:
         run_sweep(SweepConfig(samples=1), scheduler=f"tcp://127.0.0.1:{port}", runner=surrogate)
     assert info.value.name == "scheduler"
+
+
+def test_cli_on_a_dask_cluster_matches_local_cores(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 'd'\nsamples = 3\nseed = 8\n[simulation]\nduration = 0.05\n")
+    local, remote = tmp_path / "local", tmp_path / "dask"
+    argv = ["sweep", "--config", str(config), "--no-progress", "--no-plots"]
+    assert main([*argv, "--workers", "2", "--output", str(local)]) == 0
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        assert main([*argv, "--scheduler", cluster.scheduler_address, "--output", str(remote)]) == 0
+    assert "on Dask scheduler tcp://" in capsys.readouterr().out
+    assert (remote / "runs.csv").read_text() == (local / "runs.csv").read_text()
+    assert (remote / "nominal.csv").read_text() == (local / "nominal.csv").read_text()
