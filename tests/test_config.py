@@ -24,7 +24,10 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 def test_the_shipped_example_runs_and_tracks() -> None:
     scenario = load_scenario(REPO / "examples" / "panda_like_gripper.toml")
-    assert Path(scenario.urdf).resolve() == (tp.urdf_dir() / "examples" / HAND).resolve()
+    # The example points into the repository's urdf/ folder (resolved next to the file); the
+    # installed package ships the same file.
+    assert Path(scenario.urdf).resolve() == (REPO / "urdf" / "examples" / HAND).resolve()
+    assert Path(scenario.urdf).read_bytes() == (tp.urdf_dir() / "examples" / HAND).read_bytes()
     setup = scenario.build()
     np.testing.assert_array_equal(setup["kwargs"]["torque_limits"], [87] * 4 + [12] * 3)
     assert np.all(np.abs(setup["mass_scale"] - 1) <= 0.1)
