@@ -143,9 +143,14 @@ def test_simulate_torque_limit_is_reported(tmp_path, capsys):
     ],
 )
 def test_simulate_bad_input_exits_2_with_one_line(args, message, capsys):
-    assert main(["simulate", "--duration", "0.1", *args]) == 2
+    try:
+        code = main(["simulate", "--duration", "0.1", *args])
+    except SystemExit as stop:  # refused by argparse while parsing
+        code = stop.code
+    assert code == 2
     err = capsys.readouterr().err
     assert "error" in err and message in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_diverged_run_exits_2_says_when_and_saves_the_partial_result(tmp_path, capsys):

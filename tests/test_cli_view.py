@@ -68,8 +68,11 @@ def test_view_refuses_a_bad_html_path(saved_run: Path, tmp_path: Path, capsys, n
 
 
 def test_view_refuses_a_bad_lock(tmp_path: Path, capsys) -> None:
-    assert main(["view", "--lock", "joint1", "--html", str(tmp_path / "a.html")]) == 2
+    with pytest.raises(SystemExit) as stop:  # refused while parsing the command line
+        main(["view", "--lock", "joint1", "--html", str(tmp_path / "a.html")])
+    assert stop.value.code == 2
     assert "NAME=VALUE" in capsys.readouterr().err
+    assert not (tmp_path / "a.html").exists()
 
 
 def _read_until(process: subprocess.Popen, marker: str, timeout: float = 60.0) -> str:

@@ -3,37 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 from typing import Any
 
-from ._common import add_urdf_arguments, format_table
-
-
-def lock_assignment(text: str) -> tuple[str, float]:
-    """argparse type of ``--lock NAME=VALUE``: a joint name and a finite position."""
-    name, sep, value = text.partition("=")
-    if not sep or not name.strip():
-        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=VALUE")
-    try:
-        position = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} in {text!r} is not a number") from None
-    if not math.isfinite(position):
-        raise argparse.ArgumentTypeError(f"{value!r} in {text!r} is not finite")
-    return name.strip(), position
-
-
-def add_lock_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--lock NAME=VALUE`` (repeatable); the parsed value is a list of pairs."""
-    parser.add_argument(
-        "--lock",
-        type=lock_assignment,
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="lock a joint at a position in [rad] or [m] (repeatable); a mimic joint follows "
-        "the joint it mimics",
-    )
+from ._common import add_lock_argument, add_urdf_arguments, format_table
 
 
 def register(subparsers: Any) -> None:

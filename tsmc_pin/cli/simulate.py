@@ -7,7 +7,13 @@ import sys
 import time
 from typing import Any
 
-from ._common import add_urdf_arguments, finite_float, format_table, nonnegative_int
+from ._common import (
+    add_lock_argument,
+    add_urdf_arguments,
+    finite_float,
+    format_table,
+    nonnegative_int,
+)
 from .view import add_html_argument, write_html
 
 #: Gains each controller takes, as command-line names.
@@ -49,13 +55,7 @@ def register(subparsers: Any) -> None:
         "uncertainty, duration; see examples/panda_like_gripper.toml); only the output "
         "options go with it",
     )
-    parser.add_argument(
-        "--lock",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="freeze a joint at a position in rad or m (repeatable)",
-    )
+    add_lock_argument(parser)
     parser.add_argument(
         "--controller",
         choices=tuple(CONTROLLER_GAINS),
@@ -180,21 +180,6 @@ def _vector(values: list[float] | None) -> Any:
     return values[0] if len(values) == 1 else list(values)
 
 
-def _locks(items: list[str]) -> dict[str, float]:
-    from ..errors import ParameterError
-
-    locks: dict[str, float] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name:
-                raise ValueError
-            locks[name.strip()] = float(value)
-        except ValueError:
-            raise ParameterError("--lock", item, "NAME=VALUE with a number VALUE") from None
-    return locks
-
-
 def _gains(args: argparse.Namespace, defaults: dict[str, Any]) -> dict[str, Any]:
     from ..errors import ParameterError
 
@@ -298,7 +283,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.config:
         return _from_config(args)
-    locks = _locks(args.lock)
+    locks = dict(args.lock)
     if args.urdf is None:
         from ..references import PAPER_REFERENCE
         from ..scenarios import COMPARISON_GAINS

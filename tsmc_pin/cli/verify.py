@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._common import add_urdf_arguments, format_table, nonnegative_int, positive_int
-from .inspect import add_lock_argument
+from ._common import (
+    add_lock_argument,
+    add_urdf_arguments,
+    format_table,
+    nonnegative_int,
+    positive_int,
+)
 
 
 def register(subparsers: Any) -> None:

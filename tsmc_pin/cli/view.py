@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._common import add_urdf_arguments, finite_float
+from ._common import add_lock_argument, add_urdf_arguments, finite_float
 
 
 def register(subparsers: Any) -> None:
@@ -25,13 +25,7 @@ def register(subparsers: Any) -> None:
         "its URL printed, and the replay served until Ctrl-C.",
     )
     add_urdf_arguments(parser)
-    parser.add_argument(
-        "--lock",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="freeze a joint at a position in rad or m (repeatable; as for simulate)",
-    )
+    add_lock_argument(parser)
     parser.add_argument(
         "--result",
         type=Path,
@@ -72,28 +66,13 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def _locks(items: list[str]) -> dict[str, float]:
-    from ..errors import ParameterError
-
-    locks: dict[str, float] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            locks[name.strip()] = float(value)
-        except ValueError:
-            raise ParameterError("--lock", item, "NAME=VALUE with a number VALUE") from None
-    return locks
-
-
 def load_model(args: argparse.Namespace) -> Any:
     """The arm to draw: ``--urdf`` (with ``--package-dir`` and ``--lock``) or the paper arm."""
     from ..models import PinocchioModel
     from ..resources import PAPER_URDF
 
     urdf = args.urdf if args.urdf is not None else PAPER_URDF
-    return PinocchioModel.from_urdf(urdf, args.package_dir or None, _locks(args.lock) or None)
+    return PinocchioModel.from_urdf(urdf, args.package_dir or None, dict(args.lock) or None)
 
 
 def default_run(args: argparse.Namespace, model: Any) -> Any:
