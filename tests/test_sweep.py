@@ -390,3 +390,17 @@ def test_cli_on_a_dask_cluster_matches_local_cores(tmp_path, capsys):
     assert "on Dask scheduler tcp://" in capsys.readouterr().out
     assert (remote / "runs.csv").read_text() == (local / "runs.csv").read_text()
     assert (remote / "nominal.csv").read_text() == (local / "nominal.csv").read_text()
+
+
+def test_bad_gains_and_urdf_stop_the_sweep_before_it_starts(tmp_path):
+    from tsmc_pin.errors import InvalidGainError, UrdfError
+
+    with pytest.raises(InvalidGainError) as info:
+        run_sweep(SweepConfig(samples=2, grid={"gamma": (1.5, 2.5)}), runner=surrogate)
+    assert info.value.name == "gamma"
+    with pytest.raises(InvalidGainError, match="k1"):
+        run_sweep(SweepConfig(samples=2, gains={"k1": -1.0}), runner=surrogate)
+    with pytest.raises(UrdfError):
+        run_sweep(SweepConfig(samples=2, urdf=str(tmp_path / "none.urdf")), runner=surrogate)
+    with pytest.raises(ParameterError, match="reference"):
+        run_sweep(SweepConfig(samples=1, offset=(0.1, 0.2)), runner=surrogate)

@@ -922,6 +922,29 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def check(config: SweepConfig) -> None:
+    """Build the arm, every grid point's controller and the reference once, here.
+
+    So that a gain out of range or an unreadable URDF stops the sweep before any worker
+    starts, with the toolkit's error naming it.
+
+    Raises:
+        UrdfError: If the URDF cannot be loaded.
+        InvalidGainError: If a gain of the base gains or of a grid point is out of range.
+        ParameterError: If the reference does not fit the arm.
+    """
+    plant, model = _models(config)
+    for gains in config.points:
+        build_controller(config, model, gains)
+    reference = build_reference(config, plant)
+    try:
+        np.broadcast_to(np.asarray(reference(0.0)[0], dtype=np.float64), (plant.nv,))
+    except ValueError:
+        raise ParameterError(
+            "reference", reference, f"scalars or {plant.nv} values per parameter"
+        ) from None
+
+
 def run_sweep(
     config: SweepConfig,
     *,
@@ -947,9 +970,12 @@ def run_sweep(
 
     Raises:
         SweepInterrupted: On Ctrl-C, with the finished runs.
-        ParameterError: If ``workers`` < 1.
+        ParameterError: If ``workers`` < 1, or the scheduler cannot be reached.
+        InvalidGainError: If a gain is out of range (see :func:`check`).
+        UrdfError: If the URDF cannot be loaded.
     """
     run_one = runner if runner is not None else run_simulation
+    check(config)
     tasks = config.tasks()
     if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
         raise ParameterError("workers", workers, "an integer >= 1")
