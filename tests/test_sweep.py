@@ -404,3 +404,37 @@ def test_bad_gains_and_urdf_stop_the_sweep_before_it_starts(tmp_path):
         run_sweep(SweepConfig(samples=2, urdf=str(tmp_path / "none.urdf")), runner=surrogate)
     with pytest.raises(ParameterError, match="reference"):
         run_sweep(SweepConfig(samples=1, offset=(0.1, 0.2)), runner=surrogate)
+
+
+def test_initial_state_reaches_the_simulation():
+    import tsmc_pin as tp
+    from tsmc_pin.controllers import TSMC
+    from tsmc_pin.references import Sinusoid
+    from tsmc_pin.simulation import simulate
+
+    config = _short().replace(q0=0.0, v0=[0.0, 0.5, 0.0])
+    task = SweepTask(1, 0, 0)
+    row = run_simulation(config, task).row
+    uncertainty = draw(config, task, 3, 3)
+    plant = tp.PinocchioModel.from_urdf(tp.PAPER_URDF).with_mass_scale(uncertainty.mass_scale)
+    result = simulate(
+        plant,
+        TSMC(tp.PinocchioModel.from_urdf(tp.PAPER_URDF)),
+        Sinusoid(0.2, 2.0, 2.0),
+        config.duration,
+        config.dt,
+        q0=0.0,
+        v0=[0.0, 0.5, 0.0],
+        noise=config.noise,
+        seed=uncertainty.noise_seed,
+        disturbance=uncertainty.disturbance,
+    )
+    assert row["iae"] == pytest.approx(float(np.sum(result.iae())), rel=1e-12)
+    started_on_reference = run_simulation(_short(), task).row["iae"]
+    assert row["iae"] > started_on_reference  # the initial error adds to the IAE
+
+
+@pytest.mark.parametrize("value", [float("nan"), "zero", [0.0, float("inf"), 0.0]])
+def test_bad_initial_state_is_refused(value):
+    with pytest.raises(ParameterError):
+        SweepConfig(q0=value)

@@ -97,6 +97,8 @@ _TABLES: dict[str, dict[str, str]] = {
         "dt": "dt",
         "integrator": "integrator",
         "torque_limits": "torque_limits",
+        "q0": "q0",
+        "v0": "v0",
     },
     "reference": {"offset": "offset", "amplitude": "amplitude", "omega": "omega", "phase": "phase"},
     "uncertainty": {
@@ -149,6 +151,9 @@ class SweepConfig:
         dt: Step (control period) in [s].
         integrator: ``"rk4"`` or ``"euler"``.
         torque_limits: Largest |tau| in [N m], or None.
+        q0: Initial joint positions in [rad] (a scalar or one per joint), or None to start on
+            the reference.
+        v0: Initial joint speeds in [rad/s], or None to start with the reference's speed.
         offset: Reference offset in [rad]: the reference is ``offset + amplitude sin(omega t +
             phase)`` per joint. Unset values come from the paper's ``0.2 + 2 sin 2t`` on the
             paper arm, and from :func:`tsmc_pin.defaults.default_reference` (inside the joint
@@ -182,6 +187,8 @@ class SweepConfig:
     dt: float = 1e-3
     integrator: str = "rk4"
     torque_limits: float | None = None
+    q0: float | tuple[float, ...] | None = None
+    v0: float | tuple[float, ...] | None = None
     offset: float | tuple[float, ...] | None = None
     amplitude: float | tuple[float, ...] | None = None
     omega: float | tuple[float, ...] | None = None
@@ -252,7 +259,7 @@ class SweepConfig:
         if self.torque_limits is not None:
             if not isinstance(self.torque_limits, (int, float)) or not self.torque_limits > 0:
                 raise ParameterError("torque_limits", self.torque_limits, "a number > 0 [N m]")
-        for name in ("offset", "amplitude", "omega", "phase"):
+        for name in ("q0", "v0", "offset", "amplitude", "omega", "phase"):
             value = getattr(self, name)
             try:
                 if isinstance(value, (list, tuple)):
@@ -261,6 +268,9 @@ class SweepConfig:
                     set_(self, name, float(value))
             except (TypeError, ValueError):
                 raise ParameterError(name, value, "a number or a list of numbers") from None
+            numbers = getattr(self, name)
+            if numbers is not None and not np.all(np.isfinite(numbers)):
+                raise ParameterError(name, value, "finite numbers")
         set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
         if not isinstance(self.noise, (int, float)) or not (0 <= self.noise < math.inf):
             raise ParameterError("noise", self.noise, "a finite number >= 0")
@@ -364,8 +374,8 @@ class SweepConfig:
         The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories),
         ``[model]`` (urdf, package_dirs, controller_model, scale_inertia), ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
-        (duration, dt, integrator, torque_limits), ``[reference]`` (offset, amplitude, omega,
-        phase) and ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega).
+        (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
+        omega, phase) and ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega).
         Relative paths are relative to the file's folder. See
         ``examples/paper_monte_carlo.toml``.
 
@@ -577,6 +587,8 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
             disturbance=uncertainty.disturbance,
             torque_limits=config.torque_limits,
             integrator=config.integrator,  # type: ignore[arg-type]
+            q0=config.q0,
+            v0=config.v0,
         )
     except SimulationDiverged as err:
         status = "diverged"
