@@ -46,6 +46,7 @@ from .resources import PAPER_URDF, urdf_dir
 from .result import Result
 from .scenarios import PAPER_IAE, PaperScenario, paper_scenario
 from .simulation import simulate
+from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
 from .verify import VerificationReport, verify
 from .viz import ArmScene, LiveViewer, ViewerStyle, export_html, export_result_html
 from .viz_server import MeshcatServer, ViewerError
@@ -82,6 +83,9 @@ __all__ = [
     "SimulationDiverged",
     "SimulationError",
     "Sinusoid",
+    "SweepConfig",
+    "SweepInterrupted",
+    "SweepResult",
     "TsmcPinError",
     "UrdfError",
     "VerificationReport",
@@ -100,6 +104,7 @@ __all__ = [
     "mesh_references",
     "paper_scenario",
     "reaching_law_residual",
+    "run_sweep",
     "simulate",
     "torque_limits_from_urdf",
     "urdf_dir",
