@@ -260,3 +260,9 @@ def test_continuous_control_with_limits_noise_and_disturbance_runs(arm):
     assert r.complete and np.max(np.abs(r.tau)) <= 20.0
     with pytest.raises(ParameterError, match="control"):
         simulate(arm, TSMC(arm), PAPER_REFERENCE, 0.3, control="analog")
+
+
+@pytest.mark.parametrize("progress", ["soon", -1.0, float("nan")])
+def test_a_bad_progress_setting_is_a_parameter_error(arm, progress):
+    with pytest.raises(ParameterError, match="progress"):
+        simulate(arm, TSMC(arm), PAPER_REFERENCE, 0.01, progress=progress)

@@ -749,7 +749,12 @@ def _progress_bar(progress: bool | float, steps: int) -> Any:
         return None
     from tqdm import tqdm
 
-    delay = 0.0 if progress is True else max(0.0, float(progress))
+    if progress is True:
+        delay = 0.0
+    else:
+        delay = as_finite("progress", progress)  # a delay in [s] before the bar shows
+        if delay < 0:
+            raise ParameterError("progress", progress, "True, False, None or a delay >= 0 [s]")
     return tqdm(
         total=steps, unit="step", desc="simulating", delay=delay, leave=False, mininterval=0.25
     )
