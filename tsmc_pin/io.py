@@ -208,3 +208,30 @@ def save_figure(figure: Any, path: str | Path, **kwargs: Any) -> Path:
     with atomic_open(target, "wb") as stream:
         figure.savefig(stream, format=image_format, **kwargs)
     return target
+
+
+def read_toml(path: str | Path, name: str = "config") -> dict[str, Any]:
+    """Read a TOML file (scenario or sweep configuration).
+
+    Args:
+        path: The file.
+        name: What the file is, for the error message (``"config"``).
+
+    Raises:
+        ParameterError: If the file is missing, unreadable or not valid TOML.
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10: the same parser, as a package
+        import tomli as tomllib  # type: ignore[no-redef]
+
+    from .errors import ParameterError
+
+    source = Path(path).expanduser()
+    try:
+        with open(source, "rb") as stream:
+            return tomllib.load(stream)
+    except FileNotFoundError:
+        raise ParameterError(name, str(source), "an existing TOML file") from None
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ParameterError(name, str(source), f"a readable TOML file ({err})") from None

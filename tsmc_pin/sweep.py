@@ -382,17 +382,10 @@ class SweepConfig:
         Raises:
             ParameterError: If the file is missing, not TOML, or refused by :meth:`from_dict`.
         """
-        import tomllib
+        from .io import read_toml
 
         source = Path(path).expanduser()
-        try:
-            with open(source, "rb") as stream:
-                data = tomllib.load(stream)
-        except FileNotFoundError:
-            raise ParameterError("config", str(source), "an existing TOML file") from None
-        except (OSError, tomllib.TOMLDecodeError) as err:
-            raise ParameterError("config", str(source), f"a readable TOML file ({err})") from None
-        return cls.from_dict(data, base_dir=source.parent)
+        return cls.from_dict(read_toml(source), base_dir=source.parent)
 
 
 def _all_gains() -> set[str]:
