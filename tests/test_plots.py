@@ -52,3 +52,26 @@ def test_unwritable_target_is_an_output_error(tmp_path):
     (tmp_path / "tracking.png").mkdir()  # a folder where the file should go
     with pytest.raises(OutputError):
         plot_result(result, tmp_path)
+
+
+def test_an_initial_spike_is_annotated_not_allowed_to_flatten_the_panel():
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from tsmc_pin.plots import _fit_after_transient
+
+    t = np.linspace(0.0, 10.0, 1001)
+    values = np.sin(t)
+    values[0] = 4431.0  # the paper run's first torque
+    ax = Figure().subplots()
+    ax.plot(t, values)
+    _fit_after_transient(ax, t, values)
+    low, high = ax.get_ylim()
+    assert -1.5 < low < -1.0 and 1.0 < high < 1.5
+    assert any("off scale: 4431" in text.get_text() for text in ax.texts)
+
+    calm = Figure().subplots()
+    calm.plot(t, np.sin(t))
+    before = calm.get_ylim()
+    _fit_after_transient(calm, t, np.sin(t))
+    assert calm.get_ylim() == before and not calm.texts

@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .models.base import FloatArray
 from .result import Result
 
@@ -23,6 +25,12 @@ logger = logging.getLogger(__name__)
 MAX_PANELS = 6
 #: The figures :func:`plot_result` writes, by file stem.
 FIGURES = ("tracking", "error", "torque", "sliding")
+#: Figures whose initial transient may dwarf the rest (s(0) = -24.2 and 4.4 kN m on the paper
+#: run): their axes are fitted to the run after its first :data:`TRANSIENT_SHARE` when the
+#: transient is :data:`OFF_SCALE_FACTOR` times larger, and the peak is written on the panel.
+ZOOMED = ("torque", "sliding")
+TRANSIENT_SHARE = 0.05
+OFF_SCALE_FACTOR = 5.0
 
 
 def plot_result(
@@ -68,7 +76,7 @@ def plot_result(
         specs.append(("sliding", "sliding variable s", [(result.s, "s", {"color": "tab:purple"})]))
     for stem, ylabel, series in specs:
         path = folder / f"{prefix}{stem}.png"
-        _figure(path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi)
+        _figure(path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi, stem in ZOOMED)
         written.append(path)
     logger.info("wrote %d figures to %s", len(written), folder)
     return written
@@ -82,6 +90,7 @@ def _figure(
     ylabel: str,
     title: str,
     dpi: int,
+    zoom: bool = False,
 ) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -101,6 +110,8 @@ def _figure(
         if panels > 1:
             ax.set_ylabel(joint)
             ax.grid(True, alpha=0.3)
+            if zoom:
+                _fit_after_transient(ax, t, series[0][0][:, j])
     if panels == 1:
         axes[0].set_ylabel(ylabel)
         axes[0].grid(True, alpha=0.3)
@@ -112,3 +123,26 @@ def _figure(
     fig.suptitle(title)
     with atomic_path(path) as temp:
         fig.savefig(temp, format="png", dpi=dpi)
+
+
+def _fit_after_transient(ax: Any, t: FloatArray, values: FloatArray) -> None:
+    """Fit the y axis to the run after its initial transient, if the transient dwarfs it."""
+    start = int(len(values) * TRANSIENT_SHARE)
+    rest = values[start:]
+    if rest.size < 2 or not np.all(np.isfinite(values)):
+        return
+    low, high = float(rest.min()), float(rest.max())
+    span = max(high - low, 1e-12 * max(1.0, abs(high)))
+    if float(values.max() - values.min()) <= OFF_SCALE_FACTOR * span:
+        return
+    margin = 0.15 * span
+    ax.set_ylim(low - margin, high + margin)
+    peak = int(np.argmax(np.abs(values)))
+    ax.annotate(
+        f"off scale: {values[peak]:.4g} at t = {t[peak]:.3g} s",
+        xy=(0.01, 0.95),
+        xycoords="axes fraction",
+        va="top",
+        fontsize="small",
+        color="0.35",
+    )
