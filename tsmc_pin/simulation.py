@@ -319,14 +319,15 @@ class _Setup:
         q3, v3, a3 = stages[2, :n], stages[2, n:two], stages[2, two:]
         q4, v4, a4 = stages[3, :n], stages[3, n:two], stages[3, two:]
         x2, x3, x4 = stages[1, :two], stages[2, :two], stages[3, :two]
-        k1, k2, k3, k4 = stages[0, n:], stages[1, n:], stages[2, n:], stages[3, n:]
+        k1, k2, k3 = stages[0, n:], stages[1, n:], stages[2, n:]
         half, full = np.full(two, 0.5 * dt), np.full(two, dt)
-        two_s, sixth = np.full(two, 2.0), np.full(two, dt / 6.0)
+        slopes = stages[:, n:]  # row i: k_i = (v_i, a_i)
+        weights = _rk4_weights(dt)
         slope = np.empty(two)
         measured = np.empty(two)
         q_m, v_m = measured[:n], measured[n:]
         forward = plant._dynamics_kernels()[0]
-        add, multiply = np.add, np.multiply
+        add, multiply, dot = np.add, np.multiply, np.dot
 
         limit2 = DIVERGENCE_LIMIT**2
         bar = _progress_bar(progress, steps)
@@ -365,11 +366,7 @@ class _Setup:
                             multiply(k3, full, slope)
                             add(x, slope, x4)
                             a4[...] = forward(q4, v4, u4)
-                            add(k2, k3, slope)
-                            multiply(slope, two_s, slope)
-                            add(k1, slope, slope)
-                            add(slope, k4, slope)
-                            multiply(slope, sixth, slope)
+                            dot(weights, slopes, slope)  # h/6 (k1 + 2 k2 + 2 k3 + k4)
                             add(x, slope, x)
                             x_hist[k + 1] = x
                     except Exception:
@@ -449,6 +446,8 @@ class _Setup:
             q_half, v_half, a_half = self.q_ref_half, self.v_ref_half, self.a_ref_half
         zero_nv = np.zeros(nv)
         h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+        slopes = np.zeros((4, 3 * nv))[:, nv:]  # the layout of _run_lean's stages
+        weights, slope = _rk4_weights(dt), np.empty(2 * nv)
         limit2 = DIVERGENCE_LIMIT**2
         bar = _progress_bar(progress, steps)
         chunk = max(1, steps // 200)
@@ -508,8 +507,15 @@ class _Setup:
                     a3 = accel(advance(qk, h2 * v2), v3, u2)
                     v4 = vk + h * a3
                     a4 = accel(advance(qk, h * v3), v4, u4)
-                    q_hist[k + 1] = advance(qk, h6 * (vk + 2.0 * (v2 + v3) + v4))
-                    v_next = vk + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+                    # h/6 (k1 + 2 k2 + 2 k3 + k4) as one product, laid out as in _run_lean
+                    # (the same numbers, bit for bit).
+                    slopes[0, :nv], slopes[0, nv:] = vk, a1
+                    slopes[1, :nv], slopes[1, nv:] = v2, a2
+                    slopes[2, :nv], slopes[2, nv:] = v3, a3
+                    slopes[3, :nv], slopes[3, nv:] = v4, a4
+                    np.dot(weights, slopes, slope)
+                    q_hist[k + 1] = advance(qk, slope[:nv])
+                    v_next = vk + slope[nv:]
                 else:
                     u1 = tau + d_full[k] if disturbed else tau
                     v_next = vk + h * accel(qk, vk, u1)
@@ -680,6 +686,12 @@ def _check_block(v_hist: FloatArray, start: int, stop: int, limit2: float) -> No
         row = rows[offset]
         if not row.dot(row) < limit2:
             raise _Diverged(start + 1 + int(offset))
+
+
+def _rk4_weights(dt: float) -> FloatArray:
+    """The weights of RK4's final combination, ``h/6 (1, 2, 2, 1)``, for :func:`numpy.dot`."""
+    sixth = dt / 6.0
+    return np.array([sixth, 2.0 * sixth, 2.0 * sixth, sixth])
 
 
 def _has_sliding_variable(controller: Controller) -> bool:

@@ -42,7 +42,7 @@ derivation, ``law="printed"`` the formula as printed, so the two can be compared
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -152,17 +152,20 @@ class _TerminalSlidingMode(Controller):
         exponents = np.vstack([self.gamma, self._two_minus_gamma])
         factors = np.vstack([self.beta, self._inv_beta_gamma])
         printed = self._printed
-        s_pair = np.empty((2, n))  # (s, scratch of the reaching law)
-        s = s_pair[0]
-        reach = self._reach_kernel(s_pair)
+        continuous, gain1, gain2, rho = self._jit_reach()
+        gains = np.vstack([gain1, gain2])
+        s_pair = np.empty((2, n))  # (s, sig(s)^rho) for the TSMC's reaching law
+        s, sig_s = s_pair[0], s_pair[1]
         error = np.empty(3 * n)  # (e, ė, ė)
         e, de, de_copy = error[:n], error[n : 2 * n], error[2 * n :]
         e_and_de, de_twice = error[: 2 * n], error[n:].reshape(2, n)
         ade_twice, r, acc = np.empty((2, n)), np.empty(n), np.empty(n)
         powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
         scaled_sig, correction = powers[0], powers[1]
+        products = np.empty((2, n))  # (k1 s, k2 sig(s)^rho)
+        linear, nonlinear = products[0], products[1]
         subtract, add, multiply = np.subtract, np.add, np.multiply
-        absolute, power, copysign = np.abs, np.power, np.copysign
+        absolute, power, copysign, sign = np.abs, np.power, np.copysign, np.sign
 
         def kernel(
             x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
@@ -177,20 +180,23 @@ class _TerminalSlidingMode(Controller):
                 copysign(powers, de_twice, powers)
             multiply(factors, powers, powers)
             add(e, scaled_sig, s)
-            reach(r)
+            if continuous:  # r = k1 s + k2 sig(s)^rho
+                absolute(s, sig_s)
+                power(sig_s, rho, sig_s)
+                copysign(sig_s, s, sig_s)
+                multiply(gains, s_pair, products)
+                add(linear, nonlinear, r)
+            else:  # r = k sign(s)
+                sign(s, r)
+                multiply(gain1, r, r)
             subtract(a_ref, r, acc)
             subtract(acc, correction, acc)
             return inverse(q, v, acc)
 
         return kernel, s
 
-    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
-        """``reach(out)``: :meth:`_reach` of ``s = pair[0]`` written into ``out`` (the same
-        numbers); ``pair[1]`` is scratch space. ``pair`` has shape ``(2, nv)``."""
-        raise NotImplementedError  # pragma: no cover
-
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
-        """The reaching law for :mod:`tsmc_pin._jit`: (continuous, k1 or k, k2, rho)."""
+        """The reaching law for the kernels: (continuous, k1 or k, k2, rho)."""
         raise NotImplementedError  # pragma: no cover
 
 
@@ -242,28 +248,6 @@ class TSMC(_TerminalSlidingMode):
 
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
         return True, self.k1, self.k2, self.rho
-
-    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
-        gains = np.vstack([self.k1, self.k2])
-        s, scratch = pair[0], pair[1]
-        rho = self.rho
-        products = np.empty((2, self.model.nv))
-        add, multiply, absolute, power, copysign = (
-            np.add,
-            np.multiply,
-            np.abs,
-            np.power,
-            np.copysign,
-        )
-
-        def reach(out: FloatArray) -> None:
-            absolute(s, scratch)
-            power(scratch, rho, scratch)
-            copysign(scratch, s, scratch)  # pair = (s, sig(s)^rho)
-            multiply(gains, pair, products)  # (k1 s, k2 sig(s)^rho)
-            add(products[0], products[1], out)
-
-        return reach
 
     def parameters(self) -> dict[str, Any]:
         return {
@@ -318,16 +302,6 @@ class DiscontinuousTSMC(_TerminalSlidingMode):
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
         zeros = np.zeros_like(self.k)
         return False, self.k, zeros, zeros
-
-    def _reach_kernel(self, pair: FloatArray) -> Callable[[FloatArray], None]:
-        k, sign, multiply = self.k, np.sign, np.multiply
-        s = pair[0]
-
-        def reach(out: FloatArray) -> None:
-            sign(s, out)
-            multiply(k, out, out)
-
-        return reach
 
     def parameters(self) -> dict[str, Any]:
         return {
