@@ -298,17 +298,28 @@ class _Setup:
         s_hist = np.empty((steps + 1, n)) if has_s else None
         kernel, s_buffer = controller._kernel()
         copy_s = has_s and s_buffer is None  # a kernel without its own s array sets .s
+        # A kernel that can give the sliding variable of a whole run at once (the same
+        # numbers) spares the loop a copy per step: s_hist is filled from the history.
+        sliding = getattr(kernel, "sliding_history", None) if has_s else None
+        record_s = has_s and sliding is None
         compiled = getattr(kernel, "compiled", False)
         self.loop = "lean, compiled laws" if compiled else "lean, numpy"
 
         x_ref = np.hstack([self.q_ref, self.v_ref])
         a_ref = self.a_ref
         noisy = self.noise_q is not None
-        noise = np.hstack([self.noise_q, self.noise_v]) if noisy else x_ref[:0]
+        noise = np.hstack([self.noise_q, self.noise_v]) if noisy else x_ref  # x_ref: unused
+
+        def fill_s(rows: int) -> None:  # s_hist[:rows] from the measured states
+            if sliding is not None and rows > 0:
+                measured_hist = x_hist[:rows] + noise[:rows] if noisy else x_hist[:rows]
+                s_hist[:rows] = sliding(measured_hist, x_ref[:rows])  # type: ignore[index]
+
         d_full, d_half = self.d_full, self.d_half
         disturbed = d_full is not None
         limits = self.limits
         lower = None if limits is None else -limits
+        limited = limits is not None
         clip = np.clip
 
         stages = np.zeros((4, 3 * n))
@@ -339,16 +350,21 @@ class _Setup:
                 for start in range(0, steps, block):
                     stop = min(start + block, steps)
                     try:
-                        for k in range(start, stop):
+                        for k, x_ref_k, a_ref_k, noise_k in zip(
+                            range(start, stop),
+                            x_ref[start:stop],
+                            a_ref[start:stop],
+                            noise[start:stop],
+                        ):
                             if noisy:
-                                add(x, noise[k], measured)
-                                tau = kernel(measured, q_m, v_m, x_ref[k], a_ref[k])
+                                add(x, noise_k, measured)
+                                tau = kernel(measured, q_m, v_m, x_ref_k, a_ref_k)
                             else:
-                                tau = kernel(x, q1, v1, x_ref[k], a_ref[k])
-                            if limits is not None:
+                                tau = kernel(x, q1, v1, x_ref_k, a_ref_k)
+                            if limited:
                                 clip(tau, lower, limits, out=tau)
                             tau_hist[k] = tau
-                            if has_s:
+                            if record_s:
                                 s_hist[k] = controller.s if copy_s else s_buffer
                             if disturbed:
                                 u1 = tau + d_full[k]
@@ -380,6 +396,7 @@ class _Setup:
         except _Diverged as div:
             if bar is not None:
                 bar.close()
+            fill_s(div.index)
             raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
         except KeyboardInterrupt:  # Ctrl-C: keep the samples whose torques were applied
             if bar is not None:
@@ -387,7 +404,9 @@ class _Setup:
             try:  # the per-step check would have stopped at a divergence before this step
                 _check_block(v_hist, start, k, limit2)
             except _Diverged as div:
+                fill_s(div.index)
                 raise self._diverged(div.index, q_hist, v_hist, tau_hist, s_hist) from None
+            fill_s(k)
             t_stop = float(self.t[k])
             partial = None
             if k > 0:
@@ -398,6 +417,7 @@ class _Setup:
             elapsed = time.perf_counter() - started
         if bar is not None:
             bar.close()
+        fill_s(steps)
 
         # The control at the final state, recorded (not applied), as in _run_general.
         qn, vn = q_hist[steps], v_hist[steps]

@@ -108,12 +108,15 @@ class _TerminalSlidingMode(Controller):
         ade = np.abs(de)
         s = e + self.beta * np.copysign(ade**self.gamma, de)
         self.s = s
-        if self._printed:
-            correction = self._inv_beta_gamma * ade**self._two_minus_gamma
-        else:
-            correction = self._inv_beta_gamma * np.copysign(ade**self._two_minus_gamma, de)
-        acc = a_ref - self._reach(s) - correction
+        power = ade**self._two_minus_gamma  # |ė|^(2−γ) (printed) or sig(ė)^(2−γ)
+        if not self._printed:
+            power = np.copysign(power, de)
+        acc = self._acceleration(a_ref, s, power)
         return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
+
+    def _acceleration(self, a_ref: FloatArray, s: FloatArray, power: FloatArray) -> FloatArray:
+        """The law's acceleration ``a_ref − r(s) − power / (βγ)``, ``power`` the |ė| term."""
+        return a_ref - self._reach(s) - self._inv_beta_gamma * power
 
     def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
         # _torque on preallocated arrays: the same operations in the same order (so the same
@@ -125,7 +128,11 @@ class _TerminalSlidingMode(Controller):
         if (
             not self._euclidean
             or cls._torque is not _TerminalSlidingMode._torque
-            or cls._reach not in (TSMC._reach, DiscontinuousTSMC._reach)
+            or (cls._reach, cls._acceleration)
+            not in (
+                (TSMC._reach, TSMC._acceleration),
+                (DiscontinuousTSMC._reach, _TerminalSlidingMode._acceleration),
+            )
         ):  # continuous joints, or a subclass with a law of its own: wrap its _torque
             return super()._kernel(jit)
         from .. import _jit
@@ -150,49 +157,80 @@ class _TerminalSlidingMode(Controller):
             compiled.compiled = True  # type: ignore[attr-defined]
             return compiled, s_out
         exponents = np.vstack([self.gamma, self._two_minus_gamma])
-        factors = np.vstack([self.beta, self._inv_beta_gamma])
         printed = self._printed
-        continuous, gain1, gain2, rho = self._jit_reach()
-        gains = np.vstack([gain1, gain2])
-        s_pair = np.empty((2, n))  # (s, sig(s)^rho) for the TSMC's reaching law
-        s, sig_s = s_pair[0], s_pair[1]
+        continuous, gain1, _, rho = self._jit_reach()
         error = np.empty(3 * n)  # (e, ė, ė)
         e, de, de_copy = error[:n], error[n : 2 * n], error[2 * n :]
         e_and_de, de_twice = error[: 2 * n], error[n:].reshape(2, n)
-        ade_twice, r, acc = np.empty((2, n)), np.empty(n), np.empty(n)
-        powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
-        scaled_sig, correction = powers[0], powers[1]
-        products = np.empty((2, n))  # (k1 s, k2 sig(s)^rho)
-        linear, nonlinear = products[0], products[1]
-        subtract, add, multiply = np.subtract, np.add, np.multiply
+        ade_twice = np.empty((2, n))
+        subtract, add, multiply, dot = np.subtract, np.add, np.multiply, np.dot
         absolute, power, copysign, sign = np.abs, np.power, np.copysign, np.sign
+        if continuous:
+            # TSMC._acceleration: one product of its combination matrix with
+            # terms = (a_ref, s, sig(s)^rho, sig(ė)^(2−γ)); the two powers of |ė| are
+            # computed in the last two blocks (the first is β sig(ė)^γ until s is known).
+            combination, beta = self._combination, self.beta
+            terms = np.empty(4 * n)
+            a_copy, s, sig_s = terms[:n], terms[n : 2 * n], terms[2 * n : 3 * n]
+            powers = terms[2 * n :].reshape(2, n)
+            scaled_sig, acc = powers[0], np.empty(n)
 
-        def kernel(
-            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-        ) -> FloatArray:
-            subtract(x, x_ref, e_and_de)
-            de_copy[...] = de
-            absolute(de_twice, ade_twice)
-            power(ade_twice, exponents, powers)
-            if printed:
-                copysign(scaled_sig, de, scaled_sig)
-            else:
-                copysign(powers, de_twice, powers)
-            multiply(factors, powers, powers)
-            add(e, scaled_sig, s)
-            if continuous:  # r = k1 s + k2 sig(s)^rho
+            def kernel(
+                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+            ) -> FloatArray:
+                subtract(x, x_ref, e_and_de)
+                de_copy[...] = de
+                absolute(de_twice, ade_twice)
+                power(ade_twice, exponents, powers)
+                if printed:
+                    copysign(scaled_sig, de, scaled_sig)
+                else:
+                    copysign(powers, de_twice, powers)
+                multiply(beta, scaled_sig, scaled_sig)
+                add(e, scaled_sig, s)
                 absolute(s, sig_s)
                 power(sig_s, rho, sig_s)
                 copysign(sig_s, s, sig_s)
-                multiply(gains, s_pair, products)
-                add(linear, nonlinear, r)
-            else:  # r = k sign(s)
-                sign(s, r)
-                multiply(gain1, r, r)
-            subtract(a_ref, r, acc)
-            subtract(acc, correction, acc)
-            return inverse(q, v, acc)
+                a_copy[...] = a_ref
+                dot(combination, terms, acc)
+                return inverse(q, v, acc)
 
+        else:
+            factors = np.vstack([self.beta, self._inv_beta_gamma])
+            powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
+            scaled_sig, correction = powers[0], powers[1]
+            s, r, acc = np.empty(n), np.empty(n), np.empty(n)
+
+            def kernel(
+                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
+            ) -> FloatArray:
+                subtract(x, x_ref, e_and_de)
+                de_copy[...] = de
+                absolute(de_twice, ade_twice)
+                power(ade_twice, exponents, powers)
+                if printed:
+                    copysign(scaled_sig, de, scaled_sig)
+                else:
+                    copysign(powers, de_twice, powers)
+                multiply(factors, powers, powers)
+                add(e, scaled_sig, s)
+                sign(s, r)  # r = k sign(s)
+                multiply(gain1, r, r)
+                subtract(a_ref, r, acc)
+                subtract(acc, correction, acc)
+                return inverse(q, v, acc)
+
+        beta, gamma = self.beta, self.gamma
+
+        def sliding_history(x_measured: FloatArray, x_reference: FloatArray) -> FloatArray:
+            # The kernel's s for many steps at once (rows of stacked (q, v)): the same
+            # operations as _torque, so the same numbers.
+            de = x_measured[:, n:] - x_reference[:, n:]
+            return (x_measured[:, :n] - x_reference[:, :n]) + beta * np.copysign(
+                np.abs(de) ** gamma, de
+            )
+
+        kernel.sliding_history = sliding_history  # type: ignore[attr-defined]
         return kernel, s
 
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
@@ -242,9 +280,20 @@ class TSMC(_TerminalSlidingMode):
         self.k1 = check_range("k1", k1, nv, low=0.0, gain=True)
         self.k2 = check_range("k2", k2, nv, low=0.0, gain=True)
         self.rho = check_range("rho", rho, nv, low=0.0, high=1.0, gain=True)
+        # a_ref − k1 s − k2 sig(s)^ρ − sig(ė)^(2−γ) / (βγ) as one matrix-vector product.
+        self._combination = np.hstack(
+            [np.eye(nv), -np.diag(self.k1), -np.diag(self.k2), -np.diag(self._inv_beta_gamma)]
+        )
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
+
+    def _acceleration(self, a_ref: FloatArray, s: FloatArray, power: FloatArray) -> FloatArray:
+        # The kernel's product (see _kernel), unless a subclass has a reaching law of its own.
+        if type(self)._reach is not TSMC._reach:
+            return super()._acceleration(a_ref, s, power)
+        sig_s = np.copysign(np.abs(s) ** self.rho, s)
+        return np.dot(self._combination, np.concatenate((a_ref, s, sig_s, power)))
 
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
         return True, self.k1, self.k2, self.rho
