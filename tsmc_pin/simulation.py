@@ -322,7 +322,11 @@ class _Setup:
         limited = limits is not None
         clip = np.clip
 
-        stages = np.zeros((4, 3 * n))
+        # Row 0 holds a copy of x_k in its last 2n columns, rows 1-4 the RK4 stages: the
+        # last 2n columns are then (x_k, k1, k2, k3, k4) and x_{k+1} is one product.
+        terms = np.zeros((5, 3 * n))
+        stages = terms[1:]
+        x_copy = terms[0, n:]
         x = stages[0, :two]  # the state at t_k; the step's result is written back into it
         x[:] = x_hist[0]
         q1, v1, a1 = stages[0, :n], stages[0, n:two], stages[0, two:]
@@ -332,7 +336,7 @@ class _Setup:
         x2, x3, x4 = stages[1, :two], stages[2, :two], stages[3, :two]
         k1, k2, k3 = stages[0, n:], stages[1, n:], stages[2, n:]
         half, full = np.full(two, 0.5 * dt), np.full(two, dt)
-        slopes = stages[:, n:]  # row i: k_i = (v_i, a_i)
+        slopes = terms[:, n:]  # (x_k, k1, .., k4), k_i = (v_i, a_i)
         weights = _rk4_weights(dt)
         slope = np.empty(two)
         measured = np.empty(two)
@@ -350,11 +354,13 @@ class _Setup:
                 for start in range(0, steps, block):
                     stop = min(start + block, steps)
                     try:
-                        for k, x_ref_k, a_ref_k, noise_k in zip(
+                        for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in zip(
                             range(start, stop),
                             x_ref[start:stop],
                             a_ref[start:stop],
                             noise[start:stop],
+                            tau_hist[start:stop],
+                            x_hist[start + 1 : stop + 1],
                         ):
                             if noisy:
                                 add(x, noise_k, measured)
@@ -363,7 +369,7 @@ class _Setup:
                                 tau = kernel(x, q1, v1, x_ref_k, a_ref_k)
                             if limited:
                                 clip(tau, lower, limits, out=tau)
-                            tau_hist[k] = tau
+                            tau_k[...] = tau
                             if record_s:
                                 s_hist[k] = controller.s if copy_s else s_buffer
                             if disturbed:
@@ -382,9 +388,9 @@ class _Setup:
                             multiply(k3, full, slope)
                             add(x, slope, x4)
                             a4[...] = forward(q4, v4, u4)
-                            dot(weights, slopes, slope)  # h/6 (k1 + 2 k2 + 2 k3 + k4)
-                            add(x, slope, x)
-                            x_hist[k + 1] = x
+                            x_copy[...] = x
+                            dot(weights, slopes, x_next)  # x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+                            x[...] = x_next
                     except Exception:
                         # Arithmetic on a diverged state may fail (a singular solve...): report
                         # the divergence if there is one, else the error.
@@ -466,8 +472,13 @@ class _Setup:
             q_half, v_half, a_half = self.q_ref_half, self.v_ref_half, self.a_ref_half
         zero_nv = np.zeros(nv)
         h, h2, h6 = dt, 0.5 * dt, dt / 6.0
-        slopes = np.zeros((4, 3 * nv))[:, nv:]  # the layout of _run_lean's stages
+        # RK4's final combination as in _run_lean: one product of the weights with
+        # (x_k, k1, .., k4) laid out as there (on Lie groups: of the slopes, then integrate).
+        slopes = np.zeros((5, 3 * nv))[:, nv:]
         weights, slope = _rk4_weights(dt), np.empty(2 * nv)
+        if not self.euclidean:
+            slopes, weights = slopes[1:], weights[1:]
+        first = 1 if self.euclidean else 0
         limit2 = DIVERGENCE_LIMIT**2
         bar = _progress_bar(progress, steps)
         chunk = max(1, steps // 200)
@@ -529,13 +540,19 @@ class _Setup:
                     a4 = accel(advance(qk, h * v3), v4, u4)
                     # h/6 (k1 + 2 k2 + 2 k3 + k4) as one product, laid out as in _run_lean
                     # (the same numbers, bit for bit).
-                    slopes[0, :nv], slopes[0, nv:] = vk, a1
-                    slopes[1, :nv], slopes[1, nv:] = v2, a2
-                    slopes[2, :nv], slopes[2, nv:] = v3, a3
-                    slopes[3, :nv], slopes[3, nv:] = v4, a4
+                    if first:
+                        slopes[0, :nv], slopes[0, nv:] = qk, vk
+                    slopes[first, :nv], slopes[first, nv:] = vk, a1
+                    slopes[first + 1, :nv], slopes[first + 1, nv:] = v2, a2
+                    slopes[first + 2, :nv], slopes[first + 2, nv:] = v3, a3
+                    slopes[first + 3, :nv], slopes[first + 3, nv:] = v4, a4
                     np.dot(weights, slopes, slope)
-                    q_hist[k + 1] = advance(qk, slope[:nv])
-                    v_next = vk + slope[nv:]
+                    if first:  # x_{k+1} = x_k + h/6 (k1 + 2 k2 + 2 k3 + k4)
+                        q_hist[k + 1] = slope[:nv]
+                        v_next = slope[nv:].copy()
+                    else:  # the same combination of the slopes, integrated on the group
+                        q_hist[k + 1] = advance(qk, slope[:nv])
+                        v_next = vk + slope[nv:]
                 else:
                     u1 = tau + d_full[k] if disturbed else tau
                     v_next = vk + h * accel(qk, vk, u1)
@@ -709,9 +726,10 @@ def _check_block(v_hist: FloatArray, start: int, stop: int, limit2: float) -> No
 
 
 def _rk4_weights(dt: float) -> FloatArray:
-    """The weights of RK4's final combination, ``h/6 (1, 2, 2, 1)``, for :func:`numpy.dot`."""
+    """The weights of RK4's final combination ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` for
+    :func:`numpy.dot` with the rows ``(x, k1, k2, k3, k4)``: ``(1, h/6, h/3, h/3, h/6)``."""
     sixth = dt / 6.0
-    return np.array([sixth, 2.0 * sixth, 2.0 * sixth, sixth])
+    return np.array([1.0, sixth, 2.0 * sixth, 2.0 * sixth, sixth])
 
 
 def _has_sliding_variable(controller: Controller) -> bool:
