@@ -112,6 +112,44 @@ def test_kernels_equal_torque(variant, jit, pinocchio_arm):
                 np.testing.assert_array_equal(s, controller.s, err_msg=repr(controller))
 
 
+@pytest.mark.parametrize("variant", ["pinocchio", "corrected"])
+def test_public_torque_goes_through_the_kernel_and_returns_its_own_arrays(
+    variant, pinocchio_arm, numpy_kernels
+):
+    model = pinocchio_arm if variant == "pinocchio" else tp.PaperModel(variant)
+    rng = np.random.default_rng(62)
+    for controller in _controllers(model):
+        previous = None
+        for _ in range(20):
+            q, q_ref, v, v_ref = rng.uniform(-3, 3, (4, 3))
+            a_ref = rng.uniform(-20, 20, 3)
+            tau = controller.torque(q, v, q_ref, v_ref, a_ref)
+            s = controller.s
+            expected = controller._torque(q, v, q_ref, v_ref, a_ref)  # sets .s again
+            np.testing.assert_array_equal(tau, expected, err_msg=repr(controller))
+            if s is not None:
+                np.testing.assert_array_equal(s, controller.s, err_msg=repr(controller))
+            # Lists and integer arrays are converted; the result does not change.
+            as_lists = controller.torque(q.tolist(), v.tolist(), q_ref, v_ref, a_ref.tolist())
+            np.testing.assert_array_equal(as_lists, tau)
+            if previous is not None:  # a later call does not overwrite an earlier result
+                np.testing.assert_array_equal(previous[0], previous[1])
+            previous = (tau, tau.copy())
+
+
+@pytest.mark.parametrize("position", range(5))
+def test_public_torque_refuses_wrong_sizes_by_name(position, pinocchio_arm):
+    names = ("q", "v", "q_ref", "v_ref", "a_ref")
+    for controller in (TSMC(pinocchio_arm), ComputedTorque(pinocchio_arm), Damper(pinocchio_arm)):
+        args = [np.zeros(3) for _ in range(5)]
+        args[position] = np.zeros(4)
+        with pytest.raises(tp.ModelError, match=rf"^{names[position]} has shape \(4,\)"):
+            controller.torque(*args)
+        args[position] = [0.0, 0.0]
+        with pytest.raises(tp.ModelError, match=rf"^{names[position]} has shape \(2,\)"):
+            controller.torque(*args)
+
+
 def _run_both(plant, controller, duration, **options):
     runs = []
     for method in ("_run_lean", "_run_general"):

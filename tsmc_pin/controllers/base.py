@@ -31,6 +31,8 @@ import numpy as np
 from ..errors import ModelError
 from ..models.base import DynamicsModel, FloatArray
 
+_FLOAT64 = np.dtype(np.float64)
+
 #: ``kernel(x, q, v, x_ref, a_ref) -> tau``, see :meth:`Controller._kernel`.
 Kernel = Callable[[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
 
@@ -57,6 +59,7 @@ class Controller(ABC):
             )
         self.model = model
         self.s: FloatArray | None = None
+        self._public: tuple[Any, ...] | None = None  # see _public_law, built on first use
         # Revolute and prismatic joints only: q - q_ref is the Lie-group difference.
         self._euclidean = model.nq == model.nv
 
@@ -82,14 +85,45 @@ class Controller(ABC):
         Raises:
             ModelError: If an input has the wrong size.
         """
-        self._check(q, v, q_ref, v_ref, a_ref)
-        return self._torque(
-            np.asarray(q, dtype=np.float64),
-            np.asarray(v, dtype=np.float64),
-            np.asarray(q_ref, dtype=np.float64),
-            np.asarray(v_ref, dtype=np.float64),
-            np.asarray(a_ref, dtype=np.float64),
-        )
+        # Cheap checks: float64 arrays of the right shapes go straight through; anything else
+        # is checked by name (ModelError) and converted. Finiteness is not checked.
+        fast = self._public
+        if fast is None:
+            fast = self._public = self._public_law()
+        q_shape, v_shape = fast[0], fast[1]
+        try:
+            plain = (
+                q.shape == q_shape
+                and v.shape == v_shape
+                and q_ref.shape == q_shape
+                and v_ref.shape == v_shape
+                and a_ref.shape == v_shape
+                and a_ref.dtype is _FLOAT64
+            )
+        except AttributeError:  # not arrays
+            plain = False
+        if not plain:
+            self._check(q, v, q_ref, v_ref, a_ref)
+            q, v, q_ref, v_ref, a_ref = (
+                np.asarray(value, dtype=np.float64) for value in (q, v, q_ref, v_ref, a_ref)
+            )
+        kernel = fast[2]
+        if kernel is None:  # the law's own _torque
+            if not (q.dtype is _FLOAT64 and v.dtype is _FLOAT64):
+                q, v = np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64)
+            if not (q_ref.dtype is _FLOAT64 and v_ref.dtype is _FLOAT64):
+                q_ref = np.asarray(q_ref, dtype=np.float64)
+                v_ref = np.asarray(v_ref, dtype=np.float64)
+            return self._torque(q, v, q_ref, v_ref, a_ref)
+        x, x_q, x_v, x_ref, ref_q, ref_v, s_out = fast[3:]
+        x_q[...] = q  # converts to float64 as it copies
+        x_v[...] = v
+        ref_q[...] = q_ref
+        ref_v[...] = v_ref
+        tau = kernel(x, x_q, x_v, x_ref, a_ref)
+        if s_out is not None:
+            self.s = s_out.copy()
+        return tau.copy()  # the kernel may reuse its output array
 
     def error(self, q: FloatArray, q_ref: FloatArray) -> FloatArray:
         """Tracking error ``e = model.difference(q_ref, q)`` in [rad] (or [m]), size ``nv``."""
@@ -135,6 +169,18 @@ class Controller(ABC):
             return law(q, v, x_ref[:n], x_ref[n:], a_ref)
 
         return kernel, None
+
+    def _public_law(self) -> tuple[Any, ...]:
+        """What :meth:`torque` evaluates: ``(q shape, v shape, kernel, x, x_q, x_v, x_ref,
+        ref_q, ref_v, s)``, the :meth:`_kernel` of a built-in law with its input buffers, or
+        kernel None (call :meth:`_torque`) for continuous joints and laws without a kernel
+        of their own."""
+        nq, nv = self.model.nq, self.model.nv
+        if not self._euclidean or type(self)._kernel is Controller._kernel:
+            return ((nq,), (nv,), None)
+        kernel, s_out = self._kernel()
+        x, x_ref = np.zeros(2 * nv), np.zeros(2 * nv)
+        return ((nq,), (nv,), kernel, x, x[:nv], x[nv:], x_ref, x_ref[:nv], x_ref[nv:], s_out)
 
     @abstractmethod
     def _torque(
