@@ -137,6 +137,16 @@ def test_public_torque_goes_through_the_kernel_and_returns_its_own_arrays(
             previous = (tau, tau.copy())
 
 
+def test_a_used_controller_still_pickles():
+    import pickle
+
+    controller = TSMC(tp.PaperModel())
+    z = np.zeros(3)
+    tau = controller.torque(z + 0.1, z, z, z, z)
+    clone = pickle.loads(pickle.dumps(controller))
+    np.testing.assert_array_equal(clone.torque(z + 0.1, z, z, z, z), tau)
+
+
 @pytest.mark.parametrize("position", range(5))
 def test_public_torque_refuses_wrong_sizes_by_name(position, pinocchio_arm):
     names = ("q", "v", "q_ref", "v_ref", "a_ref")

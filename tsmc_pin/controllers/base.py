@@ -207,6 +207,12 @@ class Controller(ABC):
                     f"{label} has shape {np.shape(value)}, the controller's model needs ({size},)"
                 )
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The public law's kernel (closures, compiled code) is rebuilt on first use.
+        state = self.__dict__.copy()
+        state["_public"] = None
+        return state
+
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v}" for k, v in self.parameters().items())
         return f"{type(self).__name__}({self.model!r}, {params})"
