@@ -38,6 +38,7 @@ general loop computes. ``docs/performance.md`` has the measurements.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import time
@@ -277,14 +278,18 @@ class _Setup:
         arithmetic in the same order on preallocated arrays (with the numpy kernels, the same
         numbers bit for bit; with compiled laws, equal to the last bits).
 
-        Per step: the measurement (one add), the controller's kernel (one compiled call, or a
-        dozen ufunc calls with ``out=``, and one inverse-dynamics call), four forward-dynamics
-        calls, and twelve ufunc calls for the RK4 stages; no array is created but the ones the
-        dynamics return.
+        Per step: the measurement (one add), the controller's kernel (one compiled call, or
+        ten ufunc calls with ``out=`` and a matrix-vector product, and one inverse-dynamics
+        call), four forward-dynamics calls, six ufunc calls for the RK4 stages and one
+        product for ``x_{k+1}``; no array is created but the ones the dynamics return.
         The four stages live in one array whose row ``i`` is ``(q_i, v_i, a_i)``, so the stage
         state ``(q_i, v_i)`` and the slope ``k_i = (v_i, a_i)`` are two overlapping views and
-        nothing is copied between them. The divergence check runs once per block of steps on
-        the recorded velocities (and then reports the same step :meth:`_run_general` would).
+        nothing is copied between them; with a copy of ``x_k`` in the row above them,
+        ``x_k + h/6 (k1 + 2 k2 + 2 k3 + k4)`` is one :func:`numpy.dot` written straight into
+        the history. The sliding variable of a built-in law is computed for the whole run at
+        once afterwards (the same operations, so the same numbers). The divergence check runs
+        once per block of steps on the recorded velocities (and then reports the same step
+        :meth:`_run_general` would).
         """
         plant, controller, steps, dt = self.plant, self.controller, self.steps, self.dt
         n = plant.nv
@@ -341,7 +346,7 @@ class _Setup:
         slope = np.empty(two)
         measured = np.empty(two)
         q_m, v_m = measured[:n], measured[n:]
-        forward = plant._dynamics_kernels()[0]
+        aba, pin_model, pin_data = _unbind(plant._dynamics_kernels()[0])
         add, multiply, dot = np.add, np.multiply, np.dot
 
         limit2 = DIVERGENCE_LIMIT**2
@@ -378,16 +383,16 @@ class _Setup:
                                 u4 = tau + d_full[k + 1]
                             else:
                                 u1 = u2 = u4 = tau
-                            a1[...] = forward(q1, v1, u1)
+                            a1[...] = aba(pin_model, pin_data, q1, v1, u1)
                             multiply(k1, half, slope)
                             add(x, slope, x2)
-                            a2[...] = forward(q2, v2, u2)
+                            a2[...] = aba(pin_model, pin_data, q2, v2, u2)
                             multiply(k2, half, slope)
                             add(x, slope, x3)
-                            a3[...] = forward(q3, v3, u2)
+                            a3[...] = aba(pin_model, pin_data, q3, v3, u2)
                             multiply(k3, full, slope)
                             add(x, slope, x4)
-                            a4[...] = forward(q4, v4, u4)
+                            a4[...] = aba(pin_model, pin_data, q4, v4, u4)
                             x_copy[...] = x
                             dot(weights, slopes, x_next)  # x + h/6 (k1 + 2 k2 + 2 k3 + k4)
                             x[...] = x_next
@@ -723,6 +728,23 @@ def _check_block(v_hist: FloatArray, start: int, stop: int, limit2: float) -> No
         row = rows[offset]
         if not row.dot(row) < limit2:
             raise _Diverged(start + 1 + int(offset))
+
+
+def _unbind(dynamics: Callable[..., FloatArray]) -> tuple[Callable[..., FloatArray], Any, Any]:
+    """``(function, model, data)`` with ``function(model, data, q, v, u) == dynamics(q, v, u)``:
+    a ``functools.partial(pin.aba, model, data)`` is unwrapped (a direct call to C++ costs
+    less than one through the partial), anything else is wrapped."""
+    if (
+        isinstance(dynamics, functools.partial)
+        and len(dynamics.args) == 2
+        and not dynamics.keywords
+    ):
+        return dynamics.func, dynamics.args[0], dynamics.args[1]
+
+    def call(model: Any, data: Any, q: FloatArray, v: FloatArray, u: FloatArray) -> FloatArray:
+        return dynamics(q, v, u)
+
+    return call, None, None
 
 
 def _rk4_weights(dt: float) -> FloatArray:
