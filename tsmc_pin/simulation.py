@@ -325,6 +325,9 @@ class _Setup:
         limits = self.limits
         lower = None if limits is None else -limits
         limited = limits is not None
+        # Noise without disturbance or limits, s computed afterwards: the usual case runs a
+        # copy of the loop without its per-step tests.
+        common = noisy and not disturbed and not limited and not record_s
         clip = np.clip
 
         # Row 0 holds a copy of x_k in its last 2n columns, rows 1-4 the RK4 stages: the
@@ -358,44 +361,64 @@ class _Setup:
             with np.errstate(over="ignore", invalid="ignore"):
                 for start in range(0, steps, block):
                     stop = min(start + block, steps)
+                    rows = zip(
+                        range(start, stop),
+                        x_ref[start:stop],
+                        a_ref[start:stop],
+                        noise[start:stop],
+                        tau_hist[start:stop],
+                        x_hist[start + 1 : stop + 1],
+                    )
                     try:
-                        for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in zip(
-                            range(start, stop),
-                            x_ref[start:stop],
-                            a_ref[start:stop],
-                            noise[start:stop],
-                            tau_hist[start:stop],
-                            x_hist[start + 1 : stop + 1],
-                        ):
-                            if noisy:
+                        if common:  # the loop below without its branches
+                            for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in rows:  # noqa: B007
                                 add(x, noise_k, measured)
                                 tau = kernel(measured, q_m, v_m, x_ref_k, a_ref_k)
-                            else:
-                                tau = kernel(x, q1, v1, x_ref_k, a_ref_k)
-                            if limited:
-                                clip(tau, lower, limits, out=tau)
-                            tau_k[...] = tau
-                            if record_s:
-                                s_hist[k] = controller.s if copy_s else s_buffer
-                            if disturbed:
-                                u1 = tau + d_full[k]
-                                u2 = tau + d_half[k]
-                                u4 = tau + d_full[k + 1]
-                            else:
-                                u1 = u2 = u4 = tau
-                            a1[...] = aba(pin_model, pin_data, q1, v1, u1)
-                            multiply(k1, half, slope)
-                            add(x, slope, x2)
-                            a2[...] = aba(pin_model, pin_data, q2, v2, u2)
-                            multiply(k2, half, slope)
-                            add(x, slope, x3)
-                            a3[...] = aba(pin_model, pin_data, q3, v3, u2)
-                            multiply(k3, full, slope)
-                            add(x, slope, x4)
-                            a4[...] = aba(pin_model, pin_data, q4, v4, u4)
-                            x_copy[...] = x
-                            dot(weights, slopes, x_next)  # x + h/6 (k1 + 2 k2 + 2 k3 + k4)
-                            x[...] = x_next
+                                tau_k[...] = tau
+                                a1[...] = aba(pin_model, pin_data, q1, v1, tau)
+                                multiply(k1, half, slope)
+                                add(x, slope, x2)
+                                a2[...] = aba(pin_model, pin_data, q2, v2, tau)
+                                multiply(k2, half, slope)
+                                add(x, slope, x3)
+                                a3[...] = aba(pin_model, pin_data, q3, v3, tau)
+                                multiply(k3, full, slope)
+                                add(x, slope, x4)
+                                a4[...] = aba(pin_model, pin_data, q4, v4, tau)
+                                x_copy[...] = x
+                                dot(weights, slopes, x_next)
+                                x[...] = x_next
+                        else:
+                            for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in rows:
+                                if noisy:
+                                    add(x, noise_k, measured)
+                                    tau = kernel(measured, q_m, v_m, x_ref_k, a_ref_k)
+                                else:
+                                    tau = kernel(x, q1, v1, x_ref_k, a_ref_k)
+                                if limited:
+                                    clip(tau, lower, limits, out=tau)
+                                tau_k[...] = tau
+                                if record_s:
+                                    s_hist[k] = controller.s if copy_s else s_buffer
+                                if disturbed:
+                                    u1 = tau + d_full[k]
+                                    u2 = tau + d_half[k]
+                                    u4 = tau + d_full[k + 1]
+                                else:
+                                    u1 = u2 = u4 = tau
+                                a1[...] = aba(pin_model, pin_data, q1, v1, u1)
+                                multiply(k1, half, slope)
+                                add(x, slope, x2)
+                                a2[...] = aba(pin_model, pin_data, q2, v2, u2)
+                                multiply(k2, half, slope)
+                                add(x, slope, x3)
+                                a3[...] = aba(pin_model, pin_data, q3, v3, u2)
+                                multiply(k3, full, slope)
+                                add(x, slope, x4)
+                                a4[...] = aba(pin_model, pin_data, q4, v4, u4)
+                                x_copy[...] = x
+                                dot(weights, slopes, x_next)  # x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+                                x[...] = x_next
                     except Exception:
                         # Arithmetic on a diverged state may fail (a singular solve...): report
                         # the divergence if there is one, else the error.
