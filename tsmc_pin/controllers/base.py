@@ -22,6 +22,7 @@ After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sli
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
@@ -216,6 +217,26 @@ class Controller(ABC):
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v}" for k, v in self.parameters().items())
         return f"{type(self).__name__}({self.model!r}, {params})"
+
+
+def bind_dynamics(
+    dynamics: Callable[..., FloatArray],
+) -> tuple[Callable[..., FloatArray], Any, Any]:
+    """``(function, model, data)`` with ``function(model, data, q, v, a) == dynamics(q, v, a)``:
+    a ``functools.partial(pin.rnea, model, data)`` (see ``DynamicsModel._dynamics_kernels``)
+    is unwrapped, since calling C++ directly costs less than through the partial; anything
+    else is wrapped."""
+    if (
+        isinstance(dynamics, functools.partial)
+        and len(dynamics.args) == 2
+        and not dynamics.keywords
+    ):
+        return dynamics.func, dynamics.args[0], dynamics.args[1]
+
+    def call(model: Any, data: Any, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        return dynamics(q, v, a)
+
+    return call, None, None
 
 
 def gain_to_json(value: FloatArray) -> float | list[float]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._validation import check_range
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, Kernel, gain_to_json
+from .base import Controller, Kernel, bind_dynamics, gain_to_json
 from .tsmc import Gain
 
 
@@ -58,7 +58,7 @@ class ComputedTorque(Controller):
 
         n = self.model.nv
         kp, kd = self.kp, self.kd
-        inverse = self.model._dynamics_kernels(jit)[1]
+        rnea, pin_model, pin_data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
         if _jit.enabled(jit):
             law, out = _jit.laws()["ctc"], np.empty(n)  # type: ignore[index]
 
@@ -66,7 +66,7 @@ class ComputedTorque(Controller):
                 x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
             ) -> FloatArray:
                 law(x, x_ref, a_ref, kp, kd, out)
-                return inverse(q, v, out)
+                return rnea(pin_model, pin_data, q, v, out)
 
             compiled.compiled = True  # type: ignore[attr-defined]
             return compiled, None
@@ -83,7 +83,7 @@ class ComputedTorque(Controller):
             multiply(kd, de, d_term)
             subtract(a_ref, p_term, acc)
             subtract(acc, d_term, acc)
-            return inverse(q, v, acc)
+            return rnea(pin_model, pin_data, q, v, acc)
 
         return kernel, None
 

@@ -50,7 +50,7 @@ import numpy as np
 from .._validation import check_range
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, Kernel, gain_to_json
+from .base import Controller, Kernel, bind_dynamics, gain_to_json
 
 Law = Literal["derived", "printed"]
 #: The two forms of the |ė| term: the derivation's sig(ė)^(2-γ), and the paper's |ė|^(2-γ).
@@ -120,10 +120,10 @@ class _TerminalSlidingMode(Controller):
 
     def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
         # _torque on preallocated arrays: the same operations in the same order (so the same
-        # numbers), as 13 ufunc calls with out= and one inverse-dynamics call. ė is kept twice,
-        # so that both powers of |ė| (γ and 2 − γ) are one call on a (2, n) array, and so is
-        # the product of (s, sig(s)^ρ) with (k1, k2) in the TSMC's reaching law. (Same-shape
-        # operands: broadcasting a (n,) against a (2, n) costs more than two calls.)
+        # numbers), as ufunc calls with out= and one inverse-dynamics call. ė is kept twice,
+        # so that both powers of |ė| (γ and 2 − γ) are one call on a (2, n) array (same-shape
+        # operands: broadcasting a (n,) against a (2, n) costs more than two calls); the TSMC's
+        # last terms are one matrix-vector product, as in TSMC._acceleration.
         cls = type(self)
         if (
             not self._euclidean
@@ -138,7 +138,7 @@ class _TerminalSlidingMode(Controller):
         from .. import _jit
 
         n = self.model.nv
-        inverse = self.model._dynamics_kernels(jit)[1]
+        rnea, pin_model, pin_data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
         if _jit.enabled(jit):
             law, s_out, acc_out = _jit.laws()["tsm"], np.empty(n), np.empty(n)  # type: ignore[index]
             beta, gamma, two_minus_gamma = self.beta, self.gamma, self._two_minus_gamma
@@ -152,7 +152,7 @@ class _TerminalSlidingMode(Controller):
                     x, x_ref, a_ref, beta, gamma, two_minus_gamma, inv_beta_gamma, printed,
                     continuous, gain1, gain2, exponent, s_out, acc_out,
                 )  # fmt: skip
-                return inverse(q, v, acc_out)
+                return rnea(pin_model, pin_data, q, v, acc_out)
 
             compiled.compiled = True  # type: ignore[attr-defined]
             return compiled, s_out
@@ -193,7 +193,7 @@ class _TerminalSlidingMode(Controller):
                 copysign(sig_s, s, sig_s)
                 a_copy[...] = a_ref
                 dot(combination, terms, acc)
-                return inverse(q, v, acc)
+                return rnea(pin_model, pin_data, q, v, acc)
 
         else:
             factors = np.vstack([self.beta, self._inv_beta_gamma])
@@ -218,7 +218,7 @@ class _TerminalSlidingMode(Controller):
                 multiply(gain1, r, r)
                 subtract(a_ref, r, acc)
                 subtract(acc, correction, acc)
-                return inverse(q, v, acc)
+                return rnea(pin_model, pin_data, q, v, acc)
 
         beta, gamma = self.beta, self.gamma
 
