@@ -83,6 +83,12 @@ class Controller(ABC):
             v_ref: Reference velocity in [rad/s], size ``nv``.
             a_ref: Reference acceleration in [rad/s^2], size ``nv``.
 
+        Returns:
+            A new array of size ``nv``; :attr:`s` is set to a new array too. The law is
+            evaluated by the controller's kernel (compiled with numba when it is installed,
+            then equal to :meth:`_torque` to the last bits), on buffers owned by the
+            controller: one controller must not be called from several threads at once.
+
         Raises:
             ModelError: If an input has the wrong size.
         """
