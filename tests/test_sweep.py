@@ -166,15 +166,13 @@ def test_simulations_same_rows_serial_and_processes():
     assert nominal["mass_scale_link1"] == 1.0 and nominal["disturbance_joint2"] == 0.0
 
 
-def test_simulation_row_matches_a_direct_simulation():
+def _direct_run(config, task, **initial):
+    """The run of ``task`` simulated by hand, without the sweep machinery."""
     import tsmc_pin as tp
     from tsmc_pin.controllers import TSMC
     from tsmc_pin.references import Sinusoid
     from tsmc_pin.simulation import simulate
 
-    config = _short()
-    task = SweepTask(1, 0, 0)
-    row = run_simulation(config, task).row
     uncertainty = draw(config, task, 3, 3)
     plant = tp.PinocchioModel.from_urdf(tp.PAPER_URDF).with_mass_scale(uncertainty.mass_scale)
     result = simulate(
@@ -186,7 +184,16 @@ def test_simulation_row_matches_a_direct_simulation():
         noise=config.noise,
         seed=uncertainty.noise_seed,
         disturbance=uncertainty.disturbance,
+        **initial,
     )
+    return result, uncertainty
+
+
+def test_simulation_row_matches_a_direct_simulation():
+    config = _short()
+    task = SweepTask(1, 0, 0)
+    row = run_simulation(config, task).row
+    result, uncertainty = _direct_run(config, task)
     assert row["iae"] == pytest.approx(float(np.sum(result.iae())), rel=1e-12)
     assert row["max_abs_e_joint2"] == pytest.approx(float(np.max(np.abs(result.e[:, 1]))))
     assert row["mass_scale_link2"] == uncertainty.mass_scale[1]
@@ -407,28 +414,10 @@ def test_bad_gains_and_urdf_stop_the_sweep_before_it_starts(tmp_path):
 
 
 def test_initial_state_reaches_the_simulation():
-    import tsmc_pin as tp
-    from tsmc_pin.controllers import TSMC
-    from tsmc_pin.references import Sinusoid
-    from tsmc_pin.simulation import simulate
-
     config = _short().replace(q0=0.0, v0=[0.0, 0.5, 0.0])
     task = SweepTask(1, 0, 0)
     row = run_simulation(config, task).row
-    uncertainty = draw(config, task, 3, 3)
-    plant = tp.PinocchioModel.from_urdf(tp.PAPER_URDF).with_mass_scale(uncertainty.mass_scale)
-    result = simulate(
-        plant,
-        TSMC(tp.PinocchioModel.from_urdf(tp.PAPER_URDF)),
-        Sinusoid(0.2, 2.0, 2.0),
-        config.duration,
-        config.dt,
-        q0=0.0,
-        v0=[0.0, 0.5, 0.0],
-        noise=config.noise,
-        seed=uncertainty.noise_seed,
-        disturbance=uncertainty.disturbance,
-    )
+    result, _ = _direct_run(config, task, q0=0.0, v0=[0.0, 0.5, 0.0])
     assert row["iae"] == pytest.approx(float(np.sum(result.iae())), rel=1e-12)
     started_on_reference = run_simulation(_short(), task).row["iae"]
     assert row["iae"] > started_on_reference  # the initial error adds to the IAE
