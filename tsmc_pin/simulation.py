@@ -453,24 +453,7 @@ class _Setup:
             bar.close()
         fill_s(steps)
 
-        # The control at the final state, recorded (not applied), as in _run_general.
-        qn, vn = q_hist[steps], v_hist[steps]
-        if noisy:
-            qn, vn = qn + self.noise_q[steps], vn + self.noise_v[steps]
-        tau_n = controller._torque(qn, vn, self.q_ref[steps], self.v_ref[steps], a_ref[steps])
-        if limits is not None:
-            clip(tau_n, lower, limits, out=tau_n)
-        tau_hist[steps] = tau_n
-        if has_s:
-            s_hist[steps] = controller.s
-        logger.info(
-            "simulated %d steps of %g s in %.3f s (%.2f us/step)",
-            steps,
-            dt,
-            elapsed,
-            1e6 * elapsed / steps,
-        )
-        return self._result(steps + 1, q_hist, v_hist, tau_hist, s_hist, elapsed)
+        return self._finish(q_hist, v_hist, tau_hist, s_hist, elapsed)
 
     def _run_general(self, progress: bool | float) -> Result:
         plant, controller, steps, dt = self.plant, self.controller, self.steps, self.dt
@@ -611,20 +594,32 @@ class _Setup:
             bar.update(steps - bar.n)
             bar.close()
 
-        # The control at the final state, recorded (not applied) so every row is complete.
+        return self._finish(q_hist, v_hist, tau_hist, s_hist, elapsed)
+
+    def _finish(
+        self,
+        q_hist: FloatArray,
+        v_hist: FloatArray,
+        tau_hist: FloatArray,
+        s_hist: FloatArray | None,
+        elapsed: float,
+    ) -> Result:
+        """Record the control at the final state (not applied, so every row is complete)."""
+        steps, controller = self.steps, self.controller
         qn, vn = q_hist[steps], v_hist[steps]
-        if noisy:
-            qn, vn = advance(qn, noise_q[steps]), vn + noise_v[steps]
-        tau_n = law(qn, vn, q_ref[steps], v_ref[steps], a_ref[steps])
-        if limits is not None:
-            np.clip(tau_n, lower, limits, out=tau_n)
+        if self.noise_q is not None:
+            advance = np.add if self.euclidean else self.plant.integrate
+            qn, vn = advance(qn, self.noise_q[steps]), vn + self.noise_v[steps]
+        tau_n = controller._torque(qn, vn, self.q_ref[steps], self.v_ref[steps], self.a_ref[steps])
+        if self.limits is not None:
+            np.clip(tau_n, -self.limits, self.limits, out=tau_n)
         tau_hist[steps] = tau_n
-        if has_s:
+        if s_hist is not None:
             s_hist[steps] = controller.s
         logger.info(
             "simulated %d steps of %g s in %.3f s (%.2f us/step)",
             steps,
-            dt,
+            self.dt,
             elapsed,
             1e6 * elapsed / steps,
         )
