@@ -26,10 +26,39 @@ central finite differences of the recorded :math:`s`.
 
 Both phases only approach exact zero in continuous time; a sampled run is compared at a small
 threshold ε with the predicted time to reach ε, :math:`T(x_0) - T(\varepsilon)`.
+
+**Model error: a matched disturbance and a finite-gain equilibrium.** The plant
+:math:`M\ddot q + h = \tau` (:math:`h = C\dot q + G`) differs from the controller's model
+:math:`\hat M, \hat h`. Under the applied torque the plant's acceleration is the model's plus
+
+.. math::
+
+    d = M^{-1}(\tau - h) - \hat M^{-1}(\tau - \hat h)
+      = -\hat M^{-1}\bigl[(M - \hat M)\,\ddot q + (h - \hat h)\bigr],
+
+(the second form from :math:`M\ddot q + h = \tau = \hat M \hat M^{-1}(\tau - \hat h) + \hat h`,
+with :math:`\ddot q` the plant's acceleration). The law (16) makes
+:math:`\hat M^{-1}(\tau - \hat h) = \ddot q_d - r(s) - (\beta\gamma)^{-1}
+\mathrm{sig}(\dot e)^{2-\gamma}` (on the measured state), so
+:math:`\ddot e = -r(s) - (\beta\gamma)^{-1}\mathrm{sig}(\dot e)^{2-\gamma} + d` and eq. (12)
+gives
+
+.. math::
+
+    \dot s = -\beta\gamma\,\mathrm{diag}(|\dot e|^{\gamma-1})\,\bigl(r(s) - d\bigr).
+
+:math:`d` enters exactly where the control does (the input map :math:`M^{-1}` of a fully
+actuated arm is invertible): it is a *matched* disturbance. Since r is strictly increasing
+(slope ≥ k1), s is driven towards :math:`s^* = r^{-1}(d)`
+(:meth:`~tsmc_pin.controllers.TSMC.reaching_equilibrium`); the weight
+:math:`\beta\gamma|\dot e|^{\gamma-1}` only sets how fast. On the shifted surface
+:math:`e + \beta\,\mathrm{sig}(\dot e)^{\gamma} = s^*` the error follows :math:`s^*` instead
+of reaching 0. :func:`disturbance_equilibrium` computes d, :math:`s^*` and that error from a run.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -186,3 +215,185 @@ def finite_time_report(
             )
         rows.append(row)
     return rows
+
+
+def matched_disturbance(result: Result, plant: DynamicsModel, model: DynamicsModel) -> FloatArray:
+    """The matched disturbance of a model error along a run.
+
+    ``d_k = FD_plant(q_k, v_k, tau_k) − FD_model(q_k, v_k, tau_k)`` on the true state of each
+    sample and the torque applied from it: what the plant's acceleration has that the
+    controller's model does not (see the module docstring; it equals
+    −M̂⁻¹[(M − M̂) q̈ + (h − ĥ)]).
+
+    Args:
+        result: A run on ``plant`` of a controller computed on ``model``.
+        plant: The plant it ran on.
+        model: The controller's model.
+
+    Returns:
+        d in [rad/s^2] (or [m/s^2]), shape ``(N − 1, nv)``: one row per applied torque (the
+        last sample's torque is never applied).
+
+    Raises:
+        ParameterError: If the result has fewer than 2 samples or does not fit the models.
+    """
+    plant_acceleration, model_acceleration = _accelerations(result, plant, model)
+    return plant_acceleration - model_acceleration
+
+
+def _accelerations(
+    result: Result, plant: DynamicsModel, model: DynamicsModel
+) -> tuple[FloatArray, FloatArray]:
+    """Plant's and model's forward dynamics under each applied torque, at the true states."""
+    if len(result.t) < 2:
+        raise ParameterError("result", result, "a run with >= 2 samples")
+    for name, m in (("plant", plant), ("model", model)):
+        if (m.nq, m.nv) != (result.nq, result.nv):
+            raise ParameterError(
+                name, m, f"a model with nq = {result.nq}, nv = {result.nv} (the run's)"
+            )
+    n = len(result.t) - 1
+    a_plant, a_model = np.empty((n, result.nv)), np.empty((n, result.nv))
+    for k in range(n):
+        q, v, tau = result.q[k], result.v[k], result.tau[k]
+        a_plant[k] = plant.forward_dynamics(q, v, tau)
+        a_model[k] = model.forward_dynamics(q, v, tau)
+    return a_plant, a_model
+
+
+@dataclass(frozen=True, eq=False)
+class DisturbanceEquilibrium:
+    """A run's sliding variable against the equilibrium r(s) = d of its matched disturbance.
+
+    Every array has one row per applied torque (``N − 1`` rows, ``nv`` columns but ``t``).
+
+    Attributes:
+        t: Sample times in [s].
+        d: Matched disturbance (:func:`matched_disturbance`) in [rad/s^2].
+        s: Sliding variable e + β sig(ė)^γ on the true state.
+        s_equilibrium: r⁻¹(d), where the reaching law balances d (NaN: no balance).
+        weight: βγ|ė|^(γ−1), the rate at which s approaches ``s_equilibrium``.
+        law_residual: ṡ − (−weight (r(s) − d)), ṡ from eq. (12) with the plant's acceleration:
+            rounding error in a noise-free run, the effect of the noise otherwise.
+        e: Tracking error of the run.
+        e_equilibrium: The error the surface s = ``s_equilibrium`` alone produces, i.e.
+            ė = sig((s_equilibrium − e)/β)^(1/γ) integrated (forward Euler on the run's
+            samples) from the run's error at ``start``; equal to ``e`` before.
+        start: Time in [s] from which ``e_equilibrium`` is integrated.
+    """
+
+    t: FloatArray
+    d: FloatArray
+    s: FloatArray
+    s_equilibrium: FloatArray
+    weight: FloatArray
+    law_residual: FloatArray
+    e: FloatArray
+    e_equilibrium: FloatArray
+    start: float
+
+    def summary(self, start: float | None = None) -> list[dict[str, float]]:
+        """Per joint, over t ≥ ``start`` (default: :attr:`start`).
+
+        Returns:
+            One dict per joint: ``max_abs_d``; ``rms_s``, ``rms_s_equilibrium``, ``rms_gap``
+            (RMS of s − s_equilibrium) and ``relative_gap`` (``rms_gap / rms_s_equilibrium``);
+            ``correlation`` of s with s_equilibrium; ``max_abs_e``, ``max_abs_e_equilibrium``,
+            ``rms_e`` and ``relative_e_gap`` (RMS of e − e_equilibrium over RMS of e);
+            ``max_abs_law_residual``.
+        """
+        start = self.start if start is None else float(start)
+        window = self.t >= start - 1e-12
+        if not np.any(window):
+            raise ParameterError("start", start, f"<= the run's last sample {self.t[-1]:g} s")
+
+        def rms(x: FloatArray) -> float:
+            return float(np.sqrt(np.mean(x**2)))
+
+        rows = []
+        for j in range(self.d.shape[1]):
+            d, s, s_eq = (a[window, j] for a in (self.d, self.s, self.s_equilibrium))
+            e, e_eq = self.e[window, j], self.e_equilibrium[window, j]
+            gap, e_gap = rms(s - s_eq), rms(e - e_eq)
+            rows.append(
+                {
+                    "max_abs_d": float(np.max(np.abs(d))),
+                    "rms_s": rms(s),
+                    "rms_s_equilibrium": rms(s_eq),
+                    "rms_gap": gap,
+                    "relative_gap": gap / rms(s_eq) if rms(s_eq) > 0 else float("nan"),
+                    "correlation": _correlation(s, s_eq),
+                    "max_abs_e": float(np.max(np.abs(e))),
+                    "max_abs_e_equilibrium": float(np.max(np.abs(e_eq))),
+                    "rms_e": rms(e),
+                    "relative_e_gap": e_gap / rms(e) if rms(e) > 0 else float("nan"),
+                    "max_abs_law_residual": float(np.max(np.abs(self.law_residual[window, j]))),
+                }
+            )
+        return rows
+
+
+def _correlation(x: FloatArray, y: FloatArray) -> float:
+    """Pearson correlation; NaN when either is constant (or not finite)."""
+    x, y = x - np.mean(x), y - np.mean(y)
+    norm = float(np.sqrt(np.sum(x**2) * np.sum(y**2)))
+    return float(np.sum(x * y) / norm) if norm > 0 else float("nan")
+
+
+def disturbance_equilibrium(
+    result: Result,
+    plant: DynamicsModel,
+    controller: _TerminalSlidingMode,
+    start: float = 3.0,
+) -> DisturbanceEquilibrium:
+    """Compare a run's sliding variable with the equilibrium r⁻¹(d) of its model error.
+
+    See the module docstring: ṡ = −βγ diag(|ė|^(γ−1)) (r(s) − d), so s approaches
+    r⁻¹(d) at a rate set by the weight, and the error follows the surface s = r⁻¹(d).
+
+    Args:
+        result: A run of ``controller`` on ``plant`` (revolute or prismatic joints).
+        plant: The plant it ran on.
+        controller: The TSM controller (its ``model`` is the nominal one).
+        start: Time in [s] from which the error of the shifted surface is integrated
+            (after the transient: 3 s for the paper's run, whose sliding phase reaches
+            0.01 rad at 2.4 s).
+
+    Returns:
+        The arrays and their :meth:`DisturbanceEquilibrium.summary`.
+
+    Raises:
+        ParameterError: If the run is too short, has continuous joints, does not fit the
+            models, or ``start`` is outside it.
+    """
+    if result.nq != result.nv:
+        raise ParameterError("result", result, "a run on revolute or prismatic joints only")
+    a_plant, a_model = _accelerations(result, plant, controller.model)
+    d = a_plant - a_model
+    n = d.shape[0]
+    t = result.t[:n]
+    if not t[0] <= start <= t[-1]:
+        raise ParameterError("start", start, f"in [{t[0]:g}, {t[-1]:g}] s (the run)")
+    e, e_dot = result.e[:n], result.e_dot[:n]
+    beta, gamma = controller.beta, controller.gamma
+    s = e + beta * np.copysign(np.abs(e_dot) ** gamma, e_dot)
+    s_eq = controller.reaching_equilibrium(d)
+    weight = controller._beta_gamma * np.abs(e_dot) ** controller._gamma_minus_one
+    s_dot = controller.sliding_derivative(e_dot, a_plant - result.a_ref[:n])  # eq. (12)
+    law_residual = s_dot + weight * (controller._reach(s) - d)
+    k0 = int(np.searchsorted(t, start - 1e-12))
+    e_eq = e.copy()
+    for k in range(k0, n - 1):
+        x = (s_eq[k] - e_eq[k]) / beta
+        e_eq[k + 1] = e_eq[k] + (t[k + 1] - t[k]) * np.copysign(np.abs(x) ** (1.0 / gamma), x)
+    return DisturbanceEquilibrium(
+        t=t,
+        d=d,
+        s=s,
+        s_equilibrium=s_eq,
+        weight=weight,
+        law_residual=law_residual,
+        e=e,
+        e_equilibrium=e_eq,
+        start=float(t[k0]),
+    )

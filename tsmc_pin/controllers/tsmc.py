@@ -95,6 +95,20 @@ class _TerminalSlidingMode(Controller):
     def _reach(self, s: FloatArray) -> FloatArray:  # pragma: no cover - abstract in spirit
         raise NotImplementedError
 
+    def reaching_equilibrium(self, d: Any) -> FloatArray:
+        """The s where the reaching law balances a matched disturbance: r(s) = d.
+
+        With ë = −r(s) − (βγ)⁻¹ sig(ė)^(2−γ) + d, eq. (12) gives
+        ṡ = −βγ diag(|ė|^(γ−1)) (r(s) − d): s moves towards this value wherever ė ≠ 0.
+
+        Args:
+            d: Matched disturbance in [rad/s^2] (or [m/s^2]), shape ``(..., nv)``.
+
+        Returns:
+            r⁻¹(d), same shape; NaN where no s balances ``d``.
+        """
+        raise NotImplementedError  # pragma: no cover
+
     def _torque(
         self,
         q: FloatArray,
@@ -298,6 +312,24 @@ class TSMC(_TerminalSlidingMode):
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
         return True, self.k1, self.k2, self.rho
 
+    def reaching_equilibrium(self, d: Any) -> FloatArray:
+        """r⁻¹(d) for r(s) = k1 s + k2 sig(s)^ρ (see the base class), by bisection.
+
+        r is odd and strictly increasing, so the root has the sign of d and its magnitude lies
+        in [0, min(|d|/k1, (|d|/k2)^(1/ρ))]; 64 halvings of that bracket leave it at the
+        last bit (a finite-gain law has an equilibrium for every d: never NaN).
+        """
+        d = np.asarray(d, dtype=np.float64)
+        size = np.abs(d)
+        low = np.zeros_like(size)
+        high = np.minimum(size / self.k1, (size / self.k2) ** (1.0 / self.rho))
+        for _ in range(64):
+            mid = 0.5 * (low + high)
+            above = self.k1 * mid + self.k2 * mid**self.rho > size
+            high = np.where(above, mid, high)
+            low = np.where(above, low, mid)
+        return np.copysign(0.5 * (low + high), d)
+
     def parameters(self) -> dict[str, Any]:
         return {
             "beta": gain_to_json(self.beta),
@@ -351,6 +383,16 @@ class DiscontinuousTSMC(_TerminalSlidingMode):
     def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
         zeros = np.zeros_like(self.k)
         return False, self.k, zeros, zeros
+
+    def reaching_equilibrium(self, d: Any) -> FloatArray:
+        """r⁻¹(d) for r(s) = k sign(s): s = 0 (the sliding mode) where |d| < k, else NaN.
+
+        Where |d| < k the switching term outweighs the disturbance on both sides of s = 0,
+        so s is driven to 0 (reached in finite time, in the time scale of the weight); where
+        |d| ≥ k no s balances it.
+        """
+        d = np.asarray(d, dtype=np.float64)
+        return np.where(np.abs(d) < self.k, 0.0, np.nan)
 
     def parameters(self) -> dict[str, Any]:
         return {
