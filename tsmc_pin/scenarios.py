@@ -241,6 +241,12 @@ def iae_ratio(iae: Sequence[float]) -> list[float]:
     return [float(a) / b for a, b in zip(iae, PAPER_IAE)]
 
 
+def iae_spread(iae: Sequence[float]) -> float:
+    """(max − min) / mean of the per-joint IAE: 0.2 % for Table II."""
+    values = np.asarray(iae, dtype=np.float64)
+    return float((values.max() - values.min()) / values.mean())
+
+
 #: The variants of the sensitivity table: (group, label, changes to the base scenario).
 SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("baseline", "q0 = 0, v0 = 0, 10 s, masses +10 %, closed form", {}),
@@ -280,6 +286,37 @@ SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("combination", "q0 = 0.2, v0 = 0, 5 s (closest natural match)", {"q0": 0.2, "duration": 5.0}),
     ("noise", "noise seed 1", {"seed": 1}),
     ("noise", "no noise", {"noise": 0.0}),
+    # What decides the spread: only a nominal plant with the law at every stage reaches 0.2 %.
+    (
+        "spread",
+        "nominal plant, q0 = 0.1379 at rest (fit of the mean)",
+        {"mass_scale": 1.0, "q0": 0.1379},
+    ),
+    (
+        "spread",
+        "per-stage control (Simulink continuous block), nominal plant",
+        {"control": "continuous", "mass_scale": 1.0},
+    ),
+    (
+        "spread",
+        "per-stage control, nominal plant, q0 = 0.1389 at rest (fit of the mean)",
+        {"control": "continuous", "mass_scale": 1.0, "q0": 0.1389},
+    ),
+    (
+        "spread",
+        "semi-implicit Euler (one stage: held = per stage), nominal plant",
+        {"integrator": "euler", "mass_scale": 1.0},
+    ),
+    (
+        "spread",
+        "per-stage control, masses +0.1 %",
+        {"control": "continuous", "mass_scale": 1.001},
+    ),
+    (
+        "spread",
+        "per-stage control, masses -10 %, +10 %, +10 % (narrowest +-10 % corner)",
+        {"control": "continuous", "mass_scale": (0.9, 1.1, 1.1)},
+    ),
 )
 
 
@@ -291,7 +328,8 @@ def sensitivity(
 
     Returns:
         One row per variant: ``group``, ``label``, ``changes``, ``iae`` (per joint),
-        ``ratio`` (ours / Table II per joint) and ``max_abs_error_final``.
+        ``ratio`` (ours / Table II per joint), ``spread`` (:func:`iae_spread`) and
+        ``max_abs_error_final``.
     """
     base = paper_scenario() if base is None else base
     rows = []
@@ -305,6 +343,7 @@ def sensitivity(
                 "changes": dict(changes),
                 "iae": iae,
                 "ratio": iae_ratio(iae),
+                "spread": iae_spread(iae),
                 "max_abs_error_final": result.max_abs_error_final().tolist(),
             }
         )

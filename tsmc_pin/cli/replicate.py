@@ -95,7 +95,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--sensitivity",
         action="store_true",
-        help="also run the sensitivity table and the Table II fit (~25 s)",
+        help="also run the sensitivity table and the Table II fits (~45 s)",
     )
     parser.add_argument(
         "--evidence",
@@ -199,7 +199,7 @@ def _gains(gains: dict[str, Any]) -> str:
 
 
 def _sensitivity(scenario: Any) -> dict[str, Any]:
-    from ..scenarios import fit_initial_position, sensitivity
+    from ..scenarios import PAPER_IAE, fit_initial_position, iae_spread, sensitivity
 
     print(
         "\nSensitivity of the IAE to the assumptions the paper leaves open "
@@ -208,21 +208,46 @@ def _sensitivity(scenario: Any) -> dict[str, Any]:
     rows = sensitivity(scenario)
     print(
         format_table(
-            ["group", "variant", "IAE 1", "IAE 2", "IAE 3", "ratio 1", "ratio 2", "ratio 3"],
-            [(r["group"], r["label"], *r["iae"], *r["ratio"]) for r in rows],
+            [
+                "group",
+                "variant",
+                "IAE 1",
+                "IAE 2",
+                "IAE 3",
+                "ratio 1",
+                "ratio 2",
+                "ratio 3",
+                "spread %",
+            ],
+            [(r["group"], r["label"], *r["iae"], *r["ratio"], 100 * r["spread"]) for r in rows],
         )
     )
-    fit = fit_initial_position(scenario.replace(mass_scale=1.0))
-    if fit["q0"] is None:
+    print(
+        "(spread = (max - min) / mean of the three IAE; Table II: "
+        f"{100 * iae_spread(PAPER_IAE):.2f} %)"
+    )
+    fits = {}
+    for control, how in (("zoh", "torque held over each step"), ("continuous", "law per stage")):
+        base = scenario.replace(mass_scale=1.0, control=control)
+        fit = fits[control] = fit_initial_position(base)
+        if fit["q0"] is None:
+            print(
+                f"\nNo initial angle at rest in [0, 0.2] rad matches Table II's mean IAE on the "
+                f"nominal plant ({how})."
+            )
+            continue
+        fit["spread"] = iae_spread(fit["iae"])
         print(
-            "\nNo initial angle at rest in [0, 0.2] rad reproduces Table II on the nominal plant."
+            f"\nNominal plant, {how}: at rest at q0 = {fit['q0']:.4f} rad on every joint, a "
+            "one-parameter fit of Table II's mean IAE, gives "
+            + ", ".join(f"{x:.5f}" for x in fit["iae"])
+            + f" (spread {100 * fit['spread']:.2f} %)"
         )
-    else:
-        print(
-            f"\nOn the nominal plant, starting at rest at q0 = {fit['q0']:.4f} rad on every "
-            "joint reproduces Table II's mean IAE: " + ", ".join(f"{x:.5f}" for x in fit["iae"])
-        )
-    return {"rows": rows, "fit_initial_position": fit}
+    return {
+        "rows": rows,
+        "fit_initial_position": fits["zoh"],
+        "fit_initial_position_continuous": fits["continuous"],
+    }
 
 
 def _evidence(scenario: Any) -> dict[str, Any]:
