@@ -54,6 +54,16 @@ def test_reaching_equilibrium_of_the_switching_law_is_zero_inside_k_and_none_out
     assert np.all(np.isnan(s[1]))
 
 
+def test_switching_law_follows_the_weighted_law_not_eq_13(arm):
+    """(14) gives ṡ = −βγ|ė|^(γ−1) k sign(s), not (13) ṡ = −k sign(s) (docs/errata.md)."""
+    controller = DiscontinuousTSMC(arm, k=35.0)
+    result = simulate(arm, controller, PAPER_REFERENCE, 1.0, q0=0.0, v0=0.0)
+    check = theory.reaching_law_check(result, controller, arm)
+    assert check["relative_exact"] < 1e-13
+    # Largest at t = 0, where |ė| = 4 rad/s: k (βγ |ė|^(γ−1) − 1) = 35 (4.5 · 2 − 1) = 280.
+    assert check["max_residual_unweighted"] == pytest.approx(280.0, rel=1e-9)
+
+
 # d: the plant's acceleration minus the model's.
 
 

@@ -106,7 +106,9 @@ def reaching_law_check(
         figure, O(dt) under zero-order hold); ``rms_residual_fd`` the same without the
         division, in [1/s]. On a run that starts on the surface with ė < 0 (see
         :func:`surface_start`) the printed law's finite-difference residual is the RMS of 2ė,
-        the derived law's is O(dt).
+        the derived law's is O(dt). ``max_residual_unweighted``: max |ṡ_achieved − (−r(s))|,
+        against the reaching laws as printed, (13) ṡ = −k sign(s) and (15)
+        ṡ = −k1 s − k2 sig(s)^ρ, which omit the weight βγ|ė|^(γ−1).
 
     Raises:
         ParameterError: If the result has no sliding variable or too few samples.
@@ -122,6 +124,7 @@ def reaching_law_check(
         achieved[k] = controller.sliding_derivative(e_dot, a - result.a_ref[k])
         target[k] = controller.reaching_law(e_dot, result.s[k])
     exact = float(np.max(np.abs(achieved - target)))
+    unweighted = float(np.max(np.abs(achieved + controller._reach(result.s[:n]))))
     scale = float(np.max(np.abs(target))) or 1.0
     dt = np.diff(result.t)
     fd = (result.s[2:] - result.s[:-2]) / (dt[1:] + dt[:-1])[:, None]
@@ -133,6 +136,7 @@ def reaching_law_check(
         "relative_exact": exact / scale,
         "rms_residual_fd": rms_fd,
         "rms_relative_fd": rms_fd / rms_target,
+        "max_residual_unweighted": unweighted,
     }
 
 

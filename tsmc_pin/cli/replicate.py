@@ -251,7 +251,7 @@ def _sensitivity(scenario: Any) -> dict[str, Any]:
 
 
 def _evidence(scenario: Any) -> dict[str, Any]:
-    from ..controllers import TSMC, reaching_law_residual
+    from ..controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
     from ..models import PinocchioModel
     from ..references import PAPER_REFERENCE
     from ..resources import PAPER_URDF
@@ -288,6 +288,7 @@ def _evidence(scenario: Any) -> dict[str, Any]:
                 check["random_states_residual"],
                 check["surface_start_rms_residual_fd"],
                 check["surface_start_rms_two_e_dot"],
+                check["max_residual_unweighted"],
             )
         )
     print(
@@ -299,14 +300,27 @@ def _evidence(scenario: Any) -> dict[str, Any]:
                 "max, 1000 random states",
                 "RMS finite diff. - ṡ(17)",
                 "RMS 2ė⁻",
+                "max |ṡ - ṡ(15)|, run",
             ],
             rows,
         )
+    )
+    switching = DiscontinuousTSMC(nominal)
+    run = simulate(nominal, switching, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
+    check = out["reaching_law_discontinuous"] = reaching_law_check(run, switching, nominal)
+    print(
+        "    discontinuous law (14), same run: max |ṡ - ṡ(17) with k sign(s)| = "
+        f"{check['max_residual_exact']:.2g} (relative {check['relative_exact']:.2g}); "
+        f"max |ṡ - ṡ(13)|, ṡ(13) = -k sign(s): {check['max_residual_unweighted']:.4g}"
     )
     print("\n(b) Finite time, noise-free nominal run from q0 = 0, v0 = 0, threshold 1e-2:")
     print(
         "    reaching s -> 0 in θ = ∫βγ|ė|^(γ-1)dt (eq. 6 FTSM = eq. 8 with V = s²/2);"
         " sliding e -> 0 on s = 0 in real time (eq. 6 TSM)"
+    )
+    print(
+        "    the test is predicted (pred) against measured (meas) time to the threshold; the "
+        "bounds are times to exactly 0, longer than any time to 1e-2 by construction"
     )
     finite: dict[str, Any] = {}
     table = []
