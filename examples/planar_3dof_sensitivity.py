@@ -2,7 +2,7 @@
 
 Runs the paper scenario, the sensitivity table, the Table II fit, the three pieces of evidence
 (reaching law, finite-time bounds, controller comparison) and the timing of the 10 s run.
-Usage: ``python examples/planar_3dof_sensitivity.py [--json FILE]`` (about a minute).
+Usage: ``python examples/planar_3dof_sensitivity.py [--json FILE]`` (about a minute and a half).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 import tsmc_pin.scenarios as sc
-from tsmc_pin.controllers import TSMC, reaching_law_residual
+from tsmc_pin.controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
 from tsmc_pin.io import write_json
 from tsmc_pin.models import PaperModel, PinocchioModel
 from tsmc_pin.references import PAPER_REFERENCE
@@ -77,26 +77,38 @@ def main() -> None:
     out["sensitivity"] = rows
     print(
         table(
-            ["group", "variant", "IAE 1", "IAE 2", "IAE 3", "ratio (mean)", "max abs e, last s"],
+            [
+                "group",
+                "variant",
+                "IAE 1",
+                "IAE 2",
+                "IAE 3",
+                "ratio (mean)",
+                "spread %",
+                "max abs e, last s",
+            ],
             [
                 [
                     r["group"],
                     r["label"],
                     *r["iae"],
                     float(np.mean(r["ratio"])),
+                    100 * r["spread"],
                     float(np.max(r["max_abs_error_final"])),
                 ]
                 for r in rows
             ],
         )
     )
-    fit = sc.fit_initial_position(base.replace(mass_scale=1.0))
-    out["fit_initial_position"] = fit
-    print(
-        f"\nNominal plant, at rest at q0 = c on every joint: Table II's mean IAE needs "
-        f"c = {fit['q0']:.4f} rad (IAE {np.round(fit['iae'], 5).tolist()}; "
-        f"c = 0 gives {fit['bracket'][0]:.4f}, c = 0.2 gives {fit['bracket'][1]:.4f})."
-    )
+    for control in ("zoh", "continuous"):
+        fit = sc.fit_initial_position(base.replace(mass_scale=1.0, control=control))
+        out[f"fit_initial_position_{control}"] = fit
+        print(
+            f"\nNominal plant, {control} control, at rest at q0 = c on every joint: Table II's "
+            f"mean IAE needs c = {fit['q0']:.4f} rad (IAE {np.round(fit['iae'], 5).tolist()}, "
+            f"spread {100 * sc.iae_spread(fit['iae']):.2f} %; c = 0 gives "
+            f"{fit['bracket'][0]:.4f}, c = 0.2 gives {fit['bracket'][1]:.4f})."
+        )
 
     print("\n## Evidence (a): the reaching law of (17) along the closed loop\n")
     evidence_a = []
@@ -118,8 +130,24 @@ def main() -> None:
                 fd,
                 two_e_dot,
                 float(np.max(np.abs(on_surface.s))),
+                check["max_residual_unweighted"],
             ]
         )
+    switching = DiscontinuousTSMC(nominal)
+    run = simulate(nominal, switching, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
+    check = reaching_law_check(run, switching, nominal)
+    evidence_a.append(
+        [
+            "discontinuous (14)",
+            check["max_residual_exact"],
+            check["relative_exact"],
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            check["max_residual_unweighted"],
+        ]
+    )
     out["reaching_law"] = evidence_a
     print(
         table(
@@ -131,6 +159,7 @@ def main() -> None:
                 "RMS(finite diff. − ṡ₁₇), surface start",
                 "RMS 2ė⁻",
                 "max abs s, surface start",
+                "max abs(ṡ − ṡ₁₃ or ṡ₁₅), run (unweighted law)",
             ],
             evidence_a,
         )
