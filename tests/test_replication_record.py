@@ -64,6 +64,16 @@ def test_switching_law_follows_the_weighted_law_not_eq_13(arm):
     assert check["max_residual_unweighted"] == pytest.approx(280.0, rel=1e-9)
 
 
+def test_verify_lists_the_eq_13_erratum(paper_pinocchio):
+    from tsmc_pin.verify import derivation_errata
+
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-np.pi, np.pi, (4, 3)), rng.uniform(-5, 5, (4, 3))
+    rows = {e.equation: e for e in derivation_errata(paper_pinocchio, q, v)}
+    assert "k sign(s)" in rows["(13) vs (14)"].corrected
+    assert rows["(13) vs (14)"].found == "derivation"
+
+
 # d: the plant's acceleration minus the model's.
 
 

@@ -602,6 +602,17 @@ def derivation_errata(model: PinocchioModel, q: FloatArray, v: FloatArray) -> li
             "exactly would need |ė|^(1−γ), which is singular at ė = 0",
         ),
         Erratum(
+            term="discontinuous reaching law",
+            equation="(13) vs (14)",
+            printed="(14) reaches ṡ = −k sign(s)",
+            corrected="ṡ = −βγ diag(|ė|^(γ−1)) k sign(s)",
+            max_abs_error_printed=None,
+            found="derivation",
+            note="(14) is (16) with k sign(s) in place of k1 s + k2 sig(s)^ρ, so it gives the "
+            "state weighting of (15)/(17), not (13); `tsmc-pin replicate --evidence` measures "
+            "max |ṡ − ṡ(13)| = 280 on the nominal run from rest",
+        ),
+        Erratum(
             term="control law, |ė| term",
             equation="(14), (16)",
             printed="... + β⁻¹γ⁻¹ |ė|^(2−γ)",
