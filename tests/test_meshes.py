@@ -91,11 +91,13 @@ def test_package_dirs_find_a_package_elsewhere(tmp_path: Path) -> None:
     assert found.path == (store / "a.stl").resolve()
 
 
-def test_package_search_dirs() -> None:
+def test_package_search_dirs(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     urdf = PACKAGE / "urdf" / "panda_like.urdf"
     dirs = meshes.package_search_dirs(urdf, [EXAMPLES / "scara_like"])
-    assert dirs[0] == (EXAMPLES / "scara_like").resolve()
-    assert EXAMPLES.resolve() in dirs  # holds the package of the ROS layout
+    # Only the folders the user names (and ROS paths): never a parent of the URDF.
+    assert dirs == [(EXAMPLES / "scara_like").resolve()]
 
 
 def test_an_unreadable_urdf_is_an_error(tmp_path: Path) -> None:

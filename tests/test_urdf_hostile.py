@@ -75,15 +75,21 @@ REFUSALS: dict[str, str] = {
     "inverted_limits": "joint 'j1' has lower limit 2 > upper limit 1",
     "negative_effort": r"<limit effort=\"-10\"> of joint 'j1' is negative",
     "negative_box": r"<box size=\"0.1 -0.1 0.1\"> of link 'l1' is negative",
+}
+
+#: Visual files the dynamics do not need (tests/data/hostile/visual): both loaders accept the
+#: arm and log a warning naming the file, which is never read. fixture -> warning pattern.
+VISUAL_WARNINGS: dict[str, str] = {
     "mesh_missing": "link 'l1': mesh 'meshes/nowhere.stl' not found",
     "mesh_outside": "points outside the URDF's folder and the package folders",
     "mesh_absolute": "mesh 'file:///etc/passwd' points outside",
-    "mesh_remote": "uses the http:// scheme; tsmc_pin reads only local mesh files",
+    "mesh_remote": "uses the http:// scheme; tsmc_pin reads only local files",
     "mesh_package_escape": "points outside its package folder",
     "mesh_package_hidden": "is not a valid package:// URI",
     "texture_outside": "link 'l1': texture '/etc/shadow' points outside",
     "gazebo_mesh_outside": "a <robot> child: mesh '.*' points outside",
 }
+VISUAL = HOSTILE / "visual"
 
 #: Cases yourdfpy may accept: it builds kinematics only, so a singular mass matrix and an
 #: unlocked mimic joint (yourdfpy handles mimics) are fine there.
@@ -113,6 +119,22 @@ def _mesh_arm(filename: str) -> str:
 def test_every_fixture_has_an_expected_message() -> None:
     on_disk = {p.stem for p in HOSTILE.glob("*.urdf")}
     assert on_disk == set(REFUSALS)
+    assert {p.stem for p in VISUAL.glob("*.urdf")} == set(VISUAL_WARNINGS)
+
+
+@pytest.mark.parametrize("name", sorted(VISUAL_WARNINGS))
+def test_visual_files_never_block_the_dynamics(
+    name: str, caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(urdf_mod, "_WARNED", set())  # warned once per process otherwise
+    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+        model = tp.PinocchioModel.from_urdf(VISUAL / f"{name}.urdf")
+        robot = load_yourdfpy(VISUAL / f"{name}.urdf")
+    assert model.nv == 1 and robot.base_link == "base"
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1, warnings  # once, although both loaders met it
+    assert re.search(VISUAL_WARNINGS[name], warnings[0]), warnings[0]
+    assert re.search("the dynamics do not need it|tsmc_pin does not use it", warnings[0])
 
 
 @pytest.mark.parametrize("name", sorted(REFUSALS))
@@ -178,7 +200,7 @@ def test_a_bad_inertia_that_never_moves_is_a_warning(
 
 def test_an_empty_texture_filename_means_no_texture(tmp_path: Path) -> None:
     # iCub writes <texture filename=""/>.
-    text = (HOSTILE / "texture_outside.urdf").read_text().replace("/etc/shadow", "")
+    text = (VISUAL / "texture_outside.urdf").read_text().replace("/etc/shadow", "")
     assert tp.PinocchioModel.from_urdf(_write(tmp_path, text)).nv == 1
 
 
@@ -365,7 +387,7 @@ def test_package_uri_resolves_in_a_package_dir(tmp_path: Path) -> None:
     urdf_dir.mkdir()
     path = _write(urdf_dir, _mesh_arm("package://my_arm/meshes/l1.stl"))
     with pytest.raises(tp.UrdfError, match="not found") as err:
-        tp.PinocchioModel.from_urdf(path)
+        resolve_mesh_path("package://my_arm/meshes/l1.stl", urdf_dir)
     assert "--package-dir" in err.value.hint
     model = tp.PinocchioModel.from_urdf(path, package_dirs=[tmp_path / "pkgs"])
     assert model.package_dirs == ((tmp_path / "pkgs").resolve(),)
@@ -384,24 +406,26 @@ def test_relative_mesh_may_use_a_package_dir(tmp_path: Path) -> None:
     (shared / "l1.stl").write_text("solid x\nendsolid x\n")
     urdf_dir = tmp_path / "robot"
     urdf_dir.mkdir()
-    path = _write(urdf_dir, _mesh_arm("../shared/l1.stl"))
+    _write(urdf_dir, _mesh_arm("../shared/l1.stl"))
     with pytest.raises(tp.UrdfError, match="points outside"):
-        tp.PinocchioModel.from_urdf(path)
-    assert tp.PinocchioModel.from_urdf(path, package_dirs=[shared]).nv == 1
+        resolve_mesh_path("../shared/l1.stl", urdf_dir)
+    found = resolve_mesh_path("../shared/l1.stl", urdf_dir, [shared])
+    assert found == shared / "l1.stl"
 
 
 @pytest.mark.skipif(not hasattr(os, "symlink"), reason="needs symbolic links")
-def test_symlink_out_of_the_folder_is_refused(tmp_path: Path) -> None:
+def test_a_symlink_in_the_folder_is_followed_but_the_name_decides(tmp_path: Path) -> None:
+    # The user's folders are trusted, symbolic links included (colcon --symlink-install);
+    # containment is decided on the name as written, lexically normalised.
     outside = tmp_path / "outside.stl"
     outside.write_text("solid x\nendsolid x\n")
     urdf_dir = tmp_path / "robot"
     urdf_dir.mkdir()
     (urdf_dir / "link.stl").symlink_to(outside)
-    path = _write(urdf_dir, _mesh_arm("link.stl"))
-    with pytest.raises(tp.UrdfError, match="points outside"):
-        tp.PinocchioModel.from_urdf(path)
-    with pytest.raises(tp.UrdfError, match="points outside"):
-        load_yourdfpy(path, load_meshes=True)
+    assert resolve_mesh_path("link.stl", urdf_dir) == urdf_dir / "link.stl"
+    (urdf_dir / "up").symlink_to(tmp_path)
+    with pytest.raises(tp.UrdfError, match="points outside"):  # lexically: robot/../x
+        resolve_mesh_path("up/../../outside.stl", urdf_dir)
 
 
 @pytest.mark.parametrize(

@@ -168,15 +168,22 @@ def test_visual_model_needs_a_urdf() -> None:
         viz.visual_model(bare)
 
 
-def test_visual_model_names_a_missing_mesh(tmp_path: Path) -> None:
+def test_visual_model_draws_a_placeholder_for_a_missing_mesh(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     import shutil
 
     package = tmp_path / "demo_arm_description"
     shutil.copytree(UR_LIKE.parents[1], package)
     model = tp.PinocchioModel.from_urdf(package / "urdf" / "ur_like.urdf")
     (package / "meshes" / "ur_forearm_link.stl").unlink()  # gone after loading
-    with pytest.raises(tp.UrdfError, match="ur_forearm_link"):
-        viz.visual_model(model)
+    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+        _, geometry = viz.visual_model(model)
+    assert any("ur_forearm_link.stl" in r.getMessage() for r in caplog.records)
+    forearm = [g for g in geometry.geometryObjects if g.name.startswith("forearm_link")]
+    assert forearm and all(g.meshPath == "BOX" or not g.meshPath for g in forearm), [
+        (g.name, g.meshPath) for g in forearm
+    ]
 
 
 def test_paper_model_is_drawn_from_the_paper_urdf(paper_closed_form) -> None:

@@ -28,6 +28,7 @@ from .defaults import (
 from .errors import (
     InputError,
     InvalidGainError,
+    MeshError,
     ModelError,
     OutputError,
     ParameterError,
@@ -69,6 +70,7 @@ __all__ = [
     "Inspection",
     "InvalidGainError",
     "LiveViewer",
+    "MeshError",
     "MeshcatServer",
     "ModelError",
     "OutputError",

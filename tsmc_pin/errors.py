@@ -9,6 +9,7 @@ The hierarchy::
 
     TsmcPinError
     ├── UrdfError(path, reason, hint)            (also ValueError)
+    │   └── MeshError(path, reason, hint, mesh, status)
     ├── ModelError(reason, hint)                 (also ValueError)
     ├── ParameterError(name, value, allowed, hint)   (also ValueError)
     │   └── InvalidGainError
@@ -53,6 +54,34 @@ class UrdfError(TsmcPinError, ValueError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))
+
+
+class MeshError(UrdfError):
+    """A mesh file, or a file it names, is refused: broken, unreadable or beyond a size bound.
+
+    Attributes:
+        path: The URDF whose mesh it is (or the mesh itself when it was checked alone).
+        reason: What is wrong, naming the link and the file.
+        mesh: The mesh file, or None.
+        status: ``"broken"`` (not a valid file of its format), ``"too large"`` (beyond a bound
+            of :class:`tsmc_pin.mesh_files.MeshLimits`), ``"missing"`` or ``"refused"`` (a file
+            it needs is not there, or lies outside the allowed folders).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        reason: str,
+        hint: str | None = None,
+        mesh: str | Path | None = None,
+        status: str = "broken",
+    ) -> None:
+        super().__init__(path, reason, hint)
+        self.mesh = None if mesh is None else str(mesh)
+        self.status = status
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.hint, self.mesh, self.status))
 
 
 class ModelError(TsmcPinError, ValueError):

@@ -3,8 +3,9 @@
 :func:`inspect_urdf` reads the file with the toolkit's hardened parser and its checks, then
 yourdfpy (joints and links as written), Pinocchio (degrees of freedom: a continuous joint has
 nq = 2, nv = 1) and the mesh resolver (:mod:`tsmc_pin.meshes`). Unlike loading a model, it
-reports problems a model load would refuse (a missing mesh, a mimic joint not locked) instead of
-raising, and says what to do about them.
+reports problems instead of raising (a mimic joint not locked), lists every mesh and texture
+file that is missing, outside the allowed folders, broken or too large for the viewer (the
+dynamics do not need them: a model loads without them), and says what to do about them.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .errors import TsmcPinError, UrdfError
+from .mesh_files import NamedFile
 from .meshes import MeshReference, references_in_tree
 
 logger = logging.getLogger(__name__)
@@ -119,8 +121,21 @@ class Inspection:
 
     @property
     def mesh_problems(self) -> list[MeshReference]:
-        """Meshes that are missing or refused."""
+        """Mesh and texture files that are missing, refused, broken, too large or of a format
+        the viewer does not draw."""
         return [ref for ref in self.meshes if not ref.ok]
+
+    @property
+    def dropped_files(self) -> list[tuple[MeshReference, NamedFile]]:
+        """Files named by a visual mesh (images, material libraries) that the viewer drops,
+        with the mesh that names them (each mesh file once)."""
+        seen: set[str] = set()
+        dropped = []
+        for ref in self.meshes:
+            if ref.uri not in seen:
+                seen.add(ref.uri)
+                dropped += [(ref, named) for named in ref.dropped]
+        return dropped
 
     @property
     def total_mass(self) -> float:
@@ -129,8 +144,8 @@ class Inspection:
 
     @property
     def ok(self) -> bool:
-        """Loadable and every mesh found."""
-        return self.loadable and not self.mesh_problems
+        """Loadable, and every file found, inside the allowed folders and valid."""
+        return self.loadable and not self.mesh_problems and not self.dropped_files
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -146,6 +161,10 @@ class Inspection:
             "links": [link.to_dict() for link in self.links],
             "meshes": [m.to_dict() for m in self.meshes],
             "missing_meshes": [m.to_dict() for m in self.mesh_problems],
+            "dropped_files": [
+                {"link": ref.link, "mesh": ref.uri, **named.to_dict()}
+                for ref, named in self.dropped_files
+            ],
             "locked_joints": dict(self.locked_joints),
             "loadable": self.loadable,
             "loaded_nq": self.loaded_nq,
@@ -177,7 +196,13 @@ def inspect_urdf(
     import yourdfpy
 
     from .models.pinocchio_model import PinocchioModel
-    from .urdf import canonical_text, check_urdf_tree, parse_urdf_xml, read_urdf_text
+    from .urdf import (
+        canonical_text,
+        check_urdf_tree,
+        parse_urdf_xml,
+        quiet_mesh_warnings,
+        read_urdf_text,
+    )
 
     path, text = read_urdf_text(urdf)
     root = parse_urdf_xml(path, text)
@@ -196,10 +221,11 @@ def inspect_urdf(
     except Exception as err:  # yourdfpy raises bare exceptions of many kinds
         raise UrdfError(path, f"yourdfpy cannot read it: {' '.join(str(err).split())}") from None
     joints = [_joint_info(joint) for joint in robot.robot.joints]
-    mesh_refs = references_in_tree(path, root, package_dirs)
+    mesh_refs = references_in_tree(path, root, package_dirs, contents=True)
     per_link: dict[str, int] = {}
     for ref in mesh_refs:
-        per_link[ref.link] = per_link.get(ref.link, 0) + 1
+        if ref.element in ("visual", "collision"):
+            per_link[ref.link] = per_link.get(ref.link, 0) + 1
     links = [_link_info(link, per_link.get(link.name, 0)) for link in robot.robot.links]
     counts = {kind: sum(j.type == kind for j in joints) for kind in JOINT_TYPES}
     counts["mimic"] = sum(j.mimic is not None for j in joints)
@@ -219,7 +245,8 @@ def inspect_urdf(
         locked_joints=dict(locked_joints or {}),
     )
     try:
-        model = PinocchioModel.from_urdf(path, package_dirs, locked_joints)
+        with quiet_mesh_warnings():  # the report lists them: no warnings on top
+            model = PinocchioModel.from_urdf(path, package_dirs, locked_joints)
     except TsmcPinError as err:
         report.problem = getattr(err, "reason", None) or str(err)
         report.hint = err.hint

@@ -1,46 +1,64 @@
-"""Where a URDF's meshes are: a report per ``<mesh>``, and the folders a mesh loader needs.
+"""The files a URDF names: where they are, what is wrong with them, and what the viewer draws.
 
-Loading a model refuses a URDF whose meshes are missing or point outside the allowed folders
-(:func:`tsmc_pin.urdf.check_meshes`). This module *reports* instead, for ``tsmc-pin inspect``
-and the viewer: every mesh of every link, resolved with the same rules
-(:func:`tsmc_pin.urdf.resolve_mesh_path`):
+A description names mesh files (``<mesh filename>`` in visuals and collisions) and texture
+files (``<texture filename>`` of materials), and the meshes name more files (images, material
+libraries, buffers). None of them is needed for the dynamics, which come from the inertials:
 
-* ``package://NAME/REST`` is looked up in each package folder given (``DIR/NAME/REST``, or
-  ``DIR/REST`` when ``DIR`` is named ``NAME``), then next to the URDF and in its parent folder
-  (the ROS layout ``NAME/urdf/robot.urdf``), and must stay inside the package folder;
-* a relative path is relative to the URDF's folder; it, a ``file://`` URI or an absolute path
-  must lie inside the URDF's folder or a given package folder;
-* remote URIs (``http://``...) are refused; symbolic links are followed before the check.
+* :func:`tsmc_pin.urdf.check_meshes` (every model load) only locates them and warns about
+  those that are missing or outside the allowed folders;
+* :func:`mesh_references` *reports* every one (``tsmc-pin inspect``), and with
+  ``contents=True`` also checks each visual mesh and the files it names
+  (:func:`tsmc_pin.mesh_files.check_mesh`);
+* :func:`visual_files` is what the viewer draws: each visual mesh checked and rewritten to
+  name only checked copies; a missing one (or one outside the allowed folders, or of a
+  format that is not checked) is replaced by a placeholder with a warning; a broken one,
+  or meshes beyond the bounds of :class:`tsmc_pin.mesh_files.MeshLimits`, are refused
+  (:class:`~tsmc_pin.errors.MeshError`).
+
+The rules of where a file may be are :func:`tsmc_pin.urdf.locate_mesh`'s: ``package://NAME/...``
+in the folders the user names (``--package-dir``), the ROS package paths of the environment
+(``ROS_PACKAGE_PATH``, ``AMENT_PREFIX_PATH``/share) and the description's own tree (a folder
+``NAME`` next to it, or an ancestor ``NAME`` holding a ``package.xml``); relative, absolute
+and ``file://`` names inside the description's folder, its enclosing package or those
+folders; containment decided on the lexically normalised path, symbolic links followed only
+when reading; remote URIs refused.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any
 
-from .errors import UrdfError
+from .errors import MeshError
+
+if TYPE_CHECKING:
+    from .mesh_files import CheckedMesh, MeshLimits, NamedFile
+    from .urdf import MeshStatus
 
 logger = logging.getLogger(__name__)
-
-MeshStatus = Literal["ok", "missing", "refused"]
 
 
 @dataclass(frozen=True)
 class MeshReference:
-    """One ``<mesh filename="...">`` of a URDF and what it resolves to.
+    """One ``<mesh filename>`` or ``<texture filename>`` of a URDF and what it leads to.
 
     Attributes:
-        link: The link that uses it.
-        element: ``"visual"`` or ``"collision"``.
+        link: The link that uses it ("" outside a link).
+        element: ``"visual"`` or ``"collision"`` (a mesh), ``"texture"`` (a material's
+            texture) or ``"other"`` (a mesh outside a link's visual or collision).
         uri: The ``filename`` as written.
         path: The file it resolves to, or None.
-        status: ``"ok"``, ``"missing"`` (no such file where it may be) or ``"refused"``
-            (remote, malformed, or outside the URDF's folder and the package folders).
+        status: ``"ok"``; ``"missing"`` (no such file where it may be); ``"refused"``
+            (remote, malformed, or outside the allowed folders: never read); and, when the
+            contents were checked, ``"broken"``, ``"too large"`` or ``"unsupported"`` (a
+            format the viewer does not draw).
         reason: Why, when the status is not ``"ok"``.
         hint: How to fix it, when known.
+        files: The files the mesh names and what became of each (contents checked only).
+        triangles: Triangles of the mesh (contents checked only), or None.
     """
 
     link: str
@@ -50,11 +68,18 @@ class MeshReference:
     status: MeshStatus
     reason: str | None = None
     hint: str | None = None
+    files: tuple[NamedFile, ...] = ()
+    triangles: int | None = None
 
     @property
     def ok(self) -> bool:
-        """True when the mesh file was found inside the allowed folders."""
+        """True when the file was found inside the allowed folders (and, if checked, passed)."""
         return self.status == "ok"
+
+    @property
+    def dropped(self) -> list[NamedFile]:
+        """Files the mesh names that are dropped (missing, outside, broken, too large)."""
+        return [f for f in self.files if f.status != "ok"]
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -65,83 +90,269 @@ class MeshReference:
             "status": self.status,
             "reason": self.reason,
             "hint": self.hint,
+            "files": [f.to_dict() for f in self.files],
+            "triangles": self.triangles,
         }
 
 
 def mesh_references(
-    urdf: str | Path, package_dirs: Sequence[str | Path] | None = None
+    urdf: str | Path,
+    package_dirs: Sequence[str | Path] | None = None,
+    *,
+    contents: bool = False,
 ) -> list[MeshReference]:
-    """Every mesh of the URDF, resolved (one entry per ``<mesh>`` element, in file order).
+    """Every mesh and texture file of the URDF, resolved (one entry per element, file order).
 
     Args:
         urdf: The URDF file.
         package_dirs: Folders that contain packages (or are packages).
+        contents: Also read and check each visual mesh and the files it names, as the
+            viewer would (collision meshes and URDF textures are never read).
 
     Raises:
-        UrdfError: If the URDF itself cannot be read or parsed (mesh problems are reported,
-            not raised).
+        UrdfError: If the URDF itself cannot be read or parsed (problems of its files are
+            reported, not raised).
     """
     from .urdf import parse_urdf_xml, read_urdf_text
 
     path, text = read_urdf_text(urdf)
     root = parse_urdf_xml(path, text)
-    return references_in_tree(path, root, package_dirs)
+    return references_in_tree(path, root, package_dirs, contents=contents)
 
 
 def references_in_tree(
-    path: Path, root: Any, package_dirs: Sequence[str | Path] | None = None
+    path: Path,
+    root: Any,
+    package_dirs: Sequence[str | Path] | None = None,
+    *,
+    contents: bool = False,
+    limits: MeshLimits | None = None,
 ) -> list[MeshReference]:
     """:func:`mesh_references` on an already parsed ``<robot>`` element of the file ``path``."""
-    from .urdf import resolve_mesh_path
+    from .mesh_files import check_mesh
+    from .urdf import MeshFolders, file_elements, locate_mesh
 
+    folders = MeshFolders.of(Path(path).parent, package_dirs)
     found: list[MeshReference] = []
-    cache: dict[str, MeshReference] = {}
-    for link in root.iter("link"):
-        name = str(link.get("name"))
-        for element in ("visual", "collision"):
-            for block in link.iter(element):
-                for mesh in block.iter("mesh"):
-                    uri = mesh.get("filename") or ""
-                    if uri not in cache:
-                        try:
-                            resolved = resolve_mesh_path(uri, path.parent, package_dirs or ())
-                            cache[uri] = MeshReference(name, element, uri, resolved, "ok")
-                        except UrdfError as err:
-                            status: MeshStatus = (
-                                "missing" if "not found" in err.reason else ("refused")
-                            )
-                            cache[uri] = MeshReference(
-                                name, element, uri, None, status, err.reason, err.hint
-                            )
-                    first = cache[uri]
-                    found.append(
-                        MeshReference(
-                            name, element, uri, first.path, first.status, first.reason, first.hint
-                        )
-                    )
+    cache: dict[tuple[str, bool], MeshReference] = {}
+    for element, link, use in file_elements(root):
+        uri = element.get("filename") or ""
+        if use == "texture" and not uri.strip():
+            continue  # an empty texture filename means no texture (iCub writes them)
+        check = contents and use == "visual"
+        key = (uri, check)
+        if key not in cache:
+            located = locate_mesh(uri, folders, "texture" if use == "texture" else "mesh")
+            ref = MeshReference(
+                link or "", use, uri, located.path, located.status, located.reason, located.hint
+            )
+            if check and located.path is not None:
+                try:
+                    mesh = check_mesh(located.path, folders, limits, located.root)
+                except MeshError as err:
+                    ref = _replace(ref, status=err.status, reason=f"mesh {uri!r}: {err.reason}",
+                                   hint=err.hint)  # fmt: skip
+                else:
+                    ref = _replace(ref, files=mesh.files, triangles=mesh.triangles)
+            cache[key] = ref
+        first = cache[key]
+        found.append(_replace(first, link=link or "", element=use))
     return found
+
+
+def _replace(ref: MeshReference, **changes: Any) -> MeshReference:
+    import dataclasses
+
+    return dataclasses.replace(ref, **changes)
 
 
 def missing_meshes(
     urdf: str | Path, package_dirs: Sequence[str | Path] | None = None
 ) -> list[MeshReference]:
-    """The meshes of the URDF that are missing or refused (empty when all are fine)."""
+    """The files of the URDF that are missing or refused (empty when all are found)."""
     return [ref for ref in mesh_references(urdf, package_dirs) if not ref.ok]
 
 
 def package_search_dirs(
     urdf: str | Path, package_dirs: Sequence[str | Path] | None = None
 ) -> list[Path]:
-    """Folders to hand a mesh loader (e.g. ``pinocchio.buildGeomFromUrdf(..., package_dirs)``).
+    """The folders ``package://NAME`` is looked for in as ``DIR/NAME``: the given folders,
+    then the ROS package folders of the environment. Only existing folders.
 
-    The given folders first, then the URDF's folder, its parent and its grandparent (which
-    holds the package of the ROS layout ``NAME/urdf/robot.urdf``). Only existing folders.
+    The description's own tree (an ancestor named ``NAME`` with a ``package.xml``) is not a
+    folder of this kind, and Pinocchio's own lookup (``buildGeomFromUrdf(...,
+    package_dirs)``) does not keep ``package://NAME/../..`` inside the package: never hand
+    it an unchecked URDF. The viewer gives Pinocchio only absolute names of checked copies
+    (:func:`visual_files`), so no lookup of Pinocchio's is used.
     """
-    here = Path(urdf).expanduser().resolve().parent
-    candidates = [Path(d).expanduser().resolve() for d in package_dirs or ()]
-    candidates += [here, here.parent, here.parent.parent]
-    unique: list[Path] = []
-    for candidate in candidates:
-        if candidate.is_dir() and candidate not in unique:
-            unique.append(candidate)
-    return unique
+    from .urdf import MeshFolders
+
+    folders = MeshFolders.of(Path(urdf).expanduser().parent, package_dirs)
+    return [d for d in (*folders.package_dirs, *folders.ros_dirs) if d.is_dir()]
+
+
+# What the viewer draws.
+
+
+@dataclass(frozen=True)
+class VisualFiles:
+    """The visual meshes of a URDF as the viewer draws them.
+
+    Attributes:
+        meshes: The checked mesh of each drawable ``filename``.
+        placeholders: Why each other visual ``filename`` is drawn as a placeholder.
+        size: Bytes of every distinct checked file, in [bytes].
+        triangles: Triangles of every distinct checked mesh.
+    """
+
+    meshes: dict[str, CheckedMesh] = field(default_factory=dict)
+    placeholders: dict[str, MeshReference] = field(default_factory=dict)
+    size: int = 0
+    triangles: int = 0
+
+
+def visual_files(
+    path: str | Path,
+    root: Any,
+    package_dirs: Sequence[str | Path] | None = None,
+    limits: MeshLimits | None = None,
+) -> VisualFiles:
+    """Check every visual mesh of the URDF ``path`` (parsed as ``root``) for the viewer.
+
+    A mesh that is missing, outside the allowed folders or of a format that is not checked
+    is logged as a warning and listed in :attr:`VisualFiles.placeholders`; a file a mesh
+    names that fails is dropped with a warning naming it.
+
+    Raises:
+        MeshError: Naming the link and the mesh, if a mesh is broken or beyond a bound of
+            ``limits`` (default :data:`tsmc_pin.mesh_files.LIMITS`), or if the meshes
+            together exceed the bounds for one description.
+    """
+    from . import mesh_files
+    from .urdf import (
+        CONSEQUENCE,
+        MeshFolders,
+        describe_owner,
+        file_elements,
+        locate_mesh,
+        warn_once,
+    )
+
+    limits = limits or mesh_files.LIMITS
+    urdf_path = Path(path)
+    folders = MeshFolders.of(urdf_path.parent, package_dirs)
+    meshes: dict[str, CheckedMesh] = {}
+    placeholders: dict[str, MeshReference] = {}
+    by_path: dict[Path, tuple[str, CheckedMesh]] = {}
+    for element, link, use in file_elements(root):
+        uri = element.get("filename") or ""
+        if use != "visual" or uri in meshes or uri in placeholders:
+            continue
+        owner = describe_owner(link)
+        located = locate_mesh(uri, folders)
+        if located.path is None:
+            warn_once(urdf_path, f"{owner}: {located.reason}; {CONSEQUENCE['visual']}")
+            placeholders[uri] = MeshReference(
+                link or "", use, uri, None, located.status, located.reason, located.hint
+            )
+            continue
+        try:
+            mesh = mesh_files.check_mesh(located.path, folders, limits, located.root)
+        except MeshError as err:
+            reason = f"{owner}: mesh {_short(uri)!r}: {err.reason}"
+            if err.status in ("broken", "too large"):
+                raise MeshError(urdf_path, reason, err.hint, err.mesh, err.status) from None
+            warn_once(urdf_path, f"{reason}; it is drawn as a placeholder box")
+            placeholders[uri] = MeshReference(
+                link or "", use, uri, located.path, err.status, err.reason, err.hint
+            )
+            continue
+        for dropped in mesh.dropped:
+            warn_once(
+                urdf_path,
+                f"{owner}: mesh {_short(uri)!r}: {dropped.kind} {dropped.reference!r} "
+                f"dropped: {dropped.reason}; the mesh is drawn without it",
+            )
+        meshes[uri] = mesh
+        by_path.setdefault(located.path, (owner, mesh))
+    size = sum(mesh.size for _, mesh in by_path.values())
+    triangles = sum(mesh.triangles for _, mesh in by_path.values())
+    largest = max(by_path.values(), key=lambda item: item[1].size, default=None)
+    if size > limits.total_bytes and largest is not None:
+        raise MeshError(
+            urdf_path,
+            f"the visual meshes add up to {size / 2**20:.1f} MiB, more than the limit of "
+            f"{limits.total_bytes / 2**20:.0f} MiB for one description (the largest, of "
+            f"{largest[0]}: {largest[1].path.name}, {largest[1].size / 2**20:.1f} MiB)",
+            mesh_files.SIMPLIFY,
+            largest[1].path,
+            "too large",
+        )
+    if triangles > limits.total_triangles:
+        raise MeshError(
+            urdf_path,
+            f"the visual meshes have {triangles} triangles, more than the limit of "
+            f"{limits.total_triangles} for one description",
+            mesh_files.SIMPLIFY,
+            status="too large",
+        )
+    return VisualFiles(meshes, placeholders, size, triangles)
+
+
+#: Edge of the box drawn in place of a visual mesh that cannot be drawn, in [m], and its colour.
+PLACEHOLDER_SIZE = 0.05
+PLACEHOLDER_RGBA = "1 0 1 0.5"
+
+
+def viewer_urdf(root: Any, visuals: VisualFiles) -> str:
+    """The URDF text to hand Pinocchio for the viewer: every visual mesh an absolute name of
+    its checked copy (written with :func:`tsmc_pin.mesh_files.store`), every other visual mesh
+    a translucent magenta box of :data:`PLACEHOLDER_SIZE`, and no other file name at all
+    (collisions, textures and meshes outside visuals are removed), so that neither Pinocchio
+    nor meshcat looks anything up."""
+    import copy
+
+    from lxml import etree
+
+    from .mesh_files import store
+    from .urdf import canonical_text, file_elements
+
+    tree = copy.deepcopy(root)
+    for collision in list(tree.iter("collision")):
+        collision.getparent().remove(collision)
+    stored: dict[str, str] = {}
+    for index, (element, _, use) in enumerate(list(file_elements(tree))):
+        uri = element.get("filename") or ""
+        if use == "visual" and uri in visuals.meshes:
+            if uri not in stored:
+                stored[uri] = str(store(visuals.meshes[uri]))
+            element.set("filename", stored[uri])
+            continue
+        parent = element.getparent()
+        if use != "visual":
+            parent.remove(element)
+            continue
+        box = etree.Element("box", size=" ".join([f"{PLACEHOLDER_SIZE:g}"] * 3))
+        parent.replace(element, box)
+        visual = next(box.iterancestors("visual"))
+        for material in visual.findall("material"):
+            visual.remove(material)
+        material = etree.SubElement(visual, "material", name=f"tsmc_pin_placeholder_{index}")
+        etree.SubElement(material, "color", rgba=PLACEHOLDER_RGBA)
+    return canonical_text(tree)
+
+
+def _short(uri: str) -> str:
+    return uri if len(uri) <= 120 else uri[:117] + "..."
+
+
+__all__ = [
+    "MeshReference",
+    "VisualFiles",
+    "mesh_references",
+    "missing_meshes",
+    "package_search_dirs",
+    "references_in_tree",
+    "viewer_urdf",
+    "visual_files",
+]

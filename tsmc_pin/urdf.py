@@ -29,6 +29,7 @@ anything urdfdom still prints as an error is turned into a :class:`UrdfError`.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import logging
 import math
 import os
@@ -37,8 +38,9 @@ import sys
 import tempfile
 import threading
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 from urllib.parse import unquote, urlparse
 
 from .errors import ModelError, UrdfError
@@ -118,7 +120,7 @@ _PACKAGE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
 def read_urdf_text(path: str | Path) -> tuple[Path, str]:
-    """Read a URDF file and return its resolved path and text.
+    """Read a URDF file and return its absolute path (symbolic links kept) and text.
 
     Raises:
         UrdfError: If the file is missing, not a regular file, empty, larger than
@@ -163,7 +165,7 @@ def read_urdf_text(path: str | Path) -> tuple[Path, str]:
         ) from None
     if not text.strip():
         raise UrdfError(urdf_path, "the file is empty (only white space)")
-    return urdf_path.resolve(), text
+    return lexical_path(urdf_path), text
 
 
 def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
@@ -525,60 +527,176 @@ def _numbers(
     return values
 
 
-# Meshes.
+# Meshes: where a file named by the description may be read from.
+
+#: Files that make a folder a ROS package: ``package.xml`` (catkin, ament), ``manifest.xml``
+#: (rosbuild). An ancestor of the description's folder is taken as the package ``NAME`` of
+#: ``package://NAME/...`` only when it is named ``NAME`` and holds one of them.
+PACKAGE_MARKERS = ("package.xml", "manifest.xml")
 
 
-def resolve_mesh_path(
-    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
-) -> Path:
-    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+def lexical_path(path: str | Path) -> Path:
+    """``path`` made absolute with ``.`` and ``..`` removed lexically, symbolic links kept.
 
-    See :func:`_resolve_mesh_path` for the rules; an OS error while looking (a name too long,
-    a loop of symbolic links) is a :class:`UrdfError` too.
-
-    Raises:
-        UrdfError: If the URI is remote, empty, escapes the allowed folders, or the file is
-            missing or cannot be looked up.
+    Containment is decided on this path (what the description and the user name), not on
+    the target of a symbolic link: a colcon ``--symlink-install`` workspace, where every
+    installed file links into ``src/``, is inside its install folder.
     """
+    return Path(os.path.abspath(os.path.expanduser(os.fspath(path))))
+
+
+def ros_package_dirs(environ: Mapping[str, str] | None = None) -> tuple[Path, ...]:
+    """Folders of packages named by the ROS environment, in the order ROS searches them.
+
+    Each absolute entry of ``ROS_PACKAGE_PATH`` (ROS 1: a folder of packages, or a package)
+    and ``PREFIX/share`` for each absolute entry of ``AMENT_PREFIX_PATH`` (ROS 2). Only
+    existing folders; no recursive crawl (pass nested source trees with ``--package-dir``).
+    ``CMAKE_PREFIX_PATH`` is not used: it is a build setting that often names ``/usr/local``.
+    """
+    env = os.environ if environ is None else environ
+    found: list[Path] = []
+    for variable, suffix in (("ROS_PACKAGE_PATH", ""), ("AMENT_PREFIX_PATH", "share")):
+        for entry in env.get(variable, "").split(os.pathsep):
+            if not entry or not os.path.isabs(entry):
+                continue
+            folder = lexical_path(entry) / suffix if suffix else lexical_path(entry)
+            with contextlib.suppress(OSError, ValueError):
+                if folder.is_dir() and folder not in found:
+                    found.append(folder)
+    return tuple(found)
+
+
+def _is_package(folder: Path) -> bool:
     try:
-        return _resolve_mesh_path(uri, urdf_dir, package_dirs)
-    except (OSError, RuntimeError, ValueError) as err:  # RuntimeError: symlink loop (py<3.13)
-        if isinstance(err, UrdfError):
-            raise
-        why = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
-        raise UrdfError(
-            Path(urdf_dir) / "<urdf>", f"mesh {_clip(uri)!r} cannot be looked up: {why}"
-        ) from None
+        return any((folder / marker).is_file() for marker in PACKAGE_MARKERS)
+    except (OSError, ValueError):
+        return False
 
 
-def _resolve_mesh_path(
-    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
-) -> Path:
-    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+@dataclass(frozen=True)
+class MeshFolders:
+    """The folders the files a description names may be read from (all absolute, lexical).
 
-    The allowed folders are the URDF's folder and the given package folders. ``package://NAME/
-    REST`` is looked up as ``DIR/NAME/REST`` for each package folder ``DIR`` (and ``DIR/REST`` if
-    ``DIR`` is itself named ``NAME``), then in the URDF's folder and its parent (the ROS layout
-    ``NAME/urdf/robot.urdf``), and must stay inside the package folder ``NAME`` it was found in.
-    Relative paths are relative to the URDF's folder; ``file://`` and absolute paths must lie in
-    an allowed folder. Symbolic links are followed before the check, so a link pointing out
-    of the folders is refused too. Nothing is opened: only the file's existence is checked.
+    Attributes:
+        description: The description's folder.
+        package_dirs: The folders the user named (``--package-dir``, ``package_dirs=``).
+        ros_dirs: The ROS package folders of the environment (:func:`ros_package_dirs`).
+        enclosing: The nearest of the description's folder and its ancestors that is a ROS
+            package (holds a :data:`PACKAGE_MARKERS` file), or None.
+    """
+
+    description: Path
+    package_dirs: tuple[Path, ...] = ()
+    ros_dirs: tuple[Path, ...] = ()
+    enclosing: Path | None = None
+
+    @classmethod
+    def of(
+        cls, urdf_dir: str | Path, package_dirs: Sequence[str | Path] | None = ()
+    ) -> MeshFolders:
+        """The folders of a description in ``urdf_dir`` with the user's ``package_dirs``."""
+        base = lexical_path(urdf_dir)
+        enclosing = next((a for a in (base, *base.parents) if _is_package(a)), None)
+        dirs = tuple(_unique([lexical_path(d) for d in package_dirs or ()]))
+        return cls(base, dirs, ros_package_dirs(), enclosing)
+
+    @property
+    def allowed(self) -> tuple[Path, ...]:
+        """Every folder a file may lie in: the description's folder, its enclosing package,
+        the user's folders and the ROS package folders."""
+        first = [self.description] + ([self.enclosing] if self.enclosing else [])
+        return tuple(_unique(first + list(self.package_dirs) + list(self.ros_dirs)))
+
+    def contains(self, path: str | Path) -> bool:
+        """True when ``path`` (lexically normalised) lies inside an allowed folder."""
+        candidate = lexical_path(path)
+        return any(_inside(candidate, root) for root in self.allowed)
+
+    def package_roots(self, name: str) -> list[Path]:
+        """Where the package ``name`` of ``package://name/...`` may be, in search order.
+
+        ``DIR/name`` (or ``DIR`` itself, when named ``name``) for each user folder, then each
+        ROS folder; then the description's own tree: a folder ``name`` next to the
+        description, the description's folder when named ``name``, and an ancestor named
+        ``name`` that is a ROS package (the layout ``name/urdf/robot.urdf``). Never an
+        arbitrary parent: from ``/tmp/robot.urdf``, ``package://etc/passwd`` is not found.
+        """
+        roots: list[Path] = []
+        for folder in (*self.package_dirs, *self.ros_dirs):
+            roots.append(folder / name)
+            if folder.name == name:
+                roots.append(folder)
+        roots.append(self.description / name)
+        if self.description.name == name:
+            roots.append(self.description)
+        roots += [a for a in self.description.parents if a.name == name and _is_package(a)]
+        return _unique(roots)
+
+    def unmarked_ancestor(self, name: str) -> Path | None:
+        """An ancestor named ``name`` that is not taken as a package (no package.xml)."""
+        return next(
+            (a for a in self.description.parents if a.name == name and not _is_package(a)),
+            None,
+        )
+
+
+MeshStatus = Literal["ok", "missing", "refused", "broken", "too large", "unsupported"]
+
+
+@dataclass(frozen=True)
+class Located:
+    """Where a file name of a description leads.
+
+    Attributes:
+        path: The file (absolute, lexical), or None.
+        status: ``"ok"``, ``"missing"`` (no such file where it may be) or ``"refused"``
+            (remote, malformed, or outside the allowed folders: never looked at).
+        reason: Why, when the status is not ``"ok"``.
+        hint: How to fix it, when known.
+        root: The package folder a ``package://`` file was found in (the files a mesh
+            names may lie in it too), or None.
+    """
+
+    path: Path | None
+    status: MeshStatus
+    reason: str | None = None
+    hint: str | None = None
+    root: Path | None = None
+
+
+_PACKAGE_HINT = "pass the folder that contains the package: --package-dir DIR (package_dirs=[DIR])"
+
+
+def locate_mesh(uri: str, folders: MeshFolders, what: str = "mesh") -> Located:
+    """Where the ``filename`` ``uri`` of a ``<mesh>`` (or ``<texture>``) leads, without
+    opening anything.
+
+    ``package://NAME/REST`` (or ``package:///NAME/REST``) is ``ROOT/REST`` for the first
+    package root of :meth:`MeshFolders.package_roots` that has it, and must stay inside
+    that root. A relative path is relative to the description's folder; it, an absolute
+    path or a ``file://`` URI must lie inside an allowed folder (:attr:`MeshFolders.allowed`).
+    Containment is lexical (:func:`lexical_path`): ``..`` is removed from the path as
+    written, symbolic links inside the allowed folders are followed when the file is read.
+    Files outside are not even looked up.
 
     Args:
-        uri: The mesh ``filename`` attribute.
-        urdf_dir: Folder of the URDF.
-        package_dirs: Folders that contain packages (or are packages).
-
-    Raises:
-        UrdfError: If the URI is remote, empty, escapes the allowed folders, or the file is
-            missing.
+        uri: The ``filename`` attribute as written.
+        folders: The folders of the description.
+        what: ``"mesh"`` or ``"texture"``, for messages.
     """
-    base = Path(urdf_dir).expanduser().resolve()
-    dirs = [Path(d).expanduser().resolve() for d in package_dirs]
-    urdf_file = base / "<urdf>"
     shown = _clip(uri, 120)
     if not uri or not uri.strip():
-        raise UrdfError(urdf_file, "a <mesh> has an empty filename")
+        return Located(None, "refused", f"a <{what}> has an empty filename")
+    if "\x00" in uri:
+        return Located(None, "refused", f"{what} {shown!r} cannot be looked up: embedded null byte")
+    try:
+        return _locate(uri, folders, what, shown)
+    except (OSError, RuntimeError, ValueError) as err:  # a name too long, a NUL byte, a loop
+        why = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        return Located(None, "refused", f"{what} {shown!r} cannot be looked up: {why}")
+
+
+def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
     parsed = urlparse(uri)
     scheme = parsed.scheme.lower()
     if scheme == "package":
@@ -587,86 +705,172 @@ def _resolve_mesh_path(
         if not package:  # package:///NAME/REST (Talos in example-robot-data): the same thing
             package, _, rest = rest.partition("/")
         if not _PACKAGE_NAME.fullmatch(package) or not rest:
-            raise UrdfError(urdf_file, f"mesh {shown!r} is not a valid package:// URI")
-        roots: list[Path] = []
-        for directory in dirs:
-            roots.append(directory / package)
-            if directory.name == package:
-                roots.append(directory)
-        roots += [base / package, base.parent / package]
-        if base.name == package:
-            roots.append(base)
-        if base.parent.name == package:
-            roots.append(base.parent)
-        escaped = False
-        for package_root in _unique(roots):
-            candidate = (package_root / rest).resolve()
-            if not _inside(candidate, package_root.resolve()):
-                escaped = True
-                continue
+            return Located(None, "refused", f"{what} {shown!r} is not a valid package:// URI")
+        roots = folders.package_roots(package)
+        for root in roots:
+            candidate = lexical_path(root / rest)
+            if not _inside(candidate, root):
+                return Located(
+                    None, "refused", f"{what} {shown!r} points outside its package folder"
+                )
+        for root in roots:
+            candidate = lexical_path(root / rest)
             if candidate.is_file():
-                return candidate
-        if escaped:
-            raise UrdfError(urdf_file, f"mesh {shown!r} points outside its package folder")
-        looked = ", ".join(str(r) for r in _unique(roots)[:4])
-        raise UrdfError(
-            urdf_file,
-            f"mesh {shown!r} not found (package {package!r} looked for in {looked})",
-            hint="pass the folder that contains the package: --package-dir DIR "
-            "(package_dirs=[DIR])",
+                return Located(candidate, "ok", root=root)
+        existing = [r for r in roots if r.is_dir()]
+        looked = ", ".join(str(r) for r in existing[:4]) + (", ..." if len(existing) > 4 else "")
+        where = f"looked for in {looked}" if existing else "no such package in the folders"
+        hint = _PACKAGE_HINT
+        unmarked = folders.unmarked_ancestor(package)
+        if unmarked is not None:
+            hint = (
+                f"{unmarked} is named {package!r} but holds no package.xml, so it is not taken "
+                f"as the package; pass --package-dir {unmarked.parent} (or add a package.xml)"
+            )
+        return Located(
+            None,
+            "missing",
+            f"{what} {shown!r} not found (package {package!r}: {where})",
+            hint,
         )
     if scheme in ("", "file") or (len(scheme) == 1 and os.name == "nt"):
-        raw = unquote(parsed.path) if scheme == "file" else uri
         if scheme == "file" and parsed.netloc not in ("", "localhost"):
-            raise UrdfError(urdf_file, f"mesh {shown!r} is on another host")
-        candidate = (base / Path(raw).expanduser()).resolve()
-        allowed = [base, *dirs]
-        if not any(_inside(candidate, root) for root in allowed):
-            raise UrdfError(
-                urdf_file,
-                f"mesh {shown!r} points outside the URDF's folder and the package folders",
-                hint="keep meshes next to the URDF or in a folder given as --package-dir",
+            return Located(None, "refused", f"{what} {shown!r} is on another host")
+        raw = unquote(parsed.path) if scheme == "file" else uri
+        candidate = lexical_path(folders.description / Path(raw).expanduser())
+        if not folders.contains(candidate):
+            return Located(
+                None,
+                "refused",
+                f"{what} {shown!r} points outside the URDF's folder and the package folders",
+                "keep meshes next to the URDF or in a folder given as --package-dir",
             )
         if not candidate.is_file():
-            raise UrdfError(urdf_file, f"mesh {shown!r} not found ({candidate} is not a file)")
-        return candidate
-    raise UrdfError(
-        urdf_file,
-        f"mesh {shown!r} uses the {scheme}:// scheme; tsmc_pin reads only local mesh files",
+            return Located(
+                None, "missing", f"{what} {shown!r} not found ({candidate} is not a file)"
+            )
+        return Located(candidate, "ok")
+    return Located(
+        None,
+        "refused",
+        f"{what} {shown!r} uses the {scheme}:// scheme; tsmc_pin reads only local files",
     )
+
+
+def resolve_mesh_path(
+    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
+) -> Path:
+    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+
+    The rules are :func:`locate_mesh`'s, with the folders of :meth:`MeshFolders.of`.
+
+    Returns:
+        The file, absolute and lexically normalised (symbolic links not resolved).
+
+    Raises:
+        UrdfError: If the URI is remote, empty, malformed, escapes the allowed folders, or
+            the file is missing.
+    """
+    located = locate_mesh(uri, MeshFolders.of(urdf_dir, package_dirs))
+    if located.path is None:
+        raise UrdfError(lexical_path(urdf_dir) / "<urdf>", str(located.reason), hint=located.hint)
+    return located.path
+
+
+#: What a file named by a URDF is for, by the element that names it.
+FileUse = Literal["visual", "collision", "texture", "other"]
+
+
+def file_elements(root: etree._Element) -> Iterator[tuple[etree._Element, str | None, FileUse]]:
+    """Every ``<mesh>`` and ``<texture>`` of the URDF, with its link (None outside a link)
+    and its use: ``"visual"`` or ``"collision"`` mesh, ``"texture"`` (of a material), or
+    ``"other"`` (a mesh outside a link's visual or collision, e.g. in a ``<gazebo>`` block)."""
+    for element in root.iter("mesh", "texture"):
+        link = next(element.iterancestors("link"), None)
+        name = None if link is None else str(link.get("name"))
+        use: FileUse = "other"
+        if element.tag == "texture":
+            use = "texture"
+        else:
+            block = next(element.iterancestors("visual", "collision"), None)
+            if block is not None and link is not None:
+                use = "visual" if block.tag == "visual" else "collision"
+        yield element, name, use
+
+
+def describe_owner(link: str | None) -> str:
+    """``link 'NAME'`` or ``a <robot> child``, for messages."""
+    return f"link {link!r}" if link is not None else "a <robot> child"
+
+
+#: What a file that cannot be used means, by use (appended to the warning).
+CONSEQUENCE = {
+    "visual": "the dynamics do not need it; the viewer draws a placeholder box instead",
+    "collision": "the dynamics do not need it and the viewer does not draw collision meshes",
+    "texture": "the dynamics do not need it and the viewer does not use URDF textures",
+    "other": "tsmc_pin does not use it",
+}
 
 
 def check_meshes(
     path: str | Path, root: etree._Element, package_dirs: Sequence[str | Path] | None = None
 ) -> dict[str, Path]:
-    """Resolve every ``<mesh filename>`` and ``<texture filename>`` with :func:`resolve_mesh_path`.
+    """Resolve every ``<mesh filename>`` and ``<texture filename>`` with :func:`locate_mesh`.
 
-    Every one in the file counts, also those outside a ``<link>`` (in a ``<gazebo>`` block,
-    say): a viewer or another tool may read them.
+    Visual files never block the dynamics: one that is missing, remote or outside the
+    allowed folders is not looked at, and a warning naming it is logged (once per process),
+    saying what it means. Nothing is opened.
 
     Returns:
-        The resolved file of each distinct filename.
-
-    Raises:
-        UrdfError: For the first file that is missing, remote or outside the allowed folders,
-            naming the URDF and the link.
+        The resolved file of each distinct filename that was found.
     """
     urdf_path = Path(path)
+    folders = MeshFolders.of(urdf_path.parent, package_dirs)
     resolved: dict[str, Path] = {}
-    for element in root.iter("mesh", "texture"):
+    seen: set[str] = set()
+    for element, link, use in file_elements(root):
         uri = element.get("filename") or ""
-        if uri in resolved or (element.tag == "texture" and not uri.strip()):
+        if uri in seen or (use == "texture" and not uri.strip()):
             continue  # an empty texture filename means no texture (iCub writes them)
-        try:
-            resolved[uri] = resolve_mesh_path(uri, urdf_path.parent, package_dirs or ())
-        except UrdfError as err:
-            owner = next((a for a in element.iterancestors("link")), None)
-            where = f"link {owner.get('name')!r}" if owner is not None else "a <robot> child"
-            reason = err.reason
-            if element.tag == "texture":
-                reason = reason.replace("mesh ", "texture ", 1).replace("a <mesh>", "a <texture>")
-            raise UrdfError(urdf_path, f"{where}: {reason}", hint=err.hint) from None
+        seen.add(uri)
+        located = locate_mesh(uri, folders, "texture" if use == "texture" else "mesh")
+        if located.path is not None:
+            resolved[uri] = located.path
+        else:
+            warn_once(urdf_path, f"{describe_owner(link)}: {located.reason}; {CONSEQUENCE[use]}")
     return resolved
+
+
+_WARNED: set[tuple[str, str]] = set()
+_WARNED_LOCK = threading.Lock()
+
+
+_QUIET: contextvars.ContextVar[bool] = contextvars.ContextVar("quiet_meshes", default=False)
+
+
+@contextlib.contextmanager
+def quiet_mesh_warnings() -> Iterator[None]:
+    """Within the block, :func:`warn_once` says nothing (a caller that reports the same
+    problems itself, like ``inspect``, uses it)."""
+    token = _QUIET.set(True)
+    try:
+        yield
+    finally:
+        _QUIET.reset(token)
+
+
+def warn_once(path: str | Path, message: str) -> None:
+    """Log ``path: message`` as a warning, the first time in this process only."""
+    if _QUIET.get():
+        return
+    key = (str(path), message)
+    with _WARNED_LOCK:
+        if key in _WARNED:
+            return
+        if len(_WARNED) > 10_000:  # a long session: forget, rather than grow without bound
+            _WARNED.clear()
+        _WARNED.add(key)
+    logger.warning("%s: %s", path, message)
 
 
 def _inside(candidate: Path, root: Path) -> bool:
@@ -710,7 +914,12 @@ def load_urdf_model(
     package_dirs: Sequence[str | Path] | None,
     locked_joints: Mapping[str, float] | None,
 ) -> PinocchioModel:
-    """Implementation of :meth:`PinocchioModel.from_urdf`."""
+    """Implementation of :meth:`PinocchioModel.from_urdf`.
+
+    The dynamics come from the inertials: no mesh is read. Mesh and texture files that are
+    missing or outside the allowed folders are logged as warnings, never refused
+    (:func:`check_meshes`).
+    """
     import pinocchio as pin
 
     urdf_path, text = read_urdf_text(path)
@@ -733,7 +942,7 @@ def load_urdf_model(
         raise UrdfError(urdf_path, f"Pinocchio (urdfdom) refuses it: {reason}")
     if model is None:
         raise UrdfError(urdf_path, f"Pinocchio cannot build a model: {failure}")
-    dirs = [Path(d).expanduser().resolve() for d in package_dirs or ()]
+    dirs = _unique([lexical_path(d) for d in package_dirs or ()])
     try:
         loaded = cls(model, urdf_path=urdf_path, package_dirs=dirs)
         if locked_joints:
@@ -774,11 +983,14 @@ def load_yourdfpy(
     """Read a URDF with yourdfpy, after the same checks as :func:`load_urdf_model`.
 
     yourdfpy parses with lxml's default parser (entities on) and looks for meshes in every
-    parent folder, so it is only ever handed the checked, re-serialized tree, and its mesh
-    lookup is replaced by :func:`resolve_mesh_path`.
+    parent folder, and trimesh follows the files a mesh names, so yourdfpy is only ever
+    handed the checked, re-serialized tree, and its mesh lookup is replaced: with
+    ``load_meshes``, each visual mesh is the viewer's checked copy
+    (:func:`tsmc_pin.meshes.visual_files`) and a mesh that cannot be drawn is skipped.
 
     Raises:
         UrdfError: If the file is refused or yourdfpy cannot read it.
+        MeshError: With ``load_meshes``, if a visual mesh is broken or too large.
     """
     import io
 
@@ -787,12 +999,16 @@ def load_yourdfpy(
     urdf_path, text = read_urdf_text(path)
     root = parse_urdf_xml(urdf_path, text)
     check_urdf_tree(urdf_path, root, frozenset(j.get("name") for j in root.iter("joint")))
-    meshes = check_meshes(urdf_path, root, package_dirs)
+    meshes = {uri: str(path) for uri, path in check_meshes(urdf_path, root, package_dirs).items()}
+    if load_meshes:
+        from .mesh_files import store
+        from .meshes import visual_files
+
+        checked = visual_files(urdf_path, root, package_dirs)
+        meshes = {uri: str(store(mesh)) for uri, mesh in checked.meshes.items()}
 
     def filename_handler(fname: str) -> str:
-        if fname in meshes:
-            return str(meshes[fname])
-        return str(resolve_mesh_path(fname, urdf_path.parent, package_dirs or ()))
+        return meshes.get(fname, "")  # "" is no file: yourdfpy skips the mesh
 
     try:
         return yourdfpy.URDF.load(

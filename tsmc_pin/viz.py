@@ -43,6 +43,8 @@ from .viz_server import LOOPBACK, MeshcatServer, ViewerError, import_meshcat
 if TYPE_CHECKING:
     import pinocchio as pin
 
+    from .mesh_files import MeshLimits
+    from .meshes import VisualFiles
     from .models.base import DynamicsModel
     from .models.pinocchio_model import PinocchioModel
 
@@ -59,6 +61,7 @@ __all__ = [
     "Trajectory",
     "ViewerError",
     "ViewerStyle",
+    "check_visuals",
     "export_html",
     "export_result_html",
     "visual_model",
@@ -242,20 +245,27 @@ def _as_pinocchio(model: DynamicsModel) -> PinocchioModel:
     )
 
 
-def visual_model(model: DynamicsModel) -> tuple[pin.Model, pin.GeometryModel]:
-    """The kinematic model and visual geometry to draw ``model`` with.
+def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> VisualFiles:
+    """Check the visual meshes of ``model``'s URDF as the viewer will, without drawing.
 
-    The geometry is read from the model's URDF with the model's package folders (and the
-    URDF's folder and its parent); locked joints are removed from both with
-    :func:`pinocchio.buildReducedModel`, at the positions they were locked at.
+    What the viewer refuses is refused here, before any other work: a command that will
+    write a page calls it first. Missing meshes and the files meshes name that are dropped
+    are logged as warnings (:func:`tsmc_pin.meshes.visual_files`).
 
     Raises:
         ModelError: If the model has no URDF to read the geometry from.
-        UrdfError: If a mesh of the URDF cannot be found or read.
+        UrdfError: If the URDF is refused.
+        MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
     """
-    import pinocchio as pin
+    from .meshes import visual_files
 
-    from .urdf import canonical_text, check_urdf_file
+    pmodel, urdf_path, root = _urdf_of(model)
+    return visual_files(urdf_path, root, pmodel.package_dirs, limits)
+
+
+def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
+    """The Pinocchio model to draw ``model`` with, its URDF and the checked ``<robot>``."""
+    from .urdf import check_urdf_tree, parse_urdf_xml, read_urdf_text
 
     pmodel = _as_pinocchio(model)
     if pmodel.urdf_path is None:
@@ -263,19 +273,39 @@ def visual_model(model: DynamicsModel) -> tuple[pin.Model, pin.GeometryModel]:
             "the model was not loaded from a URDF: there is no geometry to draw",
             hint="load it with PinocchioModel.from_urdf",
         )
-    # The same checks as for the dynamics; meshes resolved by the toolkit's safe resolver and
-    # handed to Pinocchio as absolute paths, so its own lookup (and the cwd) play no part.
-    urdf_path, root, meshes = check_urdf_file(
-        pmodel.urdf_path, pmodel.package_dirs, frozenset(pmodel.locked_joints)
-    )
-    for mesh in root.iter("mesh"):
-        mesh.set("filename", str(meshes[mesh.get("filename") or ""]))
-    text = canonical_text(root)
+    urdf_path, text = read_urdf_text(pmodel.urdf_path)
+    root = parse_urdf_xml(urdf_path, text)
+    check_urdf_tree(urdf_path, root, frozenset(pmodel.locked_joints))
+    return pmodel, urdf_path, root
+
+
+def visual_model(
+    model: DynamicsModel, limits: MeshLimits | None = None
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The kinematic model and visual geometry to draw ``model`` with.
+
+    The visual meshes are checked (:func:`check_visuals`), and Pinocchio is handed a URDF
+    that names only their checked copies, by absolute path, with a placeholder box for
+    each mesh that cannot be drawn (:func:`tsmc_pin.meshes.viewer_urdf`): neither its
+    lookup nor meshcat's reads any other file. Locked joints are removed from both with
+    :func:`pinocchio.buildReducedModel`, at the positions they were locked at.
+
+    Raises:
+        ModelError: If the model has no URDF to read the geometry from.
+        UrdfError: If the URDF is refused, or Pinocchio cannot load the geometry.
+        MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
+    """
+    import pinocchio as pin
+
+    from .meshes import viewer_urdf, visual_files
+
+    pmodel, urdf_path, root = _urdf_of(model)
+    text = viewer_urdf(root, visual_files(urdf_path, root, pmodel.package_dirs, limits))
     try:
         full = pin.buildModelFromXML(text)
         geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.VISUAL, None, [])
     except (RuntimeError, ValueError, OSError) as err:
-        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        reason = " ".join(str(err).split()) or type(err).__name__
         raise UrdfError(urdf_path, f"cannot load the visual geometry: {reason}") from None
     if pmodel.locked_joints:
         reference = pin.neutral(full)

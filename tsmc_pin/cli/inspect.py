@@ -14,9 +14,11 @@ def register(subparsers: Any) -> None:
         help="list the joints, links, degrees of freedom and meshes of a URDF",
         description="Read a URDF with the toolkit's checks, yourdfpy and Pinocchio, and print "
         "its joints (type, axis, limits, effort), links (mass, centre of mass), degrees of "
-        "freedom (a continuous joint has nq = 2, nv = 1), the meshes that are missing or "
-        "refused, and whether tsmc-pin can simulate it (and if not, why and what to do). "
-        "Exit status 1 when a mesh is missing or the arm cannot be loaded as asked.",
+        "freedom (a continuous joint has nq = 2, nv = 1), the mesh and texture files that are "
+        "missing, outside the allowed folders, broken or too large for the viewer (the "
+        "dynamics do not need them), and whether tsmc-pin can simulate it (and if not, why "
+        "and what to do). Exit status 1 when such a file is listed or the arm cannot be "
+        "loaded as asked.",
     )
     add_urdf_arguments(parser, required=True)
     add_lock_argument(parser)
@@ -75,22 +77,32 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     print(f"\nDegrees of freedom of the URDF: nq = {report.nq}, nv = {report.nv}")
+    meshes = [m for m in report.meshes if m.element != "texture"]
+    textures = [m for m in report.meshes if m.element == "texture"]
     problems = report.mesh_problems
-    found = len(report.meshes) - len(problems)
-    print(
-        f"Meshes: {len(report.meshes)} referenced, {found} found"
-        + (f", {len(problems)} missing or refused:" if problems else "")
-    )
-    if problems:
-        print(
-            format_table(
-                ["link", "element", "mesh", "status", "why"],
-                [(m.link, m.element, m.uri, m.status, m.reason) for m in problems],
-            )
-        )
+    line = f"Meshes: {len(meshes)} referenced, {sum(m.ok for m in meshes)} found"
+    if textures:
+        line += f"; textures: {len(textures)} referenced, {sum(m.ok for m in textures)} found"
+    named = {(m.uri, f.reference) for m in report.meshes for f in m.files}
+    if named:
+        line += f"; files named by the meshes: {len(named)}"
+    dropped = report.dropped_files
+    count = len(problems) + len(dropped)
+    print(line + (f"; {count} missing or refused:" if count else ""))
+    if count:
+        rows = [(m.link, m.element, m.uri, m.status, m.reason) for m in problems]
+        rows += [
+            (m.link, f"{m.element} ({f.kind})", f"{f.reference} (in {m.uri})", f.status, f.reason)
+            for m, f in dropped
+        ]
+        print(format_table(["link", "element", "file", "status", "why"], rows))
         hints = sorted({m.hint for m in problems if m.hint})
         for hint in hints:
             print(f"  hint: {hint}")
+        print(
+            "  (the dynamics do not need these files; the viewer draws a placeholder for a "
+            "visual mesh it cannot draw and drops a file a mesh names)"
+        )
     print()
     if report.loadable:
         locks = ", ".join(f"{k}={v:g}" for k, v in report.locked_joints.items())

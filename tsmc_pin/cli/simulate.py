@@ -14,7 +14,7 @@ from ._common import (
     format_table,
     nonnegative_int,
 )
-from .view import add_html_argument, write_html
+from .view import add_html_argument, check_html_visuals, write_html
 
 #: Gains each controller takes, as command-line names.
 CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
@@ -363,6 +363,7 @@ def run(args: argparse.Namespace) -> int:
 
     setup = build_run(args)
     plant, controller = setup["plant"], setup["controller"]
+    check_html_visuals(args.html, plant)
     kwargs = setup["kwargs"]
     where = args.config or args.urdf or "the paper arm"
     print(

@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
     target = viz.check_output_path(args.html) if args.html is not None else None
     model = load_model(args)
+    viz.check_visuals(model)  # a broken or oversized mesh is refused before the run
     if args.result is not None:
         from ..result import Result
 
@@ -182,6 +183,19 @@ def add_html_argument(parser: argparse.ArgumentParser) -> None:
         help="also write the run's replay (arm, reference ghost, tip paths) as one "
         "self-contained HTML file that opens from disk (see 'tsmc-pin view')",
     )
+
+
+def check_html_visuals(path: Path | None, model: Any) -> None:
+    """Before a run whose replay goes to ``path`` (if given): refuse now what the page would
+    refuse (a broken mesh, meshes beyond the bounds), and warn about what it will not draw.
+
+    Raises:
+        MeshError: If a visual mesh of ``model``'s URDF is refused.
+    """
+    if path is not None:
+        from .. import viz
+
+        viz.check_visuals(model)
 
 
 def write_html(path: Path | None, result: Any, model: Any) -> None:

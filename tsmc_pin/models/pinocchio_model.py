@@ -68,8 +68,10 @@ class PinocchioModel(DynamicsModel):
         Args:
             path: The URDF file.
             package_dirs: Folders that contain the packages named in ``package://`` URIs
-                (the folder *containing* the package folder). The URDF's own folder and its
-                parent are always searched too.
+                (the folder *containing* the package folder). The ROS package paths of the
+                environment and the URDF's own tree are searched too
+                (:class:`tsmc_pin.urdf.MeshFolders`). Mesh files are not needed for the
+                dynamics: one that is missing or outside these folders is warned about.
             locked_joints: Joints to freeze, as a mapping from joint name to position in
                 [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
 
