@@ -349,15 +349,16 @@ class _Context:
         if key in self.named:
             return self.named[key]
         self.named[key] = None
+        slot = len(self.files)  # listed before the files it names itself
         try:
             path, data = self._fetch(reference.strip(), kind, folder, uri)
             suffix, kept = check(data, folder if path is None else path.parent)
         except _Refusal as err:
-            self.files.append(NamedFile(shown, kind, None, err.status, err.reason))
+            self.files.insert(slot, NamedFile(shown, kind, None, err.status, err.reason))
             return None
         name = hashlib.sha256(kept).hexdigest()[:32] + suffix
         self.extras[name] = kept
-        self.files.append(NamedFile(shown, kind, path, "ok"))
+        self.files.insert(slot, NamedFile(shown, kind, path, "ok"))
         self.named[key] = name
         return name
 
