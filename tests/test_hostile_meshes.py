@@ -709,3 +709,44 @@ def test_refused_meshes_exit_2_with_one_line_before_any_work(
     # Without a viewer the mesh is not needed, and not read: the dynamics commands run.
     monkeypatch.undo()
     assert main(["verify", "--urdf", str(urdf), "--samples", "5"]) == 0
+
+
+def test_instancing_bombs_cycles_and_deep_nesting_are_refused(tmp_path: Path) -> None:
+    def dae(library: str, first: str) -> bytes:
+        text = _dae().replace(
+            '<node id="n"><instance_geometry url="#g"/></node>',
+            f'<node id="n"><instance_node url="#{first}"/></node>',
+        )
+        return text.replace(
+            "<library_visual_scenes>",
+            f"<library_nodes>{library}</library_nodes><library_visual_scenes>",
+        ).encode()
+
+    twice = "".join(
+        f'<node id="c{i}"><instance_node url="#c{i + 1}"/><instance_node url="#c{i + 1}"/></node>'
+        for i in range(60)
+    )
+    deep = "".join(f'<node id="d{i}"><instance_node url="#d{i + 1}"/></node>' for i in range(5000))
+    leaf = '<node id="{}"><instance_geometry url="#g"/></node>'
+    document = json.loads(_gltf("", index=1))
+    document["nodes"] = [{"children": [i + 1, i + 1]} for i in range(60)] + [{"mesh": 0}]
+    cases = {
+        "bomb.dae": (dae(twice + leaf.format("c60"), "c0"), "too large", "2\\^60|draws 1152921"),
+        "deep.dae": (dae(deep + leaf.format("d5000"), "d0"), "broken", "nested too deeply"),
+        "cycle.dae": (
+            dae(
+                '<node id="x"><instance_node url="#y"/></node>'
+                '<node id="y"><instance_node url="#x"/></node>',
+                "x",
+            ),
+            "broken",
+            "node 'x' instances itself",
+        ),
+        "bomb.gltf": (json.dumps(document).encode(), "too large", "1152921504606846976 triangles"),
+    }
+    for name, (data, status, pattern) in cases.items():
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(tp.MeshError) as err:
+            check_mesh(tmp_path / name, MeshFolders.of(tmp_path))
+        assert err.value.status == status, (name, err.value.reason)
+        assert re.search(pattern, err.value.reason), (name, err.value.reason)

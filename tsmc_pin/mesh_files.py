@@ -233,7 +233,7 @@ def _read(path: Path, limit: int, what: str) -> bytes:
         if info.st_size > limit:
             raise _too_large(
                 f"the file is {_mib(info.st_size)}, more than the limit of {_mib(limit)} "
-                f"for a {what}"
+                f"for {_a(what)}"
             )
         chunks = []
         left = limit + 1  # the file may grow after the fstat
@@ -249,8 +249,12 @@ def _read(path: Path, limit: int, what: str) -> bytes:
         os.close(fd)
     data = b"".join(chunks)
     if len(data) > limit:
-        raise _too_large(f"the file grew past the limit of {_mib(limit)} for a {what}")
+        raise _too_large(f"the file grew past the limit of {_mib(limit)} for {_a(what)}")
     return data
+
+
+def _a(noun: str) -> str:
+    return ("an " if noun[:1] in "aeiou" else "a ") + noun
 
 
 def _mib(size: int) -> str:
@@ -297,7 +301,10 @@ def check_mesh(
         if not data:
             raise _broken("the file is empty")
         context = _Context(mesh, folders, limits, package_root)
-        checked = _CHECKERS[kind](data, context)
+        try:
+            checked = _CHECKERS[kind](data, context)
+        except RecursionError:  # nodes nested (or instancing each other) thousands deep
+            raise _broken("its scene is nested too deeply") from None
     except _Refusal as err:
         raise MeshError(mesh, err.reason, err.hint, mesh=mesh, status=err.status) from None
     if checked.triangles > limits.file_triangles:
@@ -422,7 +429,7 @@ def _data_uri(reference: str, limit: int, kind: str) -> bytes:
     if not comma:
         raise _Refusal("broken", "a data: URI without a comma")
     if len(payload) > limit * 4 // 3 + 4:
-        raise _too_large(f"a data: URI of more than the limit of {_mib(limit)} for a {kind}")
+        raise _too_large(f"a data: URI of more than the limit of {_mib(limit)} for {_a(kind)}")
     if header.lower().endswith(";base64"):
         try:
             return base64.b64decode(payload.strip(), validate=False)
@@ -542,9 +549,20 @@ _OBJ_DROPPED = frozenset({b"call", b"csh", b"maplib", b"shadow_obj", b"trace_obj
 
 #: Options of MTL texture statements, with the number of values each takes (at most).
 _MTL_OPTIONS = {
-    "-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-clamp": 1, "-imfchan": 1,
-    "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1, "-type": 1,
-}  # fmt: skip
+    "-blendu": 1,
+    "-blendv": 1,
+    "-bm": 1,
+    "-boost": 1,
+    "-cc": 1,
+    "-clamp": 1,
+    "-imfchan": 1,
+    "-mm": 2,
+    "-o": 3,
+    "-s": 3,
+    "-t": 3,
+    "-texres": 1,
+    "-type": 1,
+}
 _MTL_TEXTURES = frozenset({"bump", "disp", "decal", "refl", "norm"})
 
 
@@ -648,10 +666,12 @@ def _check_obj_indices(
     first = np.char.partition(table, b"/")
     second = np.char.partition(first[:, 2], b"/")
     owner = np.repeat(np.arange(len(sizes)), sizes)
-    for slot, (column, key, label) in enumerate(
-        ((first[:, 0], b"v", "vertex"), (second[:, 0], b"vt", "texture coordinate"),
-         (second[:, 2], b"vn", "normal"))
-    ):  # fmt: skip
+    columns = (
+        (first[:, 0], b"v", "vertex"),
+        (second[:, 0], b"vt", "texture coordinate"),
+        (second[:, 2], b"vn", "normal"),
+    )
+    for slot, (column, key, label) in enumerate(columns):
         present = np.char.str_len(column) > 0
         if slot == 0 and not np.all(present):
             bad = int(owner[np.flatnonzero(~present)[0]])

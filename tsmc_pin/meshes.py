@@ -150,8 +150,8 @@ def references_in_tree(
                 try:
                     mesh = check_mesh(located.path, folders, limits, located.root)
                 except MeshError as err:
-                    ref = _replace(ref, status=err.status, reason=f"mesh {uri!r}: {err.reason}",
-                                   hint=err.hint)  # fmt: skip
+                    reason = f"mesh {uri!r}: {err.reason}"
+                    ref = _replace(ref, status=err.status, reason=reason, hint=err.hint)
                 else:
                     ref = _replace(ref, files=mesh.files, triangles=mesh.triangles)
             cache[key] = ref
