@@ -750,3 +750,20 @@ def test_instancing_bombs_cycles_and_deep_nesting_are_refused(tmp_path: Path) ->
             check_mesh(tmp_path / name, MeshFolders.of(tmp_path))
         assert err.value.status == status, (name, err.value.reason)
         assert re.search(pattern, err.value.reason), (name, err.value.reason)
+
+
+def test_many_missing_files_are_summed_up(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    urdf = _arm(tmp_path, "package://gone_pkg/m0.stl")
+    text = urdf.read_text()
+    visuals = "".join(
+        f'<visual><geometry><mesh filename="package://gone_pkg/m{i}.stl"/></geometry></visual>'
+        for i in range(1, 6)
+    )
+    urdf.write_text(text.replace("<collision>", visuals + "<collision>"))
+    with caplog.at_level("WARNING"):
+        tp.PinocchioModel.from_urdf(urdf)
+    warnings = _warnings(caplog)
+    assert len(warnings) == urdf_mod.WARN_EACH + 1
+    assert "m0.stl" in warnings[0] and "(hint: pass the folder that contains" in warnings[0]
+    summary = f"and 3 more mesh or texture files cannot be used (tsmc-pin inspect --urdf {urdf}"
+    assert warnings[-1].startswith(f"{urdf}: {summary}"), warnings[-1]

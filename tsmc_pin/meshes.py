@@ -230,12 +230,12 @@ def visual_files(
     """
     from . import mesh_files
     from .urdf import (
-        CONSEQUENCE,
         MeshFolders,
         describe_owner,
         file_elements,
         locate_mesh,
-        warn_once,
+        unusable_file,
+        warn_many,
     )
 
     limits = limits or mesh_files.LIMITS
@@ -244,6 +244,8 @@ def visual_files(
     meshes: dict[str, CheckedMesh] = {}
     placeholders: dict[str, MeshReference] = {}
     by_path: dict[Path, tuple[str, CheckedMesh]] = {}
+    not_drawn: list[str] = []
+    dropped_files: list[str] = []
     for element, link, use in file_elements(root):
         uri = element.get("filename") or ""
         if use != "visual" or uri in meshes or uri in placeholders:
@@ -251,7 +253,7 @@ def visual_files(
         owner = describe_owner(link)
         located = locate_mesh(uri, folders)
         if located.path is None:
-            warn_once(urdf_path, f"{owner}: {located.reason}; {CONSEQUENCE['visual']}")
+            not_drawn.append(unusable_file(link, located, "visual"))
             placeholders[uri] = MeshReference(
                 link or "", use, uri, None, located.status, located.reason, located.hint
             )
@@ -262,19 +264,20 @@ def visual_files(
             reason = f"{owner}: mesh {_short(uri)!r}: {err.reason}"
             if err.status in ("broken", "too large"):
                 raise MeshError(urdf_path, reason, err.hint, err.mesh, err.status) from None
-            warn_once(urdf_path, f"{reason}; it is drawn as a placeholder box")
+            not_drawn.append(f"{reason}; it is drawn as a placeholder box")
             placeholders[uri] = MeshReference(
                 link or "", use, uri, located.path, err.status, err.reason, err.hint
             )
             continue
         for dropped in mesh.dropped:
-            warn_once(
-                urdf_path,
+            dropped_files.append(
                 f"{owner}: mesh {_short(uri)!r}: {dropped.kind} {dropped.reference!r} "
-                f"dropped: {dropped.reason}; the mesh is drawn without it",
+                f"dropped: {dropped.reason}; the mesh is drawn without it"
             )
         meshes[uri] = mesh
         by_path.setdefault(located.path, (owner, mesh))
+    warn_many(urdf_path, not_drawn, "visual meshes are drawn as placeholder boxes")
+    warn_many(urdf_path, dropped_files, "files named by meshes are dropped")
     size = sum(mesh.size for _, mesh in by_path.values())
     triangles = sum(mesh.triangles for _, mesh in by_path.values())
     largest = max(by_path.values(), key=lambda item: item[1].size, default=None)

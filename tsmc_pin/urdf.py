@@ -828,6 +828,7 @@ def check_meshes(
     folders = MeshFolders.of(urdf_path.parent, package_dirs)
     resolved: dict[str, Path] = {}
     seen: set[str] = set()
+    problems: list[str] = []
     for element, link, use in file_elements(root):
         uri = element.get("filename") or ""
         if uri in seen or (use == "texture" and not uri.strip()):
@@ -837,8 +838,32 @@ def check_meshes(
         if located.path is not None:
             resolved[uri] = located.path
         else:
-            warn_once(urdf_path, f"{describe_owner(link)}: {located.reason}; {CONSEQUENCE[use]}")
+            problems.append(unusable_file(link, located, use))
+    warn_many(urdf_path, problems, "mesh or texture files cannot be used")
     return resolved
+
+
+def unusable_file(link: str | None, located: Located, use: FileUse) -> str:
+    """The warning about a file that cannot be used: where, why, what it means, the hint."""
+    hint = f" (hint: {located.hint})" if located.hint else ""
+    return f"{describe_owner(link)}: {located.reason}; {CONSEQUENCE[use]}{hint}"
+
+
+#: How many problems of one kind are warned about one by one; the rest are counted.
+WARN_EACH = 3
+
+
+def warn_many(path: str | Path, messages: Sequence[str], summary: str) -> None:
+    """Warn about the first :data:`WARN_EACH` ``messages`` one by one (:func:`warn_once`) and
+    about the others in one line, which says how to list them all."""
+    for message in messages[:WARN_EACH]:
+        warn_once(path, message)
+    if len(messages) > WARN_EACH:
+        warn_once(
+            path,
+            f"and {len(messages) - WARN_EACH} more {summary} "
+            f"(tsmc-pin inspect --urdf {path} lists them all)",
+        )
 
 
 _WARNED: set[tuple[str, str]] = set()
