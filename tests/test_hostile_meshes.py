@@ -34,6 +34,8 @@ from tsmc_pin import mesh_files, meshes, viz
 from tsmc_pin import urdf as urdf_mod
 from tsmc_pin.cli import main
 from tsmc_pin.mesh_files import MeshLimits, check_mesh
+from tsmc_pin.mesh_files import stl as stl_format
+from tsmc_pin.mesh_files._base import png
 from tsmc_pin.urdf import MeshFolders, resolve_mesh_path
 
 SECRET = "TOP-SECRET-5f3a9c"
@@ -73,7 +75,7 @@ def _arm(folder: Path, filename: str, *, extra: str = "", name: str = "arm.urdf"
 
 def _stl(triangles: int = 1) -> bytes:
     """A binary STL of ``triangles`` small triangles."""
-    records = np.zeros(triangles, dtype=mesh_files._STL_RECORD)
+    records = np.zeros(triangles, dtype=stl_format.RECORD)
     records["vertices"] = [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]]
     return b"\0" * 80 + struct.pack("<I", triangles) + records.tobytes()
 
@@ -102,7 +104,7 @@ def _dae(images: tuple[str, ...] = (), *, p: str = "0 1 2", extra: str = "") -> 
 
 
 def _png(tag: bytes = b"") -> bytes:
-    return mesh_files._png(2, 2, (10, 200, 30)) + tag
+    return png(2, 2, (10, 200, 30)) + tag
 
 
 def _gltf_buffer() -> bytes:

@@ -16,13 +16,15 @@ import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import TsmcPinError, UrdfError
-from .mesh_files import NamedFile
 from .meshes import MeshReference, references_in_tree
+
+if TYPE_CHECKING:
+    from .mesh_files import NamedFile
 
 logger = logging.getLogger(__name__)
 
