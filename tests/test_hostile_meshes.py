@@ -533,6 +533,7 @@ BROKEN: dict[str, tuple[bytes, str]] = {
     "bad_index.dae": (_dae(p="0 1 7").encode(), "names index 7 of '#v', which has 3 values"),
     "short_array.dae": (_dae().replace('count="9">', 'count="90">').encode(), "declares 90"),
     "no_scene.dae": (_dae().replace('url="#g"', 'url="#nothing"').encode(), "does not exist"),
+    "no_vertex.dae": (_dae().replace('semantic="VERTEX"', 'semantic="FOO"').encode(), "VERTEX"),
     "bad_index.gltf": (_gltf("", index=9).encode(), "names vertex 9, but its primitive has 3"),
     "not_json.gltf": (b"{", "not glTF JSON"),
 }
@@ -769,3 +770,47 @@ def test_many_missing_files_are_summed_up(tmp_path: Path, caplog: pytest.LogCapt
     assert "m0.stl" in warnings[0] and "(hint: pass the folder that contains" in warnings[0]
     summary = f"and 3 more mesh or texture files cannot be used (tsmc-pin inspect --urdf {urdf}"
     assert warnings[-1].startswith(f"{urdf}: {summary}"), warnings[-1]
+
+
+def test_a_mesh_assimp_still_refuses_is_named_with_assimp_s_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # What the checks pass and assimp refuses all the same: the page is refused naming the
+    # link and the mesh, with assimp's reason (not coal's first line, as before).
+    import coal
+    import pinocchio as pin
+
+    for index in (1, 2):
+        (tmp_path / f"l{index}.stl").write_bytes(_stl(index))
+    urdf = _arm(tmp_path, "l1.stl")
+    urdf.write_text(
+        urdf.read_text().replace(
+            "<collision>",
+            '<visual><geometry><mesh filename="l2.stl"/></geometry></visual><collision>',
+        )
+    )
+    model = tp.PinocchioModel.from_urdf(urdf)
+    bad = mesh_files.store(check_mesh(tmp_path / "l2.stl", MeshFolders.of(tmp_path)))
+    message = (
+        "From file: /project/src/mesh_loader/assimp.cpp\nin function: void load()\nat line: 91\n"
+        f"message: Could not load resource {bad}\nInvalid data index (33/3)\n"
+        "Hint: the mesh directory may be wrong.\n"
+    )
+    real = coal.MeshLoader
+
+    class Loader:
+        def load(self, path: str) -> object:
+            if path == str(bad):
+                raise RuntimeError(message)
+            return real().load(path)
+
+    def geometry(*args: object) -> None:
+        raise ValueError(message)
+
+    monkeypatch.setattr(coal, "MeshLoader", Loader)
+    monkeypatch.setattr(pin, "buildGeomFromUrdfString", geometry)
+    with pytest.raises(tp.MeshError) as err:
+        viz.visual_model(model)
+    assert err.value.reason == (
+        "link 'l1': mesh 'l2.stl': assimp cannot read it: Invalid data index (33/3)"
+    )

@@ -203,12 +203,14 @@ class VisualFiles:
         placeholders: Why each other visual ``filename`` is drawn as a placeholder.
         size: Bytes of every distinct checked file, in [bytes].
         triangles: Triangles of every distinct checked mesh.
+        owners: Where each drawable ``filename`` is first used (``link 'NAME'``).
     """
 
     meshes: dict[str, CheckedMesh] = field(default_factory=dict)
     placeholders: dict[str, MeshReference] = field(default_factory=dict)
     size: int = 0
     triangles: int = 0
+    owners: dict[str, str] = field(default_factory=dict)
 
 
 def visual_files(
@@ -243,6 +245,7 @@ def visual_files(
     folders = MeshFolders.of(urdf_path.parent, package_dirs)
     meshes: dict[str, CheckedMesh] = {}
     placeholders: dict[str, MeshReference] = {}
+    owners: dict[str, str] = {}
     by_path: dict[Path, tuple[str, CheckedMesh]] = {}
     not_drawn: list[str] = []
     dropped_files: list[str] = []
@@ -275,6 +278,7 @@ def visual_files(
                 f"dropped: {dropped.reason}; the mesh is drawn without it"
             )
         meshes[uri] = mesh
+        owners[uri] = owner
         by_path.setdefault(located.path, (owner, mesh))
     warn_many(urdf_path, not_drawn, "visual meshes are drawn as placeholder boxes")
     warn_many(urdf_path, dropped_files, "files named by meshes are dropped")
@@ -299,7 +303,7 @@ def visual_files(
             mesh_files.SIMPLIFY,
             status="too large",
         )
-    return VisualFiles(meshes, placeholders, size, triangles)
+    return VisualFiles(meshes, placeholders, size, triangles, owners)
 
 
 #: Edge of the box drawn in place of a visual mesh that cannot be drawn, in [m], and its colour.

@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -300,11 +301,13 @@ def visual_model(
     from .meshes import viewer_urdf, visual_files
 
     pmodel, urdf_path, root = _urdf_of(model)
-    text = viewer_urdf(root, visual_files(urdf_path, root, pmodel.package_dirs, limits))
+    visuals = visual_files(urdf_path, root, pmodel.package_dirs, limits)
+    text = viewer_urdf(root, visuals)
     try:
         full = pin.buildModelFromXML(text)
         geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.VISUAL, None, [])
     except (RuntimeError, ValueError, OSError) as err:
+        _name_the_mesh_assimp_refuses(urdf_path, visuals)
         reason = " ".join(str(err).split()) or type(err).__name__
         raise UrdfError(urdf_path, f"cannot load the visual geometry: {reason}") from None
     if pmodel.locked_joints:
@@ -325,6 +328,36 @@ def visual_model(
             hint="was the model modified after loading?",
         )
     return full, geometry
+
+
+def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None:
+    """After Pinocchio failed on the checked copies: load each with coal (assimp) alone and
+    refuse the first that fails, naming its link and file, with assimp's whole message."""
+    import coal
+
+    from .errors import MeshError
+    from .mesh_files import store
+
+    for uri, mesh in visuals.meshes.items():
+        try:
+            coal.MeshLoader().load(str(store(mesh)))
+        except Exception as err:  # coal raises bare RuntimeErrors (and others) from assimp
+            raise MeshError(
+                urdf_path,
+                f"{visuals.owners.get(uri, 'a link')}: mesh {uri!r}: assimp cannot read it: "
+                f"{_assimp_reason(str(err)) or type(err).__name__}",
+                mesh=mesh.path,
+            ) from None
+
+
+def _assimp_reason(text: str) -> str:
+    """assimp's own reason, out of coal's message (file, function and line of coal's source,
+    the copy's name, a hint about mesh folders that does not apply)."""
+    found = re.search(r"message:\s*(.*)", text, re.DOTALL)
+    body = found.group(1) if found else text
+    body = re.sub(r"Could not load resource \S+", "", body)
+    body = re.sub(r"Hint: the mesh directory may be wrong\.?", "", body)
+    return " ".join(body.split())
 
 
 class ArmScene:

@@ -37,6 +37,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import hashlib
+import logging
 import os
 import shutil
 import tempfile
@@ -62,6 +63,8 @@ from ._base import (
 
 if TYPE_CHECKING:
     from ..urdf import MeshFolders
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "FORMATS",
@@ -126,6 +129,10 @@ def check_mesh(
             checked = _CHECKERS[kind](data, context)
         except RecursionError:  # nodes nested (or instancing each other) thousands deep
             raise broken("its scene is nested too deeply") from None
+        except (TypeError, KeyError, IndexError, AttributeError, ValueError) as err:
+            # A structure the checks did not foresee: refused all the same, never passed on.
+            logger.debug("checking %s", mesh, exc_info=True)
+            raise broken(f"not a {kind} file the checks can read ({type(err).__name__})") from None
     except Refusal as err:
         raise MeshError(mesh, err.reason, err.hint, mesh=mesh, status=err.status) from None
     if checked.triangles > limits.file_triangles:

@@ -233,8 +233,8 @@ def _dae_primitive(
     kind = _local(primitive)
     label = f"<{kind}> of {where}"
     inputs = _children(primitive, "input")
-    if not inputs:
-        raise broken(f"{label} has no <input>")
+    if not any(entry.get("semantic") == "VERTEX" for entry in inputs):
+        raise broken(f"{label} has no VERTEX <input>: it names no positions")
     offsets = [_count(entry, "offset", 0) for entry in inputs]
     stride = max(offsets) + 1
     blocks = [p.text or "" for p in _children(primitive, "p")]

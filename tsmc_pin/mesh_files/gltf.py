@@ -153,7 +153,11 @@ def _check_gltf_document(document: dict[str, Any], context: Context, binary: byt
             raise Refusal("unsupported", "it uses sparse glTF accessors, which are not checked")
         component = _field(entry, "componentType", int)
         kind = entry.get("type")
-        if component not in _COMPONENT_BYTES or kind not in _TYPE_SIZES:
+        if (
+            component not in _COMPONENT_BYTES
+            or not isinstance(kind, str)
+            or kind not in _TYPE_SIZES
+        ):
             raise broken(f"glTF accessors[{index}] has an unknown type")
         if kind not in kinds:
             raise broken(f"glTF accessors[{index}] is {kind}, expected {' or '.join(kinds)}")
@@ -253,7 +257,13 @@ def _gltf_scene_triangles(document: dict[str, Any], triangles_of: list[int]) -> 
         chosen = document.get("scene", 0)
         roots = _field(_item(document, "scenes", chosen), "nodes", list, [])
     else:
-        children = {c for n in nodes if isinstance(n, dict) for c in n.get("children") or []}
+        children = {
+            c
+            for n in nodes
+            if isinstance(n, dict) and isinstance(n.get("children"), list)
+            for c in n["children"]
+            if isinstance(c, int)
+        }
         roots = [i for i in range(len(nodes)) if i not in children]
     triangles = sum(node(r) for r in roots)
     if triangles == 0:
