@@ -126,7 +126,9 @@ def read_urdf_text(path: str | Path) -> tuple[Path, str]:
         UrdfError: If the file is missing, not a regular file, empty, larger than
             :data:`MAX_URDF_BYTES`, or not UTF-8 text.
     """
-    urdf_path = Path(path).expanduser()
+    # The file read is the one whose folder the meshes are looked up from: ``..`` removed
+    # lexically from the name as given (see :func:`lexical_path`).
+    urdf_path = lexical_path(path)
     try:
         if not urdf_path.exists():
             raise UrdfError(urdf_path, "no such file")
@@ -165,7 +167,7 @@ def read_urdf_text(path: str | Path) -> tuple[Path, str]:
         ) from None
     if not text.strip():
         raise UrdfError(urdf_path, "the file is empty (only white space)")
-    return lexical_path(urdf_path), text
+    return urdf_path, text
 
 
 def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
