@@ -462,7 +462,7 @@ def test_triangle_and_total_bounds(tmp_path: Path) -> None:
     assert (visuals.size, visuals.triangles) == (84 + 50 * 50, 50)
     with pytest.raises(tp.MeshError, match=r"add up to .* more than the limit"):
         meshes.visual_files(urdf, root, limits=MeshLimits(total_bytes=1000))
-    with pytest.raises(tp.MeshError, match="50 triangles, more than the limit of 10 for one"):
+    with pytest.raises(tp.MeshError, match=r"50 triangles .*more than the limit of 10 for one"):
         meshes.visual_files(urdf, root, limits=MeshLimits(total_triangles=10))
     # A Collada node instanced over and over counts every instance.
     nodes = "".join(f'<node id="c{i}"><instance_node url="#n"/></node>' for i in range(100))
@@ -814,3 +814,27 @@ def test_a_mesh_assimp_still_refuses_is_named_with_assimp_s_reason(
     assert err.value.reason == (
         "link 'l1': mesh 'l2.stl': assimp cannot read it: Invalid data index (33/3)"
     )
+
+
+def test_the_total_bound_refuses_before_reading_the_rest(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    urdf = _arm(tmp_path, "m0.stl")
+    visuals = "".join(
+        f'<visual><geometry><mesh filename="m{i}.stl"/></geometry></visual>' for i in range(1, 5)
+    )
+    urdf.write_text(urdf.read_text().replace("<collision>", visuals + "<collision>"))
+    for i in range(5):
+        (tmp_path / f"m{i}.stl").write_bytes(_stl(10 + i))  # distinct files of ~600 bytes
+    read: list[str] = []
+    real = mesh_files.check_mesh
+
+    def counting(path: Path, *args: object) -> object:
+        read.append(Path(path).name)
+        return real(path, *args)
+
+    monkeypatch.setattr(mesh_files, "check_mesh", counting)
+    root = urdf_mod.parse_urdf_xml(urdf, urdf.read_text())
+    with pytest.raises(tp.MeshError, match=r"the largest, of link 'l1': m1.stl"):
+        meshes.visual_files(urdf, root, limits=MeshLimits(total_bytes=1000))
+    assert read == ["m0.stl", "m1.stl"]

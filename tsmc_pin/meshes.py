@@ -279,31 +279,42 @@ def visual_files(
             )
         meshes[uri] = mesh
         owners[uri] = owner
-        by_path.setdefault(located.path, (owner, mesh))
+        if located.path not in by_path:  # refused as soon as the sum passes a bound
+            by_path[located.path] = (owner, mesh)
+            _check_totals(urdf_path, by_path, limits)
     warn_many(urdf_path, not_drawn, "visual meshes are drawn as placeholder boxes")
     warn_many(urdf_path, dropped_files, "files named by meshes are dropped")
     size = sum(mesh.size for _, mesh in by_path.values())
     triangles = sum(mesh.triangles for _, mesh in by_path.values())
-    largest = max(by_path.values(), key=lambda item: item[1].size, default=None)
-    if size > limits.total_bytes and largest is not None:
+    return VisualFiles(meshes, placeholders, size, triangles, owners)
+
+
+def _check_totals(
+    urdf_path: Path, by_path: dict[Path, tuple[str, CheckedMesh]], limits: MeshLimits
+) -> None:
+    from .mesh_files import SIMPLIFY
+
+    size = sum(mesh.size for _, mesh in by_path.values())
+    triangles = sum(mesh.triangles for _, mesh in by_path.values())
+    owner, largest = max(by_path.values(), key=lambda item: item[1].size)
+    if size > limits.total_bytes:
         raise MeshError(
             urdf_path,
-            f"the visual meshes add up to {size / 2**20:.1f} MiB, more than the limit of "
-            f"{limits.total_bytes / 2**20:.0f} MiB for one description (the largest, of "
-            f"{largest[0]}: {largest[1].path.name}, {largest[1].size / 2**20:.1f} MiB)",
-            mesh_files.SIMPLIFY,
-            largest[1].path,
+            f"the visual meshes add up to {size / 2**20:.1f} MiB (and more may follow), more "
+            f"than the limit of {limits.total_bytes / 2**20:.0f} MiB for one description "
+            f"(the largest, of {owner}: {largest.path.name}, {largest.size / 2**20:.1f} MiB)",
+            SIMPLIFY,
+            largest.path,
             "too large",
         )
     if triangles > limits.total_triangles:
         raise MeshError(
             urdf_path,
-            f"the visual meshes have {triangles} triangles, more than the limit of "
-            f"{limits.total_triangles} for one description",
-            mesh_files.SIMPLIFY,
+            f"the visual meshes have {triangles} triangles (and more may follow), more than "
+            f"the limit of {limits.total_triangles} for one description",
+            SIMPLIFY,
             status="too large",
         )
-    return VisualFiles(meshes, placeholders, size, triangles, owners)
 
 
 #: Edge of the box drawn in place of a visual mesh that cannot be drawn, in [m], and its colour.
