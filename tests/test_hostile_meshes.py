@@ -838,3 +838,12 @@ def test_the_total_bound_refuses_before_reading_the_rest(
     with pytest.raises(tp.MeshError, match=r"the largest, of link 'l1': m1.stl"):
         meshes.visual_files(urdf, root, limits=MeshLimits(total_bytes=1000))
     assert read == ["m0.stl", "m1.stl"]
+    with pytest.raises(tp.MeshError, match="more than 3 visual mesh files, the limit"):
+        meshes.visual_files(urdf, root, limits=MeshLimits(files=3))
+    # inspect reports the ones it did not read, and stops reading too.
+    read.clear()
+    refs = meshes.references_in_tree(urdf, root, contents=True, limits=MeshLimits(total_bytes=1000))
+    visual = [r for r in refs if r.element == "visual"]
+    assert [r.status for r in visual] == ["ok", "ok", "too large", "too large", "too large"]
+    assert "not read: the visual meshes before it already pass" in (visual[2].reason or "")
+    assert read == ["m0.stl", "m1.stl"]

@@ -129,12 +129,14 @@ def references_in_tree(
     limits: MeshLimits | None = None,
 ) -> list[MeshReference]:
     """:func:`mesh_references` on an already parsed ``<robot>`` element of the file ``path``."""
-    from .mesh_files import check_mesh
+    from . import mesh_files
     from .urdf import MeshFolders, file_elements, locate_mesh
 
+    limits = limits or mesh_files.LIMITS
     folders = MeshFolders.of(Path(path).parent, package_dirs)
     found: list[MeshReference] = []
     cache: dict[tuple[str, bool], MeshReference] = {}
+    read: dict[Path, int] = {}  # bytes of each mesh read, to stop at the viewer's bounds
     for element, link, use in file_elements(root):
         uri = element.get("filename") or ""
         if use == "texture" and not uri.strip():
@@ -146,14 +148,28 @@ def references_in_tree(
             ref = MeshReference(
                 link or "", use, uri, located.path, located.status, located.reason, located.hint
             )
-            if check and located.path is not None:
+            total = sum(read.values())
+            if (
+                check
+                and located.path is not None
+                and located.path not in read
+                and (len(read) >= limits.files or total > limits.total_bytes)
+            ):
+                reason = (
+                    f"mesh {uri!r} not read: the visual meshes before it already pass the "
+                    f"viewer's bounds for one description ({len(read)} files, "
+                    f"{total / 2**20:.1f} MiB)"
+                )
+                ref = _replace(ref, status="too large", reason=reason)
+            elif check and located.path is not None:
                 try:
-                    mesh = check_mesh(located.path, folders, limits, located.root)
+                    mesh = mesh_files.check_mesh(located.path, folders, limits, located.root)
                 except MeshError as err:
                     reason = f"mesh {uri!r}: {err.reason}"
                     ref = _replace(ref, status=err.status, reason=reason, hint=err.hint)
                 else:
                     ref = _replace(ref, files=mesh.files, triangles=mesh.triangles)
+                    read[located.path] = mesh.size
             cache[key] = ref
         first = cache[key]
         found.append(_replace(first, link=link or "", element=use))
@@ -294,6 +310,14 @@ def _check_totals(
 ) -> None:
     from .mesh_files import SIMPLIFY
 
+    if len(by_path) > limits.files:
+        raise MeshError(
+            urdf_path,
+            f"the URDF names more than {limits.files} visual mesh files, the limit for one "
+            "description",
+            SIMPLIFY,
+            status="too large",
+        )
     size = sum(mesh.size for _, mesh in by_path.values())
     triangles = sum(mesh.triangles for _, mesh in by_path.values())
     owner, largest = max(by_path.values(), key=lambda item: item[1].size)

@@ -40,6 +40,7 @@ class MeshLimits:
         polygon_vertices: Most vertices summed over the faces of more than 4 vertices of one
             mesh (the total of that quadratic work).
         xml_elements: Most XML elements of a Collada file (counted before parsing).
+        files: Most distinct visual mesh files of one description.
     """
 
     file_bytes: int = 32 * 2**20
@@ -49,6 +50,7 @@ class MeshLimits:
     face_vertices: int = 256
     polygon_vertices: int = 1_000_000
     xml_elements: int = 200_000
+    files: int = 1000
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
