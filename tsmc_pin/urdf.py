@@ -1006,8 +1006,12 @@ def load_yourdfpy(
     path: str | Path,
     package_dirs: Sequence[str | Path] | None = None,
     load_meshes: bool = False,
+    build_scene_graph: bool = True,
 ):  # -> yourdfpy.URDF (kept untyped: yourdfpy ships no type hints)
     """Read a URDF with yourdfpy, after the same checks as :func:`load_urdf_model`.
+
+    ``build_scene_graph=False`` skips trimesh's scene graph (``get_transform`` is then not
+    available; :mod:`tsmc_pin.verify` composes yourdfpy's joint transforms itself).
 
     yourdfpy parses with lxml's default parser (entities on) and looks for meshes in every
     parent folder, and trimesh follows the files a mesh names, so yourdfpy is only ever
@@ -1042,6 +1046,7 @@ def load_yourdfpy(
             io.BytesIO(canonical_text(root).encode("utf-8")),
             filename_handler=filename_handler,
             load_meshes=load_meshes,
+            build_scene_graph=build_scene_graph,
             build_collision_scene_graph=False,
             load_collision_meshes=False,
         )

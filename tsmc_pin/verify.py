@@ -1,7 +1,7 @@
 """Cross-validation of the closed-form model against Pinocchio, model checks, and the errata.
 
 Three kinds of checks, over seeded random states (configurations uniform over the joint
-ranges, velocities from gentle to large):
+ranges, velocities and accelerations from gentle to large):
 
 * **closed form vs Pinocchio** (paper arm only): every entry M_ij (CRBA), C_i (RNEA with zero
   acceleration minus gravity), G_i, the Coriolis matrix (``computeCoriolisMatrix``) and the
@@ -13,8 +13,52 @@ ranges, velocities from gentle to large):
 * **errata**: the ``"printed"`` closed form, term by term, against the corrected terms (which
   agree with Pinocchio), plus the errors in the paper's other equations found by derivation.
 
-Tolerances are relative: a check passes when its max absolute error is at most
-``rtol * max(1, max |reference|)``.
+The torques are sampled on the arm's own scale, τ = M(q) α + G(q) with α drawn like the
+speeds (up to 1, 10 or 50 [rad/s²]): a fixed range of N m would be nothing on a 1e6 kg arm and
+everything on a 1e-3 kg one.
+
+Tolerances
+----------
+Every check compares two floating-point evaluations of one quantity, so its tolerance answers
+one question: how far apart can two correct evaluations be? A quantity summed from terms t_k
+through n nested operations is off by at most about n ε Σ_k |t_k| (ε = 2.2e-16, the machine
+epsilon), so every check holds its error, entry by entry, to
+
+    tolerance = c · n · ε · T,        c = SAFETY = 16,
+
+where n is the depth of the computation (the number of joints nv: the recursive algorithms
+pass once per joint; 2 per joint on the path to a link for forward kinematics, its origin and
+its motion) and T the **magnitude of the terms** of that entry at that sample. T is never the
+size of the result, which can cancel while its terms are large (a heavy arm's RNEA error is ~ε
+times its gravity torques, not times the joint torque), and never a floor of 1 in some unit,
+which lets a light arm pass anything and fails a heavy one. The term scales
+(:class:`TermScales`, an RNEA run on absolute values, with path lengths as levers):
+
+* τ = M a + C q̇ + G, joint i: T_i = Σ_k A_ik N_k + B_ik F_k + |τ_i|, where F_k and N_k bound
+  the force and torque on body k (inertial, velocity-product and weight terms) and A, B the
+  lever from joint i to it. RNEA(q, q̇, ABA(q, q̇, τ)) = τ uses T; the closed-form C q̇ and G
+  use T at a = 0 (C q̇ is RNEA(q, q̇, 0) - G) and at q̇ = a = 0, plus the closed form's own
+  Σ |term|.
+* Solved quantities, a = M⁻¹(τ - C q̇ - G): the residual's bound mapped through |M⁻¹|
+  (Skeel's componentwise condition), T^a = |M⁻¹| T, for ABA vs CRBA + solve and for the
+  closed-form forward dynamics; an ill-conditioned arm gets a looser tolerance, exactly as
+  its forward error grows.
+* M(q) (symmetry, the closed form): T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ entry by entry.
+* Property II: the terms of the RNEA derivatives Ṁ is made of (:func:`mass_matrix_derivative`)
+  and of 2C, entry by entry; the closed-form C matrix likewise.
+* M positive definite: the smallest eigenvalue must exceed the eigenvalues' own rounding
+  error c n ε λ_max, i.e. cond M < 1 / (c n ε): 9.4e13 at 3 joints, 2.2e12 at 128.
+* Forward kinematics of link k: rotation entries against T = 1, translations against T =
+  L_k, the length of the path to the link along the joint origins (the arm's size).
+
+The rule is invariant under a change of units: scaling every mass by 1e6, or every length by
+1e-3, scales every error and its tolerance alike, so a 1e-3 kg arm and a 1e6 kg one, or a
+2-joint and a 128-joint chain, are held to the same relative standard. Measured on ~100 arms
+(generated chains of 1 to 128 joints and 1e-3 to 1e6 kg, example-robot-data's arms), the
+errors use at most 7 % of their tolerance (FK 12 %), while a relative fault of 1e-10 in a
+term fails its check. Each :class:`Check` reports the error and tolerance at its worst entry
+(largest error / tolerance, ``ratio``), the largest absolute error, and the largest error
+relative to its term scale (``max_rel_error``: a few ε for a sound computation).
 """
 
 from __future__ import annotations
@@ -38,10 +82,25 @@ from .resources import PAPER_URDF
 
 logger = logging.getLogger(__name__)
 
-#: Relative tolerance of the exact identities (closed form vs Pinocchio, RNEA/ABA, FK).
-RTOL = 1e-12
-#: Largest joint speed sampled, in [rad/s]; a third of the samples go up to it.
-MAX_SPEED = 50.0
+#: Machine epsilon of float64.
+EPS = float(np.finfo(np.float64).eps)
+#: The constant c of the rounding bound c · n · ε · T that every tolerance is (module docstring).
+SAFETY = 16.0
+#: Speed and acceleration tiers, in [rad/s] and [rad/s²]: a third of the samples go up to each.
+SPEED_TIERS = (1.0, 10.0, 50.0)
+#: Largest joint speed sampled, in [rad/s].
+MAX_SPEED = SPEED_TIERS[-1]
+#: Forward kinematics is checked on the first this-many sampled configurations.
+FK_SAMPLES = 200
+
+
+def rounding_bound(n: Any) -> Any:
+    """The factor c · n · ε of the tolerances: a check allows ``rounding_bound(n) * T``.
+
+    Args:
+        n: Depth of the computation (a number, or an array of them); at least 1 is used.
+    """
+    return SAFETY * np.maximum(n, 1) * EPS
 
 
 @dataclass(frozen=True)
@@ -50,11 +109,16 @@ class Check:
 
     Attributes:
         name: What was compared, e.g. ``"closed form vs Pinocchio: M (CRBA)"``.
-        max_abs_error: Largest absolute difference over the samples.
-        tolerance: Absolute tolerance it was held to.
-        passed: ``max_abs_error <= tolerance``.
-        max_rel_error: Largest difference relative to ``max(1, |reference|)``.
+        max_abs_error: Largest absolute difference over the samples and entries.
+        tolerance: Tolerance of the entry nearest to failing (largest error / tolerance);
+            tolerances scale with the magnitude of the terms compared (module docstring).
+        passed: Every entry within its tolerance (``error <= tolerance``).
+        max_rel_error: Largest difference relative to the magnitude of its terms (about
+            n ε for a sound computation), or relative to ``max(1, |reference|)`` where no
+            term scale applies.
         detail: Extra measured figures (bounds, worst entry, ...).
+        error: Difference at the entry nearest to failing (the one ``tolerance`` is for).
+        ratio: ``error / tolerance`` there: the fraction of the tolerance used.
     """
 
     name: str
@@ -63,9 +127,64 @@ class Check:
     passed: bool
     max_rel_error: float | None = None
     detail: str = ""
+    error: float | None = None
+    ratio: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+class _Worst:
+    """Running figures of one check: the entry nearest to its tolerance, the largest errors."""
+
+    def __init__(self) -> None:
+        self.ratio = 0.0
+        self.error = 0.0
+        self.tolerance = 0.0
+        self.max_abs = 0.0
+        self.max_rel = 0.0
+        self.label: str | None = None
+        self.seen = False
+
+    def add(self, error: Any, terms: Any, n: Any, labels: Any = None) -> None:
+        """Take the errors of one sample and their term scales; tolerance = bound(n) * terms.
+
+        ``terms`` and ``n`` broadcast against ``error``; ``labels`` (same shape) names the
+        entries, and the worst one is kept in :attr:`label`.
+        """
+        error = np.abs(np.asarray(error, dtype=np.float64))
+        terms = np.broadcast_to(np.asarray(terms, dtype=np.float64), error.shape).ravel()
+        depth = np.broadcast_to(np.asarray(n, dtype=np.float64), error.shape).ravel()
+        error = error.ravel()
+        error = np.where(np.isnan(error), np.inf, error)  # NaN fails, never compares False
+        tolerance = rounding_bound(depth) * terms
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(error == 0.0, 0.0, error / tolerance)
+            rel = np.where(error == 0.0, 0.0, error / terms)
+        k = int(np.argmax(ratio))
+        if not self.seen or ratio[k] > self.ratio:
+            self.ratio, self.error, self.tolerance = (
+                float(ratio[k]),
+                float(error[k]),
+                float(tolerance[k]),
+            )
+            if labels is not None:
+                self.label = str(np.asarray(labels).ravel()[k])
+        self.max_abs = max(self.max_abs, float(error.max()))
+        self.max_rel = max(self.max_rel, float(rel.max()))
+        self.seen = True
+
+    def check(self, name: str, detail: str = "") -> Check:
+        return Check(
+            name,
+            self.max_abs,
+            self.tolerance,
+            bool(self.seen and self.ratio <= 1.0),
+            self.max_rel,
+            detail,
+            self.error,
+            self.ratio,
+        )
 
 
 @dataclass(frozen=True)
@@ -125,6 +244,10 @@ class VerificationReport:
         }
 
 
+def _tiers(samples: int) -> FloatArray:
+    return np.array(SPEED_TIERS)[np.arange(samples) % len(SPEED_TIERS)]
+
+
 def sample_states(
     model: PinocchioModel | PaperModel, samples: int, seed: int
 ) -> tuple[FloatArray, FloatArray]:
@@ -138,10 +261,20 @@ def sample_states(
     lower = np.where(np.isfinite(lower), lower, -np.pi)
     upper = np.where(np.isfinite(upper), upper, np.pi)
     x = rng.uniform(lower, upper, size=(samples, model.nv))
-    speeds = np.array([1.0, 10.0, MAX_SPEED])[np.arange(samples) % 3]
-    v = rng.uniform(-1.0, 1.0, size=(samples, model.nv)) * speeds[:, None]
+    v = rng.uniform(-1.0, 1.0, size=(samples, model.nv)) * _tiers(samples)[:, None]
     q = np.array([model.configuration(xi) for xi in x])
     return q, v
+
+
+def sample_torques(model: PinocchioModel | PaperModel, q: FloatArray, seed: int) -> FloatArray:
+    """Seeded torques on the arm's scale: τ = M(q) α + G(q), α in [rad/s²] of mixed scales.
+
+    Returns:
+        ``tau`` of shape ``(len(q), nv)``.
+    """
+    rng = np.random.default_rng(seed + 1)
+    alpha = rng.uniform(-1.0, 1.0, size=(len(q), model.nv)) * _tiers(len(q))[:, None]
+    return np.array([model.mass_matrix(qi) @ ai + model.gravity(qi) for qi, ai in zip(q, alpha)])
 
 
 def verify(
@@ -154,6 +287,10 @@ def verify(
     params: PaperParameters | None = None,
 ) -> VerificationReport:
     """Run the checks and return the report.
+
+    The cost grows as samples x nv³: 1000 samples of a 128-joint chain take ~7 s on one
+    core (more where OpenBLAS threads compete for a busy machine's cores); forward kinematics
+    is checked on the first :data:`FK_SAMPLES` configurations (reported in its detail).
 
     Args:
         urdf: A URDF to check; None for the paper arm, which adds the closed-form comparison
@@ -178,252 +315,455 @@ def verify(
     model = PinocchioModel.from_urdf(path, package_dirs=package_dirs, locked_joints=locked_joints)
     report = VerificationReport(urdf=str(path), samples=int(samples), seed=int(seed))
     q, v = sample_states(model, samples, seed)
-    rng = np.random.default_rng(seed + 1)
-    tau = rng.uniform(-50.0, 50.0, size=(samples, model.nv))
-    if paper:
-        closed = PaperModel("corrected", params)
-        _closed_form_checks(report, model, closed, q, v, tau)
-    _property_checks(report, model, q, v)
-    _dynamics_consistency(report, model, q, v, tau)
-    _kinematics_checks(
-        report, model, path, package_dirs, q, PaperModel("corrected", params) if paper else None
-    )
+    tau = sample_torques(model, q, seed)
+    closed = PaperModel("corrected", params) if paper else None
+    checks = _Checks(model, closed)
+    for qi, vi, ti in zip(q, v, tau):
+        checks.add(_dynamics_at(model, checks.scales, qi, vi, ti))
+    report.checks.extend(checks.results())
+    report.entries = checks.entries()
+    report.bounds = checks.bounds()
+    report.checks.extend(_kinematics_checks(model, path, package_dirs, q, closed))
     if paper:
         report.errata = find_errata(model, q, v, params)
     return report
 
 
-# Closed form vs Pinocchio.
+# The terms at one sample, and the magnitudes their rounding errors scale with.
 
 
-def _closed_form_checks(
-    report: VerificationReport,
-    model: PinocchioModel,
-    closed: PaperModel,
-    q: FloatArray,
-    v: FloatArray,
-    tau: FloatArray,
-) -> None:
-    ref = {
-        "M": np.array([model.mass_matrix(qi) for qi in q]),
-        "C": np.array([model.coriolis(qi, vi) for qi, vi in zip(q, v)]),
-        "G": np.array([model.gravity(qi) for qi in q]),
-        "Cmat": np.array([model.coriolis_matrix(qi, vi) for qi, vi in zip(q, v)]),
-        "FD": np.array([model.forward_dynamics(qi, vi, ti) for qi, vi, ti in zip(q, v, tau)]),
-    }
-    ours = {
-        "M": np.array([closed.mass_matrix(qi) for qi in q]),
-        "C": np.array([closed.coriolis(qi, vi) for qi, vi in zip(q, v)]),
-        "G": np.array([closed.gravity(qi) for qi in q]),
-        "Cmat": np.array([closed.coriolis_matrix(qi, vi) for qi, vi in zip(q, v)]),
-        "FD": np.array([closed.forward_dynamics(qi, vi, ti) for qi, vi, ti in zip(q, v, tau)]),
-    }
-    names = {
-        "M": "closed form vs Pinocchio: M(q) (CRBA)",
-        "C": "closed form vs Pinocchio: C(q,q̇)q̇ (RNEA)",
-        "G": "closed form vs Pinocchio: G(q) (RNEA)",
-        "Cmat": "closed form vs Pinocchio: C(q,q̇) matrix (computeCoriolisMatrix)",
-        "FD": "closed form vs Pinocchio: forward dynamics (ABA)",
-    }
-    for key, name in names.items():
-        report.checks.append(_compare(name, ours[key], ref[key]))
-    for i in range(3):
-        for j in range(3):
-            report.entries.append(_entry(f"M{i + 1}{j + 1}", ours["M"][:, i, j], ref["M"][:, i, j]))
-    for i in range(3):
-        report.entries.append(_entry(f"C{i + 1}", ours["C"][:, i], ref["C"][:, i]))
-    for i in range(3):
-        report.entries.append(_entry(f"G{i + 1}", ours["G"][:, i], ref["G"][:, i]))
+class TermScales:
+    """Magnitudes of the terms Pinocchio's algorithms sum, from the bodies' motion and inertia.
 
+    A recursive algorithm rounds every term it adds, so its error scales with the sum of the
+    terms' magnitudes, not with its result. These bounds re-run the Newton-Euler sums with
+    absolute values (an "absolute RNEA"). Per body k (mass m_k, largest principal moment
+    Ī_k about its centre of mass c_k) and velocity coordinate j (joint origin p_j, unit
+    rotation t_j = |ω_j| or translation s_j = |ṗ_j|):
 
-def _compare(name: str, value: FloatArray, reference: FloatArray, rtol: float = RTOL) -> Check:
-    error = np.abs(value - reference)
-    scale = max(1.0, float(np.max(np.abs(reference))))
-    max_abs = float(np.max(error))
-    rel = float(np.max(error / np.maximum(1.0, np.abs(reference))))
-    tolerance = rtol * scale
-    return Check(name, max_abs, tolerance, bool(max_abs <= tolerance), rel)
+    * A_jk = t_j and B_jk = t_j L_jk + s_j where joint j moves body k (0 elsewhere); L_jk is
+      the length of the path from p_j to c_k along the joint origins (a path, not a straight
+      line: rounding acts on every transform on the way);
+    * speeds W_k = Σ_j A_jk |q̇_j| (angular), V_k = Σ_j B_jk |q̇_j| (linear), accelerations
+      likewise from |q̈|;
+    * force and torque bounds F_k = m_k (V̇_k + 2 W_k V_k + |g|), N_k = Ī_k (Ẇ_k + 2 W_k²);
+    * the torque terms T_i = Σ_k A_ik N_k + B_ik F_k (+ |τ_i|): M q̈ + C q̇ + G = τ;
+    * the mass matrix terms T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ;
+    * the RNEA derivatives: T^D = ∂T/∂|q̇| for d(C q̇)/dq̇, and for d(M q̇ + G)/dq a factor of
+      4 per radian (axis, lever, inertia and gravity directions turn) and, per metre of a
+      prismatic joint, the terms with one lever replaced by 1.
 
+    Args:
+        model: The arm (its ``data`` is used for forward kinematics).
+    """
 
-def _entry(name: str, value: FloatArray, reference: FloatArray) -> dict[str, Any]:
-    error = np.abs(value - reference)
-    return {
-        "entry": name,
-        "max_abs_error": float(np.max(error)),
-        "max_rel_error": float(np.max(error / np.maximum(1.0, np.abs(reference)))),
-        "max_abs_value": float(np.max(np.abs(reference))),
-    }
+    def __init__(self, model: PinocchioModel) -> None:
+        m = model.model
+        self.model = model
+        self.bodies = m.njoints - 1
+        self.support = np.zeros((model.nv, self.bodies))
+        self.owner = np.zeros(model.nv, dtype=int)
+        for k in range(1, m.njoints):
+            joint = m.joints[k]
+            self.owner[joint.idx_v : joint.idx_v + joint.nv] = k
+            for j in m.supports[k]:
+                if j > 0:
+                    moving = m.joints[j]
+                    self.support[moving.idx_v : moving.idx_v + moving.nv, k - 1] = 1.0
+        inertias = [m.inertias[k] for k in range(1, m.njoints)]
+        self.mass = np.array([inertia.mass for inertia in inertias])
+        self.moment = np.array([np.linalg.eigvalsh(inertia.inertia).max() for inertia in inertias])
+        self.lever = np.array([np.linalg.norm(inertia.lever) for inertia in inertias])
+        self.parent = np.array([m.parents[k] for k in range(1, m.njoints)])
+        self.weight = self.mass * float(np.linalg.norm(m.gravity.linear))
 
+    def at(self, q: FloatArray) -> None:
+        """Set the configuration: the path lengths and the matrices A and B."""
+        m, d = self.model.model, self.model.data
+        pin.computeJointJacobians(m, d, q)  # also forward kinematics; world frame
+        origin = np.array([d.oMi[k].translation for k in range(m.njoints)])
+        path = np.zeros(m.njoints)  # from the root along the joint origins
+        for k in range(1, m.njoints):
+            parent = self.parent[k - 1]
+            path[k] = path[parent] + float(np.linalg.norm(origin[k] - origin[parent]))
+        jacobian = np.asarray(d.J).reshape(6, self.model.nv)  # a 1-DOF model gives a vector
+        joint_origin = origin[self.owner]
+        turn = np.linalg.norm(jacobian[3:], axis=0)
+        slide = np.linalg.norm(jacobian[:3] + np.cross(jacobian[3:].T, joint_origin).T, axis=0)
+        length = path[None, 1:] - path[self.owner][:, None] + self.lever[None, :]
+        self.a = self.support * turn[:, None]
+        self.b = self.support * (turn[:, None] * length + slide[:, None])
+        self.turn, self.slide = turn, slide
 
-# Properties I and II, and the consistency of Pinocchio's algorithms.
+    def torque(self, v: FloatArray, a: FloatArray, tau: FloatArray | None = None) -> FloatArray:
+        """T_i, the terms of M(q) a + C(q, v) v + G(q) (plus |τ_i|), per joint."""
+        speed_w, speed_v = self.a.T @ np.abs(v), self.b.T @ np.abs(v)
+        accel_w, accel_v = self.a.T @ np.abs(a), self.b.T @ np.abs(a)
+        torque = self.moment * (accel_w + 2.0 * speed_w**2)
+        force = self.mass * (accel_v + 2.0 * speed_w * speed_v) + self.weight
+        terms = self.a @ torque + self.b @ force
+        return terms if tau is None else terms + np.abs(tau)
+
+    def mass_matrix(self) -> FloatArray:
+        """T^M, the terms of M(q)."""
+        return (self.a * self.moment) @ self.a.T + (self.b * self.mass) @ self.b.T
+
+    def derivatives(self, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """T^D (terms of d(C v)/dv at a = 0) and T^P (of d(M v + G)/dq at v = 0, a = v)."""
+        a, b, s = self.a, self.b, self.support
+        speed_w, speed_v = a.T @ np.abs(v), b.T @ np.abs(v)
+        d_terms = (
+            4.0 * (a * (self.moment * speed_w)) @ a.T
+            + 2.0 * (b * (self.mass * speed_v)) @ a.T
+            + 2.0 * (b * (self.mass * speed_w)) @ b.T
+        )
+        # τ_i = Σ_k E_ik at (q, 0, v): E = A N⁰ + B F⁰.
+        force = self.mass * speed_v + self.weight
+        terms = a * (self.moment * speed_w) + b * force
+        per_turn = 4.0 * (terms @ s.T) * self.turn[None, :]
+        per_metre = ((a * force) + (b * (self.mass * speed_w))) @ s.T * self.slide[None, :]
+        return d_terms, per_turn + per_metre
 
 
 def mass_matrix_derivative(model: PinocchioModel, q: FloatArray, v: FloatArray) -> FloatArray:
     """Ṁ(q, v) = sum_i dM/dq_i v_i from Pinocchio's RNEA derivatives, without using C.
 
-    With zero velocity, RNEA gives tau = M(q) a + G(q), so d(tau)/dq at ``a = e_j`` minus
-    d(tau)/dq at ``a = 0`` is d(M e_j)/dq; applied to ``v`` it gives column j of Ṁ.
+    Two RNEA derivatives give it (Christoffel's identity): with D = d(C(q, v) v)/dv at
+    ``(q, v, a = 0)`` and P = d(M(q) v)/dq (plus the Hessian of the potential, which is
+    symmetric) at ``(q, 0, a = v)``, Ṁ = D - P + Pᵀ.
     """
     zero = np.zeros(model.nv)
-    base = pin.computeRNEADerivatives(model.model, model.data, q, zero, zero)[0].copy()
-    mdot = np.empty((model.nv, model.nv))
-    for j in range(model.nv):
-        unit = np.zeros(model.nv)
-        unit[j] = 1.0
-        dtau_dq = pin.computeRNEADerivatives(model.model, model.data, q, zero, unit)[0]
-        mdot[:, j] = (dtau_dq - base) @ v
-    return mdot
+    d_cv = pin.computeRNEADerivatives(model.model, model.data, q, v, zero)[1].copy()
+    p = pin.computeRNEADerivatives(model.model, model.data, q, zero, v)[0].copy()
+    return d_cv - p + p.T
 
 
-def _property_checks(
-    report: VerificationReport, model: PinocchioModel, q: FloatArray, v: FloatArray
-) -> None:
-    masses = np.array([model.mass_matrix(qi) for qi in q])
-    asym = np.abs(masses - np.transpose(masses, (0, 2, 1)))
-    scale = max(1.0, float(np.max(np.abs(masses))))
-    report.checks.append(
-        Check(
-            "Property I: M(q) symmetric",
-            float(asym.max()),
-            RTOL * scale,
-            bool(asym.max() <= RTOL * scale),
-        )
-    )
-    eigen = np.linalg.eigvalsh(masses)
-    mu1, mu2 = float(eigen.min()), float(eigen.max())
-    norms = np.linalg.norm(masses, ord=2, axis=(1, 2))
-    report.bounds = {
-        "mu1": mu1,
-        "mu2": mu2,
-        "norm_min": float(norms.min()),
-        "norm_max": float(norms.max()),
-    }
-    report.checks.append(
-        Check(
-            "Property I: M(q) positive definite (min eigenvalue > 0)",
-            max(0.0, -mu1),
-            0.0,
-            bool(mu1 > RTOL * mu2),  # numerically singular counts as not definite
-            detail=f"mu1 = {mu1:.6g}, mu2 = {mu2:.6g} (eq. 2, over the samples)",
-        )
-    )
-    skew = []
-    mdot_scale = 1.0
-    for qi, vi in zip(q, v):
-        mdot = mass_matrix_derivative(model, qi, vi)
-        s = mdot - 2.0 * model.coriolis_matrix(qi, vi)
-        skew.append(np.abs(s + s.T).max())
-        mdot_scale = max(mdot_scale, float(np.abs(mdot).max()))
-    worst = float(max(skew))
-    report.checks.append(
-        Check(
-            "Property II: Ṁ - 2C skew-symmetric (Ṁ from RNEA derivatives)",
-            worst,
-            RTOL * 10 * mdot_scale,
-            bool(worst <= RTOL * 10 * mdot_scale),
-            detail=f"max |Ṁ| = {mdot_scale:.4g}",
-        )
+@dataclass(frozen=True)
+class _Dynamics:
+    """Pinocchio's quantities at one sample (q, v, tau) and their term scales."""
+
+    q: FloatArray
+    v: FloatArray
+    tau: FloatArray
+    mass: FloatArray
+    coriolis_matrix: FloatArray
+    coriolis: FloatArray
+    gravity: FloatArray
+    accel: FloatArray  # ABA
+    back: FloatArray  # RNEA(q, v, ABA(q, v, tau))
+    via_crba: FloatArray  # M⁻¹(tau - C v - G) from CRBA and RNEA, NaN where M is singular
+    mass_inverse_abs: FloatArray  # |M⁻¹|
+    eigenvalues: FloatArray
+    mdot: FloatArray
+    mass_terms: FloatArray  # T^M
+    tau_terms: FloatArray  # T: the terms of M a + C v + G = tau, per joint
+    coriolis_terms: FloatArray  # the terms of Pinocchio's C v = RNEA(q, v, 0) - G
+    gravity_terms: FloatArray
+    velocity_terms: FloatArray  # T^D: of d(C v)/dv, and of C (its Christoffel form is half)
+    mdot_terms: FloatArray
+
+
+def _dynamics_at(
+    model: PinocchioModel, scales: TermScales, q: FloatArray, v: FloatArray, tau: FloatArray
+) -> _Dynamics:
+    mass = model.mass_matrix(q)
+    cmat = model.coriolis_matrix(q, v)
+    nle = model.nonlinear_effects(q, v)
+    gravity = model.gravity(q)
+    accel = model.forward_dynamics(q, v, tau)
+    back = model.inverse_dynamics(q, v, accel)
+    try:
+        inverse_abs = np.abs(np.linalg.inv(mass))
+        via_crba = np.linalg.solve(mass, tau - nle)
+    except np.linalg.LinAlgError:
+        logger.warning("M(q) is singular at q = %s", q)
+        inverse_abs = np.full_like(mass, np.inf)
+        via_crba = np.full_like(tau, np.nan)  # the check fails
+    mdot = mass_matrix_derivative(model, q, v)
+    scales.at(q)
+    zero = np.zeros(model.nv)
+    d_terms, p_terms = scales.derivatives(v)
+    return _Dynamics(
+        q=q,
+        v=v,
+        tau=tau,
+        mass=mass,
+        coriolis_matrix=cmat,
+        coriolis=nle - gravity,
+        gravity=gravity,
+        accel=accel,
+        back=back,
+        via_crba=via_crba,
+        mass_inverse_abs=inverse_abs,
+        eigenvalues=np.linalg.eigvalsh(mass),
+        mdot=mdot,
+        mass_terms=scales.mass_matrix(),
+        tau_terms=scales.torque(v, accel, tau),
+        coriolis_terms=scales.torque(v, zero),
+        gravity_terms=scales.torque(zero, zero),
+        velocity_terms=d_terms,
+        mdot_terms=d_terms + p_terms + p_terms.T,
     )
 
 
-def _dynamics_consistency(
-    report: VerificationReport,
-    model: PinocchioModel,
-    q: FloatArray,
-    v: FloatArray,
-    tau: FloatArray,
-) -> None:
-    back = np.empty_like(tau)
-    accel = np.empty_like(tau)
-    via_crba = np.full_like(tau, np.nan)  # stays NaN (check fails) where M is singular
-    condition = 1.0
-    for k, (qi, vi, ti) in enumerate(zip(q, v, tau)):
-        accel[k] = model.forward_dynamics(qi, vi, ti)
-        back[k] = model.inverse_dynamics(qi, vi, accel[k])
-        mass = model.mass_matrix(qi)
-        condition = max(condition, float(np.linalg.cond(mass)))
-        try:
-            via_crba[k] = np.linalg.solve(mass, ti - model.nonlinear_effects(qi, vi))
-        except np.linalg.LinAlgError:
-            logger.warning("M(q) is singular at q = %s", qi)
-    report.checks.append(_compare("RNEA(q, q̇, ABA(q, q̇, τ)) = τ", back, tau, RTOL * 10))
-    diff = np.abs(via_crba - accel)
-    worst = float(np.max(diff)) if np.all(np.isfinite(diff)) else float("inf")
-    tol = RTOL * condition * max(1.0, float(np.abs(accel).max()))
-    report.checks.append(
-        Check(
-            "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
-            worst,
-            tol,
-            bool(worst <= tol),
-            detail=f"tolerance scaled by the largest condition number of M, {condition:.3g}",
+_NAMES = {
+    "M": "closed form vs Pinocchio: M(q) (CRBA)",
+    "C": "closed form vs Pinocchio: C(q,q̇)q̇ (RNEA)",
+    "G": "closed form vs Pinocchio: G(q) (RNEA)",
+    "Cmat": "closed form vs Pinocchio: C(q,q̇) matrix (computeCoriolisMatrix)",
+    "FD": "closed form vs Pinocchio: forward dynamics (ABA)",
+    "sym": "Property I: M(q) symmetric",
+    "pd": "Property I: M(q) positive definite (min eigenvalue > 0)",
+    "II": "Property II: Ṁ - 2C skew-symmetric (Ṁ from RNEA derivatives)",
+    "rnea": "RNEA(q, q̇, ABA(q, q̇, τ)) = τ",
+    "aba": "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
+}
+
+
+class _Checks:
+    """The dynamics checks, accumulated sample by sample."""
+
+    def __init__(self, model: PinocchioModel, closed: PaperModel | None) -> None:
+        self.n = model.nv
+        self.closed = closed
+        self.scales = TermScales(model)
+        keys = ["M", "C", "G", "Cmat", "FD"] if closed is not None else []
+        self.worst = {key: _Worst() for key in [*keys, "sym", "II", "rnea", "aba"]}
+        self.pd: tuple[float, float, float] | None = None  # (ratio, rounding bound, λ_min)
+        self.eig_min = np.inf
+        self.eig_max = 0.0
+        self.norms: list[float] = []
+        self.mdot_max = 0.0
+        self.condition = 1.0
+        # Closed form, entry by entry: max error, max error / terms, max |value|.
+        self._entry: dict[str, list[float]] = {}
+
+    def add(self, s: _Dynamics) -> None:
+        n, w = self.n, self.worst
+        w["sym"].add(s.mass - s.mass.T, s.mass_terms, n)
+        # Positive definite: λ_min must exceed the eigenvalues' rounding error c n ε λ_max.
+        lam_min, lam_max = float(s.eigenvalues.min()), float(s.eigenvalues.max())
+        margin = float(rounding_bound(n)) * abs(lam_max)
+        ratio = margin / lam_min if lam_min > 0 else np.inf
+        if self.pd is None or not ratio <= self.pd[0]:
+            self.pd = (ratio, margin, lam_min)
+        self.eig_min, self.eig_max = min(self.eig_min, lam_min), max(self.eig_max, lam_max)
+        self.norms.append(float(np.abs(s.eigenvalues).max()))  # ||M||_2 of a symmetric M
+        with np.errstate(divide="ignore"):
+            self.condition = max(self.condition, lam_max / lam_min if lam_min > 0 else np.inf)
+        skew = s.mdot - 2.0 * s.coriolis_matrix
+        terms = s.mdot_terms + s.velocity_terms  # Ṁ, and 2C with C = ½ d(C v)/dv
+        w["II"].add(skew + skew.T, terms + terms.T, n)
+        self.mdot_max = max(self.mdot_max, float(np.abs(s.mdot).max()))
+        w["rnea"].add(s.back - s.tau, s.tau_terms, n)
+        w["aba"].add(s.via_crba - s.accel, s.mass_inverse_abs @ s.tau_terms, n)
+        if self.closed is not None:
+            self._add_closed_form(self.closed, s)
+
+    def _add_closed_form(self, closed: PaperModel, s: _Dynamics) -> None:
+        n, w = self.n, self.worst
+        q, v = s.q, s.v
+        mass_terms = np.abs(closed.mass_matrix_terms(q)).sum(axis=2)
+        coriolis_terms = np.abs(closed.coriolis_terms(q, v)).sum(axis=1)
+        gravity_terms = np.abs(closed.gravity_terms(q)).sum(axis=1)
+        m_terms = mass_terms + s.mass_terms
+        c_terms = coriolis_terms + s.coriolis_terms
+        g_terms = gravity_terms + s.gravity_terms
+        m_err = closed.mass_matrix(q) - s.mass
+        c_err = closed.coriolis(q, v) - s.coriolis
+        g_err = closed.gravity(q) - s.gravity
+        w["M"].add(m_err, m_terms, n)
+        w["C"].add(c_err, c_terms, n)
+        w["G"].add(g_err, g_terms, n)
+        cmat = closed.coriolis_matrix(q, v)
+        w["Cmat"].add(cmat - s.coriolis_matrix, 0.5 * s.velocity_terms + np.abs(cmat), n)
+        closed_tau = mass_terms @ np.abs(s.accel) + coriolis_terms + gravity_terms
+        w["FD"].add(
+            closed.forward_dynamics(q, v, s.tau) - s.accel,
+            s.mass_inverse_abs @ (s.tau_terms + closed_tau),
+            n,
         )
-    )
+        for i in range(3):
+            for j in range(3):
+                self._entry_add(f"M{i + 1}{j + 1}", m_err[i, j], m_terms[i, j], s.mass[i, j])
+        for i in range(3):
+            self._entry_add(f"C{i + 1}", c_err[i], c_terms[i], s.coriolis[i])
+        for i in range(3):
+            self._entry_add(f"G{i + 1}", g_err[i], g_terms[i], s.gravity[i])
+
+    def _entry_add(self, name: str, error: float, terms: float, value: float) -> None:
+        error = abs(float(error))
+        rel = error / terms if error > 0 else 0.0
+        old = self._entry.get(name, [0.0, 0.0, 0.0])
+        self._entry[name] = [max(old[0], error), max(old[1], rel), max(old[2], abs(float(value)))]
+
+    def results(self) -> list[Check]:
+        w = self.worst
+        checks = [w[key].check(_NAMES[key]) for key in ("M", "C", "G", "Cmat", "FD") if key in w]
+        checks.append(w["sym"].check(_NAMES["sym"]))
+        # Held as "the rounding error of the eigenvalues (error) stays below λ_min (tolerance)"
+        # at the sample nearest to failing; max_abs_error is how negative λ_min gets.
+        ratio, margin, lam_min = self.pd if self.pd is not None else (np.inf, 0.0, 0.0)
+        checks.append(
+            Check(
+                _NAMES["pd"],
+                max(0.0, -self.eig_min),
+                lam_min,
+                bool(ratio < 1.0),
+                None,
+                f"mu1 = {self.eig_min:.6g}, mu2 = {self.eig_max:.6g} (eq. 2, over the samples); "
+                f"min eigenvalue > {SAFETY:g} nv ε max eigenvalue",
+                margin,
+                ratio,
+            )
+        )
+        checks.append(w["II"].check(_NAMES["II"], detail=f"max |Ṁ| = {self.mdot_max:.4g}"))
+        checks.append(w["rnea"].check(_NAMES["rnea"]))
+        checks.append(
+            w["aba"].check(
+                _NAMES["aba"],
+                detail="tolerance through |M⁻¹| (largest condition number of M "
+                f"{self.condition:.3g})",
+            )
+        )
+        return checks
+
+    def entries(self) -> list[dict[str, Any]]:
+        return [
+            {"entry": name, "max_abs_error": e, "max_rel_error": r, "max_abs_value": value}
+            for name, (e, r, value) in self._entry.items()
+        ]
+
+    def bounds(self) -> dict[str, float]:
+        norms = np.array(self.norms)
+        return {
+            "mu1": float(self.eig_min),
+            "mu2": float(self.eig_max),
+            "norm_min": float(norms.min()),
+            "norm_max": float(norms.max()),
+        }
+
+
+# Forward kinematics against yourdfpy.
+
+
+class _YourdfpyKinematics:
+    """Placements of every link from yourdfpy's own joint transforms, composed from the root.
+
+    yourdfpy's ``get_transform`` goes through trimesh's scene graph, which orders each matrix
+    chain by dynamic programming (``numpy.linalg.multi_dot``): cubic in the depth, ~5 s per
+    configuration of a 128-link chain. Composing yourdfpy's per-joint transforms
+    (``URDF._forward_kinematics_joint``: origin times the joint motion, mimic joints included)
+    from the root is linear in the links and keeps the check independent of Pinocchio.
+    """
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        children: dict[str, list[Any]] = {}
+        for joint in robot.robot.joints:
+            children.setdefault(joint.parent, []).append(joint)
+            if joint.axis is not None and joint.type == "prismatic":
+                # urdfdom (and so Pinocchio) normalizes the axis, as the URDF spec asks;
+                # yourdfpy would translate by q times the axis as written.
+                joint.axis = np.asarray(joint.axis, dtype=np.float64) / np.linalg.norm(joint.axis)
+        child_links = {joint.child for joint in robot.robot.joints}
+        self.roots = [link.name for link in robot.robot.links if link.name not in child_links]
+        self.order: list[Any] = []  # joints, each after the joint of its parent link
+        self.depth = dict.fromkeys(self.roots, 0)
+        stack = list(self.roots)
+        while stack:
+            link = stack.pop()
+            for joint in children.get(link, []):
+                self.order.append(joint)
+                self.depth[joint.child] = self.depth[link] + 1
+                stack.append(joint.child)
+
+    def placements(
+        self, configuration: Mapping[str, float]
+    ) -> tuple[dict[str, FloatArray], dict[str, float]]:
+        """World placement (4x4) of every link, and the length of the path to it in [m]."""
+        robot = self.robot
+        robot.update_cfg(dict(configuration))  # without a scene graph: sets the joint values
+        placement = {root: np.eye(4) for root in self.roots}
+        length = dict.fromkeys(self.roots, 0.0)
+        for joint in self.order:
+            matrix, value = robot._forward_kinematics_joint(joint)
+            placement[joint.child] = placement[joint.parent] @ matrix
+            travel = 0.0
+            if joint.type == "prismatic":
+                travel = abs(float(np.ravel(value)[0]))
+            offset = 0.0 if joint.origin is None else float(np.linalg.norm(joint.origin[:3, 3]))
+            length[joint.child] = length[joint.parent] + offset + travel
+        return placement, length
 
 
 def _kinematics_checks(
-    report: VerificationReport,
     model: PinocchioModel,
     path: Path,
     package_dirs: Sequence[str | Path] | None,
     q: FloatArray,
     closed: PaperModel | None,
-) -> None:
+) -> list[Check]:
     from .urdf import load_yourdfpy
 
-    robot = load_yourdfpy(path, package_dirs)
-    n = min(len(q), 200)
-    worst = 0.0
-    worst_link = ""
-    reach = 1.0
-    for qi in q[:n]:
-        x = model.tangent_coordinates(qi)
-        cfg = _yourdfpy_configuration(model, robot, x)
-        robot.update_cfg(cfg)
-        for link, placement in model.frame_placements(qi).items():
-            if link not in robot.link_map:
-                continue
-            other = robot.get_transform(frame_to=link)
-            error = float(np.abs(placement - other).max())
-            reach = max(reach, float(np.abs(placement[:3, 3]).max()))
-            if error > worst:
-                worst, worst_link = error, link
-    report.checks.append(
-        Check(
-            "FK: Pinocchio vs yourdfpy, every link placement",
-            worst,
-            RTOL * 10 * reach,
-            bool(worst <= RTOL * 10 * reach),
-            detail=f"{n} configurations; worst link {worst_link or '-'}",
-        )
-    )
-    if closed is None:
-        return
+    robot = load_yourdfpy(path, package_dirs, build_scene_graph=False)
+    kinematics = _YourdfpyKinematics(robot)
+    n = min(len(q), FK_SAMPLES)
+    links = _Worst()
     frames = ("link1", "link2", "link3", "tip")
-    worst = 0.0
+    planar = _Worst()
     for qi in q[:n]:
-        ours = closed.joint_positions(qi)
-        theirs = np.array([model.frame_position(qi, f) for f in frames])
-        robot.update_cfg(dict(zip(closed.joint_names, qi)))
-        yours = np.array([robot.get_transform(frame_to=f)[:3, 3] for f in frames])
-        worst = max(worst, float(np.abs(ours - theirs).max()), float(np.abs(ours - yours).max()))
-    report.checks.append(
-        Check(
-            "FK: closed-form planar vs Pinocchio vs yourdfpy (joints and tip)",
-            worst,
-            RTOL * 10,
-            bool(worst <= RTOL * 10),
-            detail=f"{n} configurations",
+        theirs, length = kinematics.placements(_yourdfpy_configuration(model, robot, qi))
+        ours = model.frame_placements(qi)
+        names = [name for name in ours if name in theirs]
+        a = np.array([ours[name] for name in names])[:, :3, :]
+        b = np.array([theirs[name] for name in names])[:, :3, :]
+        # Each joint on the path composes two transforms (its origin and its motion).
+        depth = 2.0 * np.array([kinematics.depth[name] for name in names], dtype=np.float64)
+        size = np.array([length[name] for name in names])
+        # Rotation entries against c d ε, translations against c d ε L (module docstring).
+        terms = np.ones_like(a)
+        terms[:, :, 3] = size[:, None]
+        labels = np.broadcast_to(np.array(names, dtype=object)[:, None, None], a.shape)
+        links.add(a - b, terms, depth[:, None, None], labels=labels)
+        if closed is not None:
+            points = closed.joint_positions(qi)
+            pinocchio = np.array([model.frame_position(qi, f) for f in frames])
+            yours = np.array([theirs[f][:3, 3] for f in frames])
+            scale = np.array([length[f] for f in frames])[:, None]
+            deep = 2.0 * np.array([kinematics.depth[f] for f in frames], dtype=np.float64)[:, None]
+            planar.add(points - pinocchio, scale, deep)
+            planar.add(points - yours, scale, deep)
+    checks = [
+        links.check(
+            "FK: Pinocchio vs yourdfpy, every link placement",
+            detail=f"{n} configurations; worst link {links.label or '-'}",
         )
-    )
+    ]
+    if closed is not None:
+        checks.append(
+            planar.check(
+                "FK: closed-form planar vs Pinocchio vs yourdfpy (joints and tip)",
+                detail=f"{n} configurations",
+            )
+        )
+    return checks
 
 
-def _yourdfpy_configuration(model: PinocchioModel, robot: Any, x: FloatArray) -> dict[str, float]:
+def _yourdfpy_configuration(model: PinocchioModel, robot: Any, q: FloatArray) -> dict[str, float]:
+    """Joint values for yourdfpy; a continuous joint's angle is atan2 of its (cos, sin).
+
+    (Not ``model.tangent_coordinates``: Pinocchio's SO(2) difference is off by up to 8e-13
+    rad near ±π, which would show as an FK error of 80 ε.)
+    """
     cfg = {name: float(value) for name, value in model.locked_joints.items()}
     for joint_id, joint in enumerate(model.model.joints[1:], start=1):
         name = model.model.names[joint_id]
         if name in robot.joint_map and joint.nv == 1:
-            cfg[name] = float(x[joint.idx_v])
+            if joint.nq == 2:
+                cfg[name] = float(np.arctan2(q[joint.idx_q + 1], q[joint.idx_q]))
+            else:
+                cfg[name] = float(q[joint.idx_q])
     return {k: v for k, v in cfg.items() if k in robot.actuated_joint_names}
 
 
@@ -477,7 +817,7 @@ def find_errata(
     # The coefficients: a2 is the only one printed wrong.
     for name, value in printed.coefficients.items():
         error = abs(value - corrected.coefficients[name])
-        if error > RTOL * max(1.0, abs(value)):
+        if error > rounding_bound(1) * max(abs(value), abs(corrected.coefficients[name])):
             affected = [
                 f"M{i + 1}{j + 1}"
                 for i in range(3)
@@ -514,13 +854,17 @@ def find_errata(
     def by_terms(
         entry: str, ours: FloatArray, theirs: FloatArray, ref: FloatArray, factors: Sequence[str]
     ) -> None:
-        entry_error = float(np.max(np.abs(ours.sum(axis=1) - ref)))
-        if entry_error <= RTOL * max(1.0, float(np.max(np.abs(ref)))):
+        # Wrong where it differs beyond the rounding of its terms (the module's rule).
+        bound = rounding_bound(3)
+        entry_errors = np.abs(ours.sum(axis=1) - ref)
+        entry_error = float(np.max(entry_errors))
+        if np.all(entry_errors <= bound * (np.abs(ours) + np.abs(theirs)).sum(axis=1)):
             return
         for column, factor in enumerate(factors):
-            term_error = float(np.max(np.abs(ours[:, column] - theirs[:, column])))
-            if term_error <= RTOL * max(1.0, float(np.max(np.abs(theirs[:, column])))):
+            term_errors = np.abs(ours[:, column] - theirs[:, column])
+            if np.all(term_errors <= bound * (np.abs(ours[:, column]) + np.abs(theirs[:, column]))):
                 continue
+            term_error = float(np.max(term_errors))
             shown, right = _PRINTED_TERMS.get((entry, factor), ("?", "?"))
             errata.append(
                 Erratum(

@@ -21,7 +21,9 @@ def register(subparsers: Any) -> None:
         description="Compare the paper's closed-form M, C and G (eq. 19) with Pinocchio's CRBA, "
         "RNEA and ABA over seeded random states, check Properties I and II, RNEA/ABA "
         "consistency and forward kinematics against yourdfpy, and list every typo of the "
-        "printed model. With --urdf, run the checks that need no closed form on that arm.",
+        "printed model. With --urdf, run the checks that need no closed form on that arm. "
+        "Each tolerance scales with the magnitude of the terms it compares (see "
+        "tsmc_pin.verify), so light, heavy and long arms are held to the same standard.",
     )
     add_urdf_arguments(parser)
     add_lock_argument(parser)
@@ -60,10 +62,11 @@ def run(args: argparse.Namespace) -> int:
     print()
     print(
         format_table(
-            ["check", "max abs error", "tolerance", "passed"],
-            [(c.name, c.max_abs_error, c.tolerance, c.passed) for c in report.checks],
+            ["check", "error", "tolerance", "error/tol", "passed"],
+            [(c.name, c.error, c.tolerance, c.ratio, c.passed) for c in report.checks],
         )
     )
+    print("(at each check's worst entry; a tolerance is 16 nv ε x the size of the terms compared)")
     details = [(c.name, c.detail) for c in report.checks if c.detail]
     if report.bounds:
         b = report.bounds
@@ -78,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         print("\nClosed form (corrected) vs Pinocchio, entry by entry:")
         print(
             format_table(
-                ["entry", "max abs error", "max rel error", "max |value|"],
+                ["entry", "max abs error", "max error/terms", "max |value|"],
                 [
                     (e["entry"], e["max_abs_error"], e["max_rel_error"], e["max_abs_value"])
                     for e in report.entries
