@@ -5,6 +5,13 @@ binds its ZeroMQ socket to 127.0.0.1 but its web server to *every* interface: to
 ``Application.listen(port)`` is called without an address. Anyone on the network could then
 watch the scene. This module runs the same bridge with the web server bound to 127.0.0.1 too.
 
+Binding to loopback does not stop a web page from reading the scene through DNS rebinding
+(``evil.example`` resolving to 127.0.0.1 makes the page same-origin with the server, so the
+browser's own cross-origin rule and tornado's Origin check both pass). So every HTTP request
+and websocket upgrade must also name the server by a loopback host and its own port
+(``Host: 127.0.0.1:PORT``, ``localhost:PORT`` or ``[::1]:PORT``, see :func:`is_loopback_host`);
+anything else is answered ``421 Misdirected Request`` with no scene data.
+
 Run as ``python -m tsmc_pin.viz_server`` it prints ``zmq_url=...`` and ``web_url=...`` and
 serves until SIGINT or SIGTERM, or until the process that started it is gone (so that a killed
 parent leaves no server behind). :class:`MeshcatServer` starts and stops it.
@@ -30,6 +37,8 @@ logger = logging.getLogger(__name__)
 
 #: The only address the server listens on.
 LOOPBACK = "127.0.0.1"
+#: Host names a request may give the web server (with its port): no DNS name but localhost.
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 
 #: Seconds to wait for the server to print its URLs, and for it to stop.
 START_TIMEOUT = 30.0
@@ -191,6 +200,18 @@ def import_meshcat() -> Any:
     return meshcat
 
 
+def is_loopback_host(host: str | None, port: int | None) -> bool:
+    """Whether an HTTP ``Host`` header names this server: a loopback name and its port.
+
+    Args:
+        host: The ``Host`` header as received (None when missing).
+        port: The port the server listens on (None before it listens: nothing is accepted).
+    """
+    if host is None or port is None:
+        return False
+    return host.strip().lower() in {f"{name}:{port}" for name in LOOPBACK_HOSTS}
+
+
 def _is_loopback_url(url: str) -> bool:
     return url.startswith((f"tcp://{LOOPBACK}:", "tcp://localhost:", "ipc://"))
 
@@ -256,18 +277,38 @@ def connect(zmq_url: str, *, timeout: float = 10.0) -> Any:
 
 def _serve(zmq_url: str | None, parent_pid: int | None) -> None:
     import tornado.ioloop
+    import tornado.web
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class Misdirected(tornado.web.RequestHandler):  # type: ignore[misc]
+        """Any request that does not name the server by a loopback host and its port."""
+
+        def prepare(self) -> None:
+            print(f"refused a request for Host {self.request.host!r}", file=sys.stderr)
+            self.set_status(421)
+            self.set_header("Content-Type", "text/plain; charset=utf-8")
+            self.finish("421 Misdirected Request: this viewer answers to 127.0.0.1 only\n")
 
     class LoopbackBridge(ZMQWebSocketBridge):  # type: ignore[misc]
         def make_app(self) -> Any:
             app = super().make_app()
-            listen = app.listen
+            listen, find_handler = app.listen, app.find_handler
+            listening: dict[str, int] = {}
 
             def listen_on_loopback(port: int, **kwargs: Any) -> Any:
                 kwargs["address"] = LOOPBACK
-                return listen(port, **kwargs)
+                server = listen(port, **kwargs)
+                listening["port"] = port  # only once bound: the port the Host must name
+                return server
+
+            def find_loopback_handler(request: Any, **kwargs: Any) -> Any:
+                # Before routing, so no handler (static files, the scene's websocket) runs.
+                if not is_loopback_host(request.headers.get("Host"), listening.get("port")):
+                    return app.get_handler_delegate(request, Misdirected)
+                return find_handler(request, **kwargs)
 
             app.listen = listen_on_loopback
+            app.find_handler = find_loopback_handler
             return app
 
     with contextlib.redirect_stdout(sys.stderr):  # the bridge prints; stdout carries the URLs
