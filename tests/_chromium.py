@@ -6,6 +6,17 @@ profile folder, and is driven through a websocket with tornado's client (tornado
 dependency of meshcat). Debian's ``chromium`` package is enough.
 
 WebGL runs on SwiftShader (software), so the tests need no GPU and no display.
+
+Nothing of a browser outlives the test session. Each :class:`Chromium` starts in a new session
+(its own process group) under ``setpriv --pdeathsig KILL`` where available (it dies with the
+test process, even on SIGKILL), with ``TSMC_PIN_CHROMIUM_RUN`` (this run) and
+``TSMC_PIN_CHROMIUM_INSTANCE`` in its environment, which every process it starts inherits,
+including those that leave the group (Chromium's crashpad handlers double-fork into their own
+sessions). :meth:`Chromium.close` kills the group and every process carrying its instance
+mark, then removes the profile; it runs on every path out of a ``with`` block (failures,
+timeouts, KeyboardInterrupt), and :func:`pytest_sessionfinish` (imported by
+``tests/conftest.py``) closes what is still open at the end of the session, kills any process
+of this run still alive and fails the session if it had to.
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ import contextlib
 import io
 import json
 import os
+import secrets
 import shutil
 import signal
 import subprocess
@@ -23,6 +35,20 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+#: Marks every browser process of this test run (inherited by all they start).
+RUN_VARIABLE = "TSMC_PIN_CHROMIUM_RUN"
+#: Marks the processes of one :class:`Chromium`.
+INSTANCE_VARIABLE = "TSMC_PIN_CHROMIUM_INSTANCE"
+#: This run's mark (an outer test may set it to find what an inner run left).
+RUN = os.environ.get(RUN_VARIABLE) or f"{os.getpid()}-{secrets.token_hex(8)}"
+#: Prefix of the profile folders (in the temporary folder).
+PROFILE_PREFIX = "tsmc-pin-chromium-"
+#: Seconds the browser gets to close itself before it is killed.
+CLOSE_TIMEOUT = 5.0
+
+_open: set[Chromium] = set()  # started and not closed
+_profiles: set[str] = set()  # every profile this run made
 
 #: Executables tried in order (``TSMC_PIN_CHROMIUM`` overrides).
 CANDIDATES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
@@ -79,19 +105,38 @@ class Chromium:
         from tornado.websocket import websocket_connect
 
         self.timeout = timeout
-        self._profile = tempfile.mkdtemp(prefix="tsmc-pin-chromium-")
+        self.instance = f"{RUN}-{secrets.token_hex(4)}"
+        self._closed = False
+        self._ws: Any = None
+        self._profile = tempfile.mkdtemp(prefix=PROFILE_PREFIX)
+        _profiles.add(self._profile)
         self._log = open(Path(self._profile) / "chromium.log", "wb")
-        self.process = subprocess.Popen(
-            [executable, *FLAGS, f"--user-data-dir={self._profile}", "about:blank"],
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,  # its own process group: close() ends all its children
-        )
+        env = {
+            **os.environ,
+            RUN_VARIABLE: RUN,
+            INSTANCE_VARIABLE: self.instance,
+            # Chromium's crash handler keeps its database under the config folder, not the
+            # profile: keep it in the profile too, so that nothing outlives close().
+            "XDG_CONFIG_HOME": str(Path(self._profile) / "xdg-config"),
+            "XDG_CACHE_HOME": str(Path(self._profile) / "xdg-cache"),
+        }
+        command = [executable, *FLAGS, f"--user-data-dir={self._profile}", "about:blank"]
+        setpriv = shutil.which("setpriv")
+        if setpriv is not None:  # the browser dies with this process, however it ends
+            command = [setpriv, "--pdeathsig", "KILL", "--", *command]
         self._loop = asyncio.new_event_loop()
         self._next_id = 0
         self.events: list[dict[str, Any]] = []
         try:
+            self.process = subprocess.Popen(
+                command,
+                stdin=subprocess.DEVNULL,
+                stdout=self._log,
+                stderr=self._log,
+                env=env,
+                start_new_session=True,  # its own process group: close() ends all its children
+            )
+            _open.add(self)
             url = self._browser_url()
             self._ws = self._run(lambda: websocket_connect(url, max_message_size=512 * 2**20))
         except BaseException:
@@ -133,15 +178,25 @@ class Chromium:
             raise CdpError(f"the DevTools connection closed: {self.log()}")
         return json.loads(message)
 
-    def call(self, method: str, session: str | None = None, **params: Any) -> dict[str, Any]:
-        """Send one DevTools command and return its result (events are kept in ``events``)."""
+    def call(
+        self,
+        method: str,
+        session: str | None = None,
+        *,
+        wait: float | None = None,
+        **params: Any,
+    ) -> dict[str, Any]:
+        """Send one DevTools command and return its result (events are kept in ``events``).
+
+        ``wait`` is the timeout of this call in [s] (default: the browser's ``timeout``).
+        """
         self._next_id += 1
         message: dict[str, Any] = {"id": self._next_id, "method": method, "params": params}
         if session is not None:
             message["sessionId"] = session
-        self._run(lambda: self._ws.write_message(json.dumps(message)))
+        self._run(lambda: self._ws.write_message(json.dumps(message)), wait)
         while True:
-            reply = self._receive()
+            reply = self._receive(wait)
             if reply.get("id") == self._next_id:
                 if "error" in reply:
                     raise CdpError(f"{method}: {reply['error']}")
@@ -184,33 +239,56 @@ class Chromium:
         return page
 
     def close(self) -> None:
-        """Close the browser and end every process it started; remove its profile."""
+        """Close the browser and end every process it started; remove its profile.
+
+        Idempotent. The browser is asked to close (for up to :data:`CLOSE_TIMEOUT`), then its
+        process group and every process with its instance mark are killed, whatever happened
+        before (a second Ctrl-C during the polite part still reaches the kill).
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            process = getattr(self, "process", None)
+            if process is not None and process.poll() is None and self._ws is not None:
+                with contextlib.suppress(Exception):
+                    self.call("Browser.close", wait=CLOSE_TIMEOUT)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    process.wait(CLOSE_TIMEOUT)
+        finally:
+            self._kill()
+            _open.discard(self)
+
+    def _kill(self) -> None:
+        process = getattr(self, "process", None)
+        if process is not None:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(process.pid, signal.SIGKILL)  # the group of the browser we started
+        for pid in marked_processes(INSTANCE_VARIABLE, self.instance):  # those that left it
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+        if process is not None:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(10)
+        if self._ws is not None:
+            with contextlib.suppress(Exception):
+                self._ws.close()
         with contextlib.suppress(Exception):
-            self.call("Browser.close")
-        if self.process.poll() is None:
-            try:
-                self.process.wait(10)
-            except subprocess.TimeoutExpired:
-                pass
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.process.pid, signal.SIGKILL)  # the group of the browser we started
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            self.process.wait(10)
-        with contextlib.suppress(Exception):
-            self._ws.close()
-        self._loop.close()
+            self._loop.close()
         self._log.close()
-        shutil.rmtree(self._profile, ignore_errors=True)
+        _remove_profile(self._profile)
 
     def leftovers(self) -> list[int]:
-        """Process ids still in the browser's process group (none after :meth:`close`)."""
-        found = []
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            with contextlib.suppress(OSError, IndexError, ValueError):
-                fields = stat.read_text().rsplit(") ", 1)[1].split()
-                if int(fields[2]) == self.process.pid and fields[0] != "Z":
-                    found.append(int(stat.parent.name))
-        return found
+        """Live processes of this browser: its process group and its marked processes."""
+        found = set(marked_processes(INSTANCE_VARIABLE, self.instance))
+        process = getattr(self, "process", None)
+        if process is not None:
+            for stat in Path("/proc").glob("[0-9]*/stat"):
+                with contextlib.suppress(OSError, IndexError, ValueError):
+                    fields = stat.read_text().rsplit(") ", 1)[1].split()
+                    if int(fields[2]) == process.pid and fields[0] != "Z":
+                        found.add(int(stat.parent.name))
+        return sorted(found)
 
     def __enter__(self) -> Chromium:
         return self
@@ -305,3 +383,91 @@ class Page:
 
         data = self.call("Page.captureScreenshot", format="png")["data"]
         return Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB")
+
+
+def _remove_profile(profile: str) -> None:
+    for _ in range(3):  # a process killed a moment ago may still be writing into it
+        shutil.rmtree(profile, ignore_errors=True)
+        if not os.path.exists(profile):
+            return
+        time.sleep(0.2)
+
+
+def marked_processes(variable: str, value: str) -> list[int]:
+    """Live (not zombie) processes whose environment has ``variable=value``.
+
+    Reads ``/proc/PID/environ``, so it sees the processes of this user (all, as root); an empty
+    list where there is no ``/proc``.
+    """
+    needle = f"{variable}={value}".encode()
+    found = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        pid = int(entry.name)
+        if pid == os.getpid():
+            continue
+        with contextlib.suppress(OSError, IndexError):
+            if (entry / "stat").read_text().rsplit(") ", 1)[1].split()[0] == "Z":
+                continue
+            if needle in (entry / "environ").read_bytes().split(b"\0"):
+                found.append(pid)
+    return found
+
+
+def _describe(pid: int) -> str:
+    try:
+        command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+    except OSError:
+        return str(pid)
+    return f"{pid} {command.decode(errors='replace')[:120]}"
+
+
+def end_of_session(interrupted: bool = False) -> list[str]:
+    """Close what the tests left open, kill this run's survivors; say what had to be done.
+
+    Returns:
+        One line per problem (empty when the tests cleaned up after themselves): browsers
+        still open (not a problem after an interrupted run), processes of this run still alive
+        after every browser was closed, profiles not removed.
+    """
+    problems = []
+    still_open = list(_open)
+    for browser in still_open:
+        browser.close()
+    if still_open and not interrupted:
+        problems.append(f"{len(still_open)} Chromium still open at the end of the session")
+    alive = marked_processes(RUN_VARIABLE, RUN)
+    if alive:
+        problems.append(
+            "Chromium processes of this run still alive (killed now): "
+            + "; ".join(_describe(pid) for pid in alive)
+        )
+        for pid in alive:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+    left = sorted(p for p in _profiles if os.path.exists(p))
+    for profile in left:
+        _remove_profile(profile)
+    if left:
+        problems.append("Chromium profiles not removed (removed now): " + ", ".join(left))
+    return problems
+
+
+def pytest_sessionfinish(session: Any, exitstatus: int) -> None:
+    """A pytest hook (``tests/conftest.py`` imports it): no browser outlives the session."""
+    import pytest
+
+    if not _profiles:
+        return  # no browser was started in this session
+    problems = end_of_session(interrupted=exitstatus == pytest.ExitCode.INTERRUPTED)
+    if not problems:
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.ensure_newline()
+    for line in problems:
+        if reporter is not None:
+            reporter.write_line(f"tsmc_pin browser harness: {line}", red=True, bold=True)
+        else:  # pragma: no cover - pytest always has a terminal reporter unless -p no:terminal
+            print(f"tsmc_pin browser harness: {line}", flush=True)
+    if session.exitstatus == pytest.ExitCode.OK:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _chromium import pytest_sessionfinish  # noqa: F401  (a hook: no browser outlives the run)
 
 import tsmc_pin as tp
 
