@@ -472,9 +472,9 @@ def _dynamics_at(
     gravity = model.gravity(q)
     accel = model.forward_dynamics(q, v, tau)
     back = model.inverse_dynamics(q, v, accel)
-    try:
-        inverse_abs = np.abs(np.linalg.inv(mass))
-        via_crba = np.linalg.solve(mass, tau - nle)
+    try:  # one LU factorization for the solve and for |M⁻¹| (its columns solve M x = e_j)
+        solved = np.linalg.solve(mass, np.column_stack([tau - nle, np.eye(model.nv)]))
+        via_crba, inverse_abs = solved[:, 0], np.abs(solved[:, 1:])
     except np.linalg.LinAlgError:
         logger.warning("M(q) is singular at q = %s", q)
         inverse_abs = np.full_like(mass, np.inf)
