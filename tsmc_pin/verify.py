@@ -27,12 +27,12 @@ epsilon), so every check holds its error, entry by entry, to
     tolerance = c · n · ε · T,        c = SAFETY = 16,
 
 where n is the depth of the computation (the number of joints nv: the recursive algorithms
-pass once per joint; 2 per joint on the path to a link for forward kinematics, its origin and
-its motion) and T the **magnitude of the terms** of that entry at that sample. T is never the
-size of the result, which can cancel while its terms are large (a heavy arm's RNEA error is ~ε
-times its gravity torques, not times the joint torque), and never a floor of 1 in some unit,
-which lets a light arm pass anything and fails a heavy one. The term scales
-(:class:`TermScales`, an RNEA run on absolute values, with path lengths as levers):
+pass once per joint; for forward kinematics 4 per joint on the path to the link: its origin
+and motion matrices and two products) and T the **magnitude of the terms** of that entry at
+that sample. T is never the size of the result, which can cancel while its terms are large (a
+heavy arm's RNEA error is ~ε times its gravity torques, not times the joint torque), and never
+a floor of 1 in some unit, which lets a light arm pass anything and fails a heavy one. The
+term scales (:class:`TermScales`, an RNEA run on absolute values, path lengths as levers):
 
 * τ = M a + C q̇ + G, joint i: T_i = Σ_k A_ik N_k + B_ik F_k + |τ_i|, where F_k and N_k bound
   the force and torque on body k (inertial, velocity-product and weight terms) and A, B the
@@ -53,9 +53,9 @@ which lets a light arm pass anything and fails a heavy one. The term scales
 
 The rule is invariant under a change of units: scaling every mass by 1e6, or every length by
 1e-3, scales every error and its tolerance alike, so a 1e-3 kg arm and a 1e6 kg one, or a
-2-joint and a 128-joint chain, are held to the same relative standard. Measured on ~100 arms
+2-joint and a 128-joint chain, are held to the same relative standard. Measured on ~250 arms
 (generated chains of 1 to 128 joints and 1e-3 to 1e6 kg, example-robot-data's arms), the
-errors use at most 7 % of their tolerance (FK 12 %), while a relative fault of 1e-10 in a
+errors use at most 7 % of their tolerance (FK 9 %), while a relative fault of 1e-10 in a
 term fails its check. Each :class:`Check` reports the error and tolerance at its worst entry
 (largest error / tolerance, ``ratio``), the largest absolute error, and the largest error
 relative to its term scale (``max_rel_error``: a few ε for a sound computation).
@@ -718,8 +718,8 @@ def _kinematics_checks(
         names = [name for name in ours if name in theirs]
         a = np.array([ours[name] for name in names])[:, :3, :]
         b = np.array([theirs[name] for name in names])[:, :3, :]
-        # Each joint on the path composes two transforms (its origin and its motion).
-        depth = 2.0 * np.array([kinematics.depth[name] for name in names], dtype=np.float64)
+        # Each joint on the path: two matrices made (origin, motion) and two products.
+        depth = 4.0 * np.array([kinematics.depth[name] for name in names], dtype=np.float64)
         size = np.array([length[name] for name in names])
         # Rotation entries against c d ε, translations against c d ε L (module docstring).
         terms = np.ones_like(a)
@@ -731,7 +731,7 @@ def _kinematics_checks(
             pinocchio = np.array([model.frame_position(qi, f) for f in frames])
             yours = np.array([theirs[f][:3, 3] for f in frames])
             scale = np.array([length[f] for f in frames])[:, None]
-            deep = 2.0 * np.array([kinematics.depth[f] for f in frames], dtype=np.float64)[:, None]
+            deep = 4.0 * np.array([kinematics.depth[f] for f in frames], dtype=np.float64)[:, None]
             planar.add(points - pinocchio, scale, deep)
             planar.add(points - yours, scale, deep)
     checks = [
