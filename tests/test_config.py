@@ -114,7 +114,6 @@ torque_limits = 2.0
         ("[uncertainty]\nseed = -3\n", "seed"),
         ("[uncertainty]\nnoise = -1e-4\n", "noise"),
         ("[model]\nlocked_joints = 3\n", "locked_joints"),
-        ("this is = not [toml\n", "readable TOML"),
     ],
 )
 def test_bad_files_are_refused(tmp_path: Path, text: str, match: str) -> None:
@@ -122,9 +121,11 @@ def test_bad_files_are_refused(tmp_path: Path, text: str, match: str) -> None:
         load_scenario(_write(tmp_path, text))
 
 
-def test_missing_file_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(tp.ParameterError, match="an existing TOML file"):
+def test_missing_and_unparsable_files_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(tp.InputError, match="no such file"):
         load_scenario(tmp_path / "none.toml")
+    with pytest.raises(tp.InputError, match="not valid TOML"):
+        load_scenario(_write(tmp_path, "this is = not [toml\n"))
 
 
 def test_defaults_on_the_paper_urdf() -> None:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tsmc_pin.cli import main
-from tsmc_pin.errors import ParameterError
+from tsmc_pin.errors import InputError, ParameterError
 from tsmc_pin.sweep import (
     NOMINAL,
     RunOutput,
@@ -103,10 +103,10 @@ def test_bad_config_names_the_value(data, name):
 
 
 def test_bad_toml_file(tmp_path):
-    with pytest.raises(ParameterError, match="existing TOML"):
+    with pytest.raises(InputError, match="no such file"):
         SweepConfig.from_toml(tmp_path / "missing.toml")
     (tmp_path / "bad.toml").write_text("[sweep\nsamples = 3\n")
-    with pytest.raises(ParameterError, match="readable TOML"):
+    with pytest.raises(InputError, match="not valid TOML"):
         SweepConfig.from_toml(tmp_path / "bad.toml")
 
 

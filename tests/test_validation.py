@@ -52,8 +52,8 @@ def test_as_vector() -> None:
 
 
 def test_as_finite_and_as_positive() -> None:
-    assert as_finite("t", "2.5") == 2.5
-    for bad in (NAN, INF, -INF, None, "x", [1.0]):
+    assert as_finite("t", np.float32(2.5)) == 2.5
+    for bad in (NAN, INF, -INF, None, "x", "2.5", True, np.bool_(False), 1j, [1.0]):
         with pytest.raises(tp.ParameterError, match=r"^t = .*a finite number"):
             as_finite("t", bad)
     assert as_positive("dt", 1e-3, unit="s") == 1e-3
@@ -155,9 +155,9 @@ def test_unknown_law_is_refused(arm: tp.PinocchioModel) -> None:
         ({"q0": [0.0, 0.0]}, "q0", "a scalar or 3 numbers (got shape (2,))"),
         ({"q0": [0.0, INF, 0.0]}, "q0", "finite numbers"),
         ({"v0": NAN}, "v0", "finite numbers"),
-        ({"noise": [1e-3, 1e-3]}, "noise", ">= 0, a scalar or 3 numbers (got shape (2,))"),
-        ({"noise": INF}, "noise", ">= 0, finite numbers"),
-        ({"noise": -1e-3}, "noise", ">= 0"),
+        ({"noise": [1e-3, 1e-3]}, "noise", "[0, 1], a scalar or 3 numbers (got shape (2,))"),
+        ({"noise": INF}, "noise", "[0, 1], finite numbers"),
+        ({"noise": -1e-3}, "noise", "[0, 1]"),
         ({"noise": 1e-3, "seed": -1}, "seed", "None or an integer >= 0"),
         ({"noise": 1e-3, "seed": "abc"}, "seed", "None or an integer >= 0"),
         ({"torque_limits": NAN}, "torque_limits", "> 0, finite numbers"),

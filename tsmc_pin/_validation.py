@@ -23,12 +23,16 @@ def as_vector(name: str, value: Any, size: int, *, broadcast: bool = False) -> F
         broadcast: Accept a scalar and repeat it ``size`` times.
 
     Raises:
-        ParameterError: If the value is not numeric, has the wrong size or is not finite.
+        ParameterError: If the value is not numeric (booleans and strings are not numbers),
+            is ragged, has the wrong size or is not finite.
     """
     try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as err:  # ragged nested lists
         raise ParameterError(name, value, f"a vector of {size} numbers") from err
+    if raw.dtype.kind not in "iuf":  # bool, str, object (dicts, mixed lists), complex, ...
+        raise ParameterError(name, value, f"a vector of {size} numbers")
+    array = raw.astype(np.float64)
     if array.ndim == 0 and broadcast:
         array = np.full(size, float(array))
     if array.shape != (size,):
@@ -43,8 +47,10 @@ def as_finite(name: str, value: Any) -> float:
     """Return ``value`` as a finite float.
 
     Raises:
-        ParameterError: If the value is not a finite number.
+        ParameterError: If the value is not a finite number (booleans and strings are not).
     """
+    if isinstance(value, (bool, np.bool_, str, bytes, complex, np.complexfloating)):
+        raise ParameterError(name, value, "a finite number")
     try:
         number = float(value)
     except (TypeError, ValueError) as err:

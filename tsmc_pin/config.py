@@ -45,35 +45,65 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import schema
 from ._validation import as_finite
 from .errors import ParameterError
 
 logger = logging.getLogger(__name__)
 
-#: Keys of each table, as ``key -> ScenarioConfig field``.
-_TABLES: dict[str, dict[str, str]] = {
-    "model": {"urdf": "urdf", "package_dirs": "package_dirs", "locked_joints": "locked_joints"},
-    "controller": {"name": "controller", "law": "law"},
+#: Keys of each table, as ``key -> (ScenarioConfig field, type)`` (see :mod:`tsmc_pin.schema`).
+_TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
+    "model": {
+        "urdf": ("urdf", schema.PATH),
+        "package_dirs": ("package_dirs", schema.PATHS),
+        "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
+    },
+    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
     "reference": {
-        "offset": "offset",
-        "amplitude": "amplitude",
-        "omega": "omega",
-        "phase": "phase",
-        "limits": "reference_limits",
+        "offset": ("offset", schema.NUMBERS),
+        "amplitude": ("amplitude", schema.NUMBERS),
+        "omega": ("omega", schema.NUMBERS),
+        "phase": ("phase", schema.NUMBERS),
+        "limits": ("reference_limits", schema.STRING),
     },
     "simulation": {
-        "duration": "duration",
-        "dt": "dt",
-        "integrator": "integrator",
-        "control": "control",
-        "torque_limits": "torque_limits",
-        "q0": "q0",
-        "v0": "v0",
-        "check_torques": "check_torques",
+        "duration": ("duration", schema.NUMBER),
+        "dt": ("dt", schema.NUMBER),
+        "integrator": ("integrator", schema.STRING),
+        "control": ("control", schema.STRING),
+        "torque_limits": (
+            "torque_limits",
+            schema.one_of(
+                "'urdf', a number or one number per joint", schema.STRING, schema.NUMBERS
+            ),
+        ),
+        "q0": ("q0", schema.NUMBERS),
+        "v0": ("v0", schema.NUMBERS),
+        "check_torques": ("check_torques", schema.BOOLEAN),
     },
-    "uncertainty": {"mass_scale": "mass_scale", "noise": "noise", "seed": "seed"},
+    "uncertainty": {
+        "mass_scale": (
+            "mass_scale",
+            schema.one_of(
+                "a factor, one per link, a table of link = factor, or a percentage like '10%'",
+                schema.NUMBERS,
+                schema.NAMED_NUMBERS,
+                schema.STRING,
+            ),
+        ),
+        "noise": ("noise", schema.NUMBER),
+        "seed": ("seed", schema.INTEGER),
+    },
 }
 _REFERENCE_KEYS = ("offset", "amplitude", "omega", "phase")
+
+
+def _schema() -> dict[str, Any]:
+    """The JSON Schema of a scenario file (:mod:`tsmc_pin.schema`)."""
+    tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in _TABLES.items()}
+    gains = sorted({g for names in _controller_gains().values() for g in names})
+    tables["controller"].update({gain: schema.NUMBERS for gain in gains})
+    return schema.table_schema(tables)
 
 
 def _controller_gains() -> dict[str, tuple[str, ...]]:
@@ -132,6 +162,8 @@ class ScenarioConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        from .simulation import MAX_NOISE
+
         gains = _controller_gains()
         if self.controller not in gains:
             raise ParameterError("[controller] name", self.controller, ", ".join(gains))
@@ -158,14 +190,18 @@ class ScenarioConfig:
             raise ParameterError("[simulation] control", self.control, "'zoh' or 'continuous'")
         if not as_finite("[simulation] dt", self.dt) > 0:
             raise ParameterError("[simulation] dt", self.dt, "> 0 [s]")
-        if not as_finite("[uncertainty] noise", self.noise) >= 0:
-            raise ParameterError("[uncertainty] noise", self.noise, ">= 0")
+        if not 0 <= as_finite("[uncertainty] noise", self.noise) <= MAX_NOISE:
+            raise ParameterError("[uncertainty] noise", self.noise, f"in [0, {MAX_NOISE:g}]")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("[uncertainty] seed", self.seed, "an integer >= 0")
         if not isinstance(self.check_torques, bool):
             raise ParameterError("[simulation] check_torques", self.check_torques, "true or false")
         for name, value in self.locked_joints.items():
             as_finite(f"[model] locked_joints.{name}", value)
+        if isinstance(self.package_dirs, (str, bytes)) or not all(
+            isinstance(folder, (str, Path)) for folder in self.package_dirs
+        ):
+            raise ParameterError("[model] package_dirs", self.package_dirs, "a list of folders")
 
     # Reading.
 
@@ -180,40 +216,28 @@ class ScenarioConfig:
             base_dir: Folder that relative ``urdf`` and ``package_dirs`` are relative to.
 
         Raises:
-            ParameterError: If a table or key is unknown or a value is refused.
+            ParameterError: If a table or key is unknown, a value has the wrong type (see
+                :mod:`tsmc_pin.schema`) or is refused.
         """
+        schema.validate(data, _schema())
         kwargs: dict[str, Any] = {}
         gains: dict[str, Any] = {}
         reference: dict[str, Any] = {}
-        all_gains = {g for names in _controller_gains().values() for g in names}
         for table, content in data.items():
-            if table not in _TABLES:
-                raise ParameterError("table", f"[{table}]", ", ".join(f"[{t}]" for t in _TABLES))
-            if not isinstance(content, Mapping):
-                raise ParameterError(f"[{table}]", content, "a table")
             for key, value in content.items():
-                if table == "controller" and key in all_gains:
+                if table == "controller" and key not in _TABLES["controller"]:
                     gains[key] = value
-                elif key not in _TABLES[table]:
-                    allowed = sorted(_TABLES[table]) + (
-                        sorted(all_gains) if table == "controller" else []
-                    )
-                    raise ParameterError(f"[{table}] key", key, ", ".join(allowed))
                 elif table == "reference" and key in _REFERENCE_KEYS:
                     reference[key] = value
                 else:
-                    kwargs[_TABLES[table][key]] = value
+                    kwargs[_TABLES[table][key][0]] = value
         base = Path(base_dir) if base_dir is not None else None
         if kwargs.get("urdf") is not None:
-            kwargs["urdf"] = _relative_to(base, str(kwargs["urdf"]))
+            kwargs["urdf"] = _relative_to(base, kwargs["urdf"])
         if "package_dirs" in kwargs:
             dirs = kwargs["package_dirs"]
-            dirs = [dirs] if isinstance(dirs, str) else list(dirs)
-            kwargs["package_dirs"] = tuple(_relative_to(base, str(d)) for d in dirs)
-        if "locked_joints" in kwargs and not isinstance(kwargs["locked_joints"], Mapping):
-            raise ParameterError(
-                "[model] locked_joints", kwargs["locked_joints"], "a table of joint = position"
-            )
+            dirs = [dirs] if isinstance(dirs, str) else dirs
+            kwargs["package_dirs"] = tuple(_relative_to(base, d) for d in dirs)
         if gains:
             kwargs["gains"] = gains
         if reference:
@@ -228,7 +252,9 @@ class ScenarioConfig:
         """Read a scenario from a TOML file; relative paths are relative to its folder.
 
         Raises:
-            ParameterError: If the file is missing, not TOML, or refused by :meth:`from_dict`.
+            InputError: If the file is missing, not a regular file, too large or not TOML
+                (see :func:`tsmc_pin.io.read_toml`).
+            ParameterError: If :meth:`from_dict` refuses it.
         """
         from .io import read_toml
 
@@ -256,6 +282,7 @@ class ScenarioConfig:
         from .references import Sinusoid
         from .resources import PAPER_URDF
         from .scenarios import COMPARISON_GAINS
+        from .simulation import check_run_size
 
         model = PinocchioModel.from_urdf(
             self.urdf if self.urdf is not None else PAPER_URDF,
@@ -263,6 +290,9 @@ class ScenarioConfig:
             dict(self.locked_joints) or None,
         )
         duration = float(self.duration if self.duration is not None else defaults.DEFAULT_DURATION)
+        check_run_size(
+            model.nq, model.nv, duration, self.dt, continuous=self.control == "continuous"
+        )
         if self.reference is None:
             reference: Any = defaults.default_reference(model)
         else:

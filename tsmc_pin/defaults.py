@@ -46,7 +46,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._validation import as_finite, as_vector
+from ._validation import as_finite, as_vector, check_range
 from .errors import ModelError, ParameterError
 from .models.base import DynamicsModel, FloatArray
 from .references import Sinusoid
@@ -73,6 +73,9 @@ OMEGA_SPREAD = 0.5
 VELOCITY_FRACTION = 0.5
 #: Default duration of a run on the default reference, in [s].
 DEFAULT_DURATION = 5.0
+#: Most sample times of the checks along a reference (limits, torques): a long run is sampled
+#: more coarsely than every 10 ms rather than allocating without bound.
+MAX_CHECK_SAMPLES = 100_000
 
 #: TSMC gains for any arm at a 1 ms control step; see the module docstring for the choice.
 DEFAULT_GAINS: Mapping[str, float] = {
@@ -206,10 +209,14 @@ def torque_limits_from_urdf(model: DynamicsModel) -> FloatArray:
         ModelError: If a joint has no (or a zero) effort limit, naming the joints.
     """
     effort = np.asarray(model.effort_limits, dtype=np.float64)
-    missing = [name for name, value in zip(_dof_names(model), effort) if not np.isfinite(value)]
+    missing = [
+        name
+        for name, value in zip(_dof_names(model), effort)
+        if not (np.isfinite(value) and value > 0)
+    ]
     if missing:
         raise ModelError(
-            f"no effort limit in the URDF for {', '.join(missing)}",
+            f"no effort limit (or a zero one) in the URDF for {', '.join(missing)}",
             hint='give each joint <limit effort="..."/>, or pass the torque limits explicitly',
         )
     return effort.copy()
@@ -440,7 +447,9 @@ class TorqueDemand:
     @property
     def ratio(self) -> FloatArray:
         """peak / limit per joint (0 where there is no limit); above 1 the arm cannot follow."""
-        return np.where(np.isfinite(self.limits), self.peak / self.limits, 0.0)
+        limited = np.isfinite(self.limits) & (self.limits > 0)
+        ratio = np.divide(self.peak, self.limits, out=np.zeros_like(self.peak), where=limited)
+        return np.where(np.isfinite(self.limits) & ~limited, np.inf, ratio)
 
 
 def reference_torque_demand(
@@ -460,15 +469,15 @@ def reference_torque_demand(
         torque_limits: Limits per joint (scalar or vector); default the URDF efforts.
         dt: Sampling step in [s].
     """
+    if torque_limits is None:
+        limits = np.asarray(model.effort_limits, dtype=np.float64)
+    else:  # checked first: a limit of 0 (an arm that cannot move) is refused, not divided by
+        limits = check_range("torque_limits", torque_limits, model.nv, low=0.0)
     t = _times(duration, dt)
     x, v, a = _sample(model, reference, t)
     tau = np.array(
         [model.inverse_dynamics(model.configuration(xi), vi, ai) for xi, vi, ai in zip(x, v, a)]
     )
-    if torque_limits is None:
-        limits = np.asarray(model.effort_limits, dtype=np.float64)
-    else:
-        limits = np.broadcast_to(np.asarray(torque_limits, dtype=np.float64), (model.nv,)).copy()
     index = np.abs(tau).argmax(axis=0)
     peak = np.abs(tau)[index, np.arange(model.nv)]
     return TorqueDemand(peak=peak, t_peak=t[index], limits=limits)
@@ -529,7 +538,7 @@ def _times(duration: Any, dt: Any) -> FloatArray:
         raise ParameterError("duration", duration, "> 0 [s]")
     if dt <= 0:
         raise ParameterError("dt", dt, "> 0 [s]")
-    steps = max(1, math.ceil(duration / dt - 1e-9))
+    steps = min(max(1, math.ceil(duration / dt - 1e-9)), MAX_CHECK_SAMPLES)
     return np.linspace(0.0, duration, steps + 1)
 
 

@@ -13,6 +13,8 @@ The hierarchy::
     ├── ModelError(reason, hint)                 (also ValueError)
     ├── ParameterError(name, value, allowed, hint)   (also ValueError)
     │   └── InvalidGainError
+    ├── ResourceLimitError(what, resource, needed, limit, variable, detail, hint)
+    │                                            (also ValueError: a request too large)
     ├── SimulationError                          (also RuntimeError)
     │   └── SimulationDiverged(t, state, reason, joint, result)
     ├── OutputError(path, reason, hint)          (also OSError)
@@ -120,6 +122,66 @@ class InvalidGainError(ParameterError):
     """A controller gain is outside its allowed range."""
 
 
+class ResourceLimitError(TsmcPinError, ValueError):
+    """A request would need more memory or time than the limits allow (see
+    :mod:`tsmc_pin.bounds`); refused before any work.
+
+    Attributes:
+        what: The request (``"this simulation"``).
+        resource: ``"memory"`` or ``"time"``.
+        needed: The estimate, in bytes or [s].
+        limit: The limit, in bytes or [s].
+        variable: The environment variable that sets the limit.
+        detail: The sizes the estimate comes from.
+    """
+
+    def __init__(
+        self,
+        what: str,
+        resource: str,
+        needed: float,
+        limit: float,
+        variable: str,
+        detail: str = "",
+        hint: str | None = None,
+    ) -> None:
+        from .bounds import format_bytes, format_seconds
+
+        self.what = what
+        self.resource = resource
+        self.needed = float(needed)
+        self.limit = float(limit)
+        self.variable = variable
+        self.detail = detail
+        self.hint = hint
+        sizes = f" ({detail})" if detail else ""
+        if resource == "memory":
+            text = (
+                f"{what}{sizes} needs about {format_bytes(needed)} of memory, more than the "
+                f"limit of {format_bytes(limit)} ({variable})"
+            )
+        else:
+            text = (
+                f"{what}{sizes} would take at least {format_seconds(needed)}, more than the "
+                f"limit of {format_seconds(limit)} ({variable})"
+            )
+        super().__init__(text)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            type(self),
+            (
+                self.what,
+                self.resource,
+                self.needed,
+                self.limit,
+                self.variable,
+                self.detail,
+                self.hint,
+            ),
+        )
+
+
 class SimulationError(TsmcPinError, RuntimeError):
     """A simulation could not be carried out."""
 
@@ -220,14 +282,15 @@ class RunInterrupted(KeyboardInterrupt):
 
 def _short(value: Any, limit: int = 60) -> str:
     """Return a short printable form of ``value`` for error messages."""
+    text = repr(value)
     if (isinstance(value, Sequence) and not isinstance(value, str)) or hasattr(value, "shape"):
         try:
             import numpy as np
 
-            text = np.array2string(np.asarray(value), precision=6, threshold=8)
-        except Exception:  # pragma: no cover - defensive, repr is always available
-            text = repr(value)
-    else:
-        text = repr(value)
+            array = np.asarray(value)
+            if array.dtype.kind in "biuf":  # numbers: numpy's short form; anything else as is
+                text = np.array2string(array, precision=6, threshold=8)
+        except Exception:  # ragged lists and the like keep their repr
+            pass
     text = " ".join(text.split())  # one line: numpy prints 2-D arrays over several
     return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -9,6 +9,9 @@ usual permissions (``0o666`` less the umask), not the private ones of a temporar
 Every file the toolkit writes goes through :func:`atomic_path` or one of the helpers built on
 it: :func:`atomic_open`, :func:`write_json`, :func:`write_text`, :func:`save_npz`,
 :func:`save_figure`.
+
+Every untrusted file it reads (scenario and sweep TOML, result ``.npz``, CSV) is opened by
+:func:`open_input` or :func:`read_input`: regular files only, never blocking, size-capped.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import contextlib
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,7 +28,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from .errors import OutputError
+from .bounds import format_bytes
+from .errors import InputError, OutputError
 
 
 def _umask() -> int:
@@ -210,28 +215,154 @@ def save_figure(figure: Any, path: str | Path, **kwargs: Any) -> Path:
     return target
 
 
-def read_toml(path: str | Path, name: str = "config") -> dict[str, Any]:
-    """Read a TOML file (scenario or sweep configuration).
+# Reading untrusted input files.
+
+#: Largest scenario or sweep TOML file, in bytes (the shipped examples are below 2 kB).
+MAX_TOML_BYTES = 1 << 20
+#: Deepest nesting of arrays and tables in a TOML file (a scenario needs 3 levels).
+MAX_TOML_DEPTH = 16
+
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a folder", ""),
+    (stat.S_ISFIFO, "a FIFO", " (reading it could block forever)"),
+    (stat.S_ISCHR, "a character device", " (reading it might never end)"),
+    (stat.S_ISBLK, "a block device", ""),
+    (stat.S_ISSOCK, "a socket", ""),
+)
+
+
+@contextlib.contextmanager
+def open_input(path: str | Path, *, what: str, max_bytes: int) -> Iterator[IO[bytes]]:
+    """Open an untrusted input file for binary reading, refusing what could block or exhaust.
+
+    Every reader of a file the user names (scenario and sweep TOML, result ``.npz``, CSV)
+    opens it through here. Only a regular file is accepted (a FIFO would block forever, a
+    device such as ``/dev/zero`` never ends), it is opened without blocking (``O_NONBLOCK``:
+    opening a FIFO does not wait for a writer), and its size is checked before anything is
+    read. Symbolic links are followed.
 
     Args:
         path: The file.
-        name: What the file is, for the error message (``"config"``).
+        what: What the file is, for the messages (``"TOML file"``, ``"result file"``).
+        max_bytes: Largest accepted size, in bytes.
 
     Raises:
-        ParameterError: If the file is missing, unreadable or not valid TOML.
+        InputError: If the file is missing, not a regular file, unreadable or larger than
+            ``max_bytes``.
+    """
+    source = Path(path).expanduser()
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        descriptor = os.open(source, flags)
+    except FileNotFoundError:
+        raise InputError(source, "no such file") from None
+    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
+        raise InputError(source, _input_why(err)) from None
+    try:
+        info = os.fstat(descriptor)
+        for test, kind, why in _FILE_KINDS:
+            if test(info.st_mode):
+                raise InputError(source, f"it is {kind}, not a regular {what}{why}")
+        if not stat.S_ISREG(info.st_mode):  # pragma: no cover - every kind is listed above
+            raise InputError(source, f"not a regular {what}")
+        if info.st_size > max_bytes:
+            raise InputError(
+                source,
+                f"the file is {format_bytes(info.st_size)}, more than the limit of "
+                f"{format_bytes(max_bytes)} for a {what}",
+            )
+        stream = os.fdopen(descriptor, "rb")
+    except BaseException:
+        os.close(descriptor)
+        raise
+    with stream:
+        yield stream
+
+
+def read_input(path: str | Path, *, what: str, max_bytes: int) -> bytes:
+    """The bytes of an untrusted input file, at most ``max_bytes`` (see :func:`open_input`).
+
+    The limit holds even for a file that grows while it is read or whose size the system
+    does not report (``/proc`` files).
+
+    Raises:
+        InputError: As :func:`open_input`, or if more than ``max_bytes`` can be read.
+    """
+    with open_input(path, what=what, max_bytes=max_bytes) as stream:
+        try:
+            data = stream.read(max_bytes + 1)
+        except OSError as err:
+            raise InputError(Path(path).expanduser(), _input_why(err)) from None
+    if len(data) > max_bytes:
+        raise InputError(
+            Path(path).expanduser(),
+            f"the file is larger than the limit of {format_bytes(max_bytes)} for a {what}",
+        )
+    return data
+
+
+def _input_why(err: OSError | ValueError) -> str:
+    if isinstance(err, PermissionError):
+        return "permission denied"
+    if isinstance(err, OSError):
+        return err.strerror or str(err) or type(err).__name__
+    return str(err)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read an untrusted TOML file (scenario or sweep configuration).
+
+    The file goes through :func:`read_input` (a regular file of at most
+    :data:`MAX_TOML_BYTES`), must be UTF-8 and valid TOML nested at most
+    :data:`MAX_TOML_DEPTH` levels deep.
+
+    Args:
+        path: The file.
+
+    Raises:
+        InputError: If the file is missing, not a regular file, too large, not UTF-8, not
+            valid TOML or nested too deeply.
     """
     try:
         import tomllib
     except ModuleNotFoundError:  # Python 3.10: the same parser, as a package
         import tomli as tomllib  # type: ignore[no-redef]
 
-    from .errors import ParameterError
-
     source = Path(path).expanduser()
+    data = read_input(source, what="TOML file", max_bytes=MAX_TOML_BYTES)
     try:
-        with open(source, "rb") as stream:
-            return tomllib.load(stream)
-    except FileNotFoundError:
-        raise ParameterError(name, str(source), "an existing TOML file") from None
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise ParameterError(name, str(source), f"a readable TOML file ({err})") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(source, f"not UTF-8 text (byte {err.start})") from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(source, f"not valid TOML: {err}") from None
+    except RecursionError:
+        raise InputError(
+            source, f"arrays or tables nested too deeply (the limit is {MAX_TOML_DEPTH} levels)"
+        ) from None
+    depth = nesting_depth(document)
+    if depth > MAX_TOML_DEPTH:
+        raise InputError(
+            source,
+            f"arrays or tables nested {depth} levels deep, more than the limit of {MAX_TOML_DEPTH}",
+        )
+    return document
+
+
+def nesting_depth(value: Any) -> int:
+    """How deeply lists and dicts nest in ``value`` (a scalar: 0), without recursion."""
+    deepest = 0
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children: Any = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        stack.extend((child, depth + 1) for child in children)
+    return deepest

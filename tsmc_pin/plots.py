@@ -10,6 +10,7 @@ file is written atomically.
 from __future__ import annotations
 
 import logging
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -105,10 +106,10 @@ def _figure(
     for j, joint in enumerate(joint_names):
         ax = axes[j] if panels > 1 else axes[0]
         for values, label, style in series:
-            text = f"{label} ({joint})" if panels == 1 else label
+            text = plain(f"{label} ({joint})" if panels == 1 else label)
             ax.plot(t, values[:, j], linewidth=1.0, label=text, **(style if panels > 1 else {}))
         if panels > 1:
-            ax.set_ylabel(joint)
+            ax.set_ylabel(plain(joint))
             ax.grid(True, alpha=0.3)
             if zoom:
                 _fit_after_transient(ax, t, series[0][0][:, j])
@@ -120,9 +121,34 @@ def _figure(
         axes[0].legend(fontsize="small", loc="upper right")
         fig.supylabel(ylabel)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    with atomic_path(path) as temp:
+    fig.suptitle(plain(title))
+    with atomic_path(path) as temp, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         fig.savefig(temp, format="png", dpi=dpi)
+    _log_missing_glyphs(caught, path)
+
+
+def plain(text: Any) -> str:
+    """``text`` for a matplotlib label, drawn as it is.
+
+    Names come from files (a joint named ``$\\undefinedmacro{x}$``): every ``$`` is escaped so
+    that matplotlib never parses them as mathtext, which would fail when the figure is saved.
+    """
+    return str(text).replace("$", r"\$")
+
+
+def _log_missing_glyphs(caught: Sequence[warnings.WarningMessage], path: Path) -> None:
+    """One log line for the characters the font cannot draw (matplotlib warns per glyph)."""
+    glyphs = sorted({str(w.message) for w in caught if "missing from" in str(w.message)})
+    if glyphs:
+        logger.warning(
+            "%s: %d characters of the labels have no glyph in the font and are drawn as boxes",
+            path.name,
+            len(glyphs),
+        )
+    for w in caught:
+        if "missing from" not in str(w.message):
+            logger.warning("%s: %s", w.category.__name__, " ".join(str(w.message).split()))
 
 
 def _fit_after_transient(ax: Any, t: FloatArray, values: FloatArray) -> None:

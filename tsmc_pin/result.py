@@ -192,30 +192,50 @@ class Result:
 
     @classmethod
     def load(cls, path: str | Path) -> Result:
-        """Read a result written by :meth:`save`.
+        """Read a result written by :meth:`save`, checking it as untrusted input.
+
+        The file is opened by :func:`tsmc_pin.io.open_input` (a regular file no larger than
+        the memory limit) and every member's ``.npy`` header is checked before any array is
+        decoded: float64 arrays of the expected ranks whose declared sizes fit the memory
+        limit (:mod:`tsmc_pin.bounds`) and agree with the archive's, an archive that does not
+        inflate more than :data:`MAX_INFLATION` times, and a JSON header of at most
+        :data:`MAX_HEADER_BYTES` that is an object. Pickles are never loaded.
 
         Raises:
-            InputError: If the file is missing, truncated or not a result file.
+            InputError: If the file is missing, not a regular file, truncated, too large, or
+                not a result file (saying what is wrong).
+            ResourceLimitError: If its arrays need more memory than the limit allows.
         """
-        import zipfile
+        from . import bounds
+        from .io import open_input
 
         source = Path(path).expanduser()
-        try:
-            with np.load(source, allow_pickle=False) as data:
-                header = json.loads(str(data["header"]))
-                arrays = {name: np.array(data[name]) for name in ARRAYS if name in data.files}
-        except FileNotFoundError:
-            raise InputError(source, "no such file") from None
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
-            raise InputError(source, f"not a tsmc_pin result file ({err})") from None
+        limit = int(min(bounds.max_memory(), 2**62))
+        with open_input(source, what="result file", max_bytes=limit) as stream:
+            arrays, header = _read_archive(source, stream)
         missing = [name for name in ARRAYS if name not in arrays and name != "s"]
         if missing:
             raise InputError(source, f"not a tsmc_pin result file (missing {missing})")
-        return cls(
-            **arrays,
-            joint_names=tuple(header.get("joint_names", ())),
-            metadata=header.get("metadata", {}),
-        )
+        joint_names = header.get("joint_names", [])
+        metadata = header.get("metadata", {})
+        if not isinstance(joint_names, list) or not all(isinstance(n, str) for n in joint_names):
+            raise InputError(
+                source, "not a tsmc_pin result file (joint_names is not a list of names)"
+            )
+        if not isinstance(metadata, dict):
+            raise InputError(source, "not a tsmc_pin result file (metadata is not an object)")
+        t = arrays["t"]
+        if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise InputError(
+                source, "not a tsmc_pin result file (t is not an increasing list of finite times)"
+            )
+        for name in ("q", "q_ref"):
+            if not np.all(np.isfinite(arrays[name])):
+                raise InputError(source, f"not a tsmc_pin result file ({name} is not finite)")
+        try:
+            return cls(**arrays, joint_names=tuple(joint_names), metadata=metadata)
+        except ParameterError as err:
+            raise InputError(source, f"not a tsmc_pin result file ({err})") from None
 
     def __repr__(self) -> str:
         state = "complete" if self.complete else "partial (diverged)"
@@ -223,3 +243,123 @@ class Result:
             f"Result({len(self.t)} samples over {self.duration:g} s, nq={self.nq}, "
             f"nv={self.nv}, {state})"
         )
+
+
+#: Largest JSON header of a result file (its ``header`` member), in bytes.
+MAX_HEADER_BYTES = 16 << 20
+#: Largest ratio of a result file's declared array bytes to its size: DEFLATE reaches about
+#: 1000 on constant data, a run's arrays about 1.1 to 5. Archives below
+#: :data:`INFLATION_FLOOR` bytes of arrays are not held to it.
+MAX_INFLATION = 200
+#: Declared size below which the inflation ratio is not checked, in bytes.
+INFLATION_FLOOR = 64 << 20
+#: Most members of a result archive (it has at most 12).
+MAX_MEMBERS = 64
+_RANKS = {"t": 1, **{name: 2 for name in ARRAYS[1:]}}
+
+
+def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dict[str, Any]]:
+    """The arrays and the header of a result archive, checked before anything is decoded."""
+    import zipfile
+
+    from . import bounds
+
+    def refuse(reason: str) -> InputError:
+        return InputError(source, f"not a tsmc_pin result file ({reason})")
+
+    try:
+        archive = zipfile.ZipFile(stream)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+        raise refuse(f"not a .npz archive: {err}") from None
+    with archive:
+        infos = archive.infolist()
+        if len(infos) > MAX_MEMBERS:
+            raise refuse(f"{len(infos)} members, more than {MAX_MEMBERS}")
+        members = {}
+        for info in infos:
+            name = info.filename.removesuffix(".npy")
+            if (name in ARRAYS or name == "header") and name not in members:
+                members[name] = info
+        if "header" not in members:
+            raise refuse("no header")
+        if members["header"].file_size > MAX_HEADER_BYTES:
+            raise refuse(
+                f"a header of {bounds.format_bytes(members['header'].file_size)}, more than "
+                f"{bounds.format_bytes(MAX_HEADER_BYTES)}"
+            )
+        declared = sum(info.file_size for info in members.values())
+        packed = sum(info.compress_size for info in members.values())
+        bounds.check(
+            bounds.reading(
+                f"reading {source}", declared, f"{bounds.format_bytes(declared)} of arrays"
+            )
+        )
+        if declared > INFLATION_FLOOR and declared > MAX_INFLATION * max(packed, 1):
+            raise refuse(
+                f"{bounds.format_bytes(packed)} that inflate to {bounds.format_bytes(declared)}, "
+                f"more than {MAX_INFLATION} times: a decompression bomb?"
+            )
+        try:
+            shapes = {name: _npy_header(archive, info) for name, info in members.items()}
+            for name, (shape, dtype, size) in shapes.items():
+                info = members[name]
+                if name == "header":
+                    if dtype.kind != "U" or shape != ():
+                        raise refuse(
+                            f"the header is a {dtype} array of shape {shape}, not a string"
+                        )
+                elif dtype != np.dtype(np.float64) or len(shape) != _RANKS[name]:
+                    raise refuse(
+                        f"{name} is a {dtype} array of shape {shape}, expected float64 of rank "
+                        f"{_RANKS[name]}"
+                    )
+                if size > info.file_size:
+                    raise refuse(
+                        f"{name} declares {bounds.format_bytes(size)} in a member of "
+                        f"{bounds.format_bytes(info.file_size)}"
+                    )
+            arrays = {
+                name: _npy_read(archive, members[name]) for name in members if name != "header"
+            }
+            text = str(_npy_read(archive, members["header"]))
+        except InputError:
+            raise
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, RuntimeError) as err:
+            raise refuse(f"{type(err).__name__}: {err}") from None
+    try:
+        header = json.loads(text)
+    except (ValueError, RecursionError) as err:
+        raise refuse(f"the header is not JSON: {type(err).__name__}") from None
+    if not isinstance(header, dict):
+        raise refuse(f"the header is a JSON {type(header).__name__}, not an object")
+    version = header.get("format_version", FORMAT_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int) or version > FORMAT_VERSION:
+        raise refuse(f"format_version {version!r}; this version of tsmc_pin reads {FORMAT_VERSION}")
+    return arrays, header
+
+
+def _npy_header(archive: Any, info: Any) -> tuple[tuple[int, ...], np.dtype[Any], int]:
+    """Shape, dtype and data size declared by a member's ``.npy`` header (nothing decoded)."""
+    from numpy.lib import format as npy
+
+    with archive.open(info) as member:
+        version = npy.read_magic(member)
+        if version == (1, 0):
+            shape, _, dtype = npy.read_array_header_1_0(member)
+        elif version == (2, 0):
+            shape, _, dtype = npy.read_array_header_2_0(member)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+    if dtype.hasobject:
+        raise ValueError("an object array (pickled data), which is never loaded")
+    count = 1
+    for extent in shape:
+        count *= int(extent)
+    return tuple(int(x) for x in shape), dtype, count * dtype.itemsize
+
+
+def _npy_read(archive: Any, info: Any) -> Any:
+    from numpy.lib import format as npy
+
+    with archive.open(info) as member:
+        return npy.read_array(member, allow_pickle=False)

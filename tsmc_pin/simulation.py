@@ -66,6 +66,10 @@ DIVERGENCE_LIMIT = 1e6
 #: Largest number of steps of one run (the arrays are preallocated).
 MAX_STEPS = 20_000_000
 
+#: Largest half-width of the measurement noise, in [rad] or [m] (and [rad/s] or [m/s]): more
+#: is no measurement at all (1e300 only overflows the state).
+MAX_NOISE = 1.0
+
 Reference = Callable[[float], tuple[Any, Any, Any]]
 Disturbance = Callable[[float], Any]
 
@@ -141,6 +145,51 @@ def simulate(
     return setup.run(progress)
 
 
+def check_run_size(nq: int, nv: int, duration: Any, dt: Any, *, continuous: bool = False) -> int:
+    """Check a run's duration and step and refuse a run too large, before anything is built.
+
+    :func:`simulate` calls it first; the command line and :class:`~tsmc_pin.ScenarioConfig`
+    call it as soon as the arm is known, before the checks that sample the reference.
+
+    Args:
+        nq: Configuration size of the plant.
+        nv: Its degrees of freedom.
+        duration: Simulated time in [s].
+        dt: Step in [s].
+        continuous: Control re-evaluated at every RK4 stage (twice the time).
+
+    Returns:
+        The number of steps, ``max(1, round(duration / dt))``.
+
+    Raises:
+        ParameterError: If ``duration`` or ``dt`` is not a finite number > 0, ``dt`` exceeds
+            ``duration``, or the run has more than :data:`MAX_STEPS` steps.
+        ResourceLimitError: If the run needs more memory or time than the limits of
+            :mod:`tsmc_pin.bounds` allow.
+    """
+    from . import bounds
+
+    duration = as_finite("duration", duration)
+    dt = as_finite("dt", dt)
+    if duration <= 0:
+        raise ParameterError("duration", duration, "> 0 s")
+    if dt <= 0:
+        raise ParameterError("dt", dt, "> 0 s")
+    if dt > duration:
+        raise ParameterError("dt", dt, f"<= duration ({duration:g} s)")
+    ratio = duration / dt
+    if not ratio <= MAX_STEPS + 0.5:
+        raise ParameterError(
+            "duration / dt",
+            f"{ratio:.6g} steps",
+            f"at most {MAX_STEPS} steps",
+            hint="use a larger dt or a shorter duration",
+        )
+    steps = max(1, round(ratio))
+    bounds.check(bounds.simulation(steps, nq, nv, continuous=continuous))
+    return steps
+
+
 class _Setup:
     """Validated inputs and preallocated arrays of one run (built once, outside the loop)."""
 
@@ -179,22 +228,8 @@ class _Setup:
         if control not in CONTROLS:
             raise ParameterError("control", control, " or ".join(map(repr, CONTROLS)))
         self.control = control
-        duration = as_finite("duration", duration)
-        dt = as_finite("dt", dt)
-        if duration <= 0:
-            raise ParameterError("duration", duration, "> 0 s")
-        if dt <= 0:
-            raise ParameterError("dt", dt, "> 0 s")
-        if dt > duration:
-            raise ParameterError("dt", dt, f"<= duration ({duration:g} s)")
-        steps = max(1, round(duration / dt))
-        if steps > MAX_STEPS:
-            raise ParameterError(
-                "duration / dt",
-                steps,
-                f"at most {MAX_STEPS} steps",
-                hint="use a larger dt or a shorter duration",
-            )
+        steps = check_run_size(plant.nq, plant.nv, duration, dt, continuous=control == "continuous")
+        duration, dt = float(duration), float(dt)
         if abs(steps * dt - duration) > 1e-9 * duration:
             logger.warning(
                 "duration %g s is not a whole number of steps of %g s; simulating %g s",
@@ -242,7 +277,9 @@ class _Setup:
         self.x0, self.q0, self.v0 = x0, q_init, v_init
 
         # Measurement noise, drawn for the whole run at once.
-        noise_vec = check_range("noise", noise, nv, low=0.0, low_inclusive=True)
+        noise_vec = check_range(
+            "noise", noise, nv, low=0.0, high=MAX_NOISE, low_inclusive=True, high_inclusive=True
+        )
         self.noise = noise_vec
         self.seed = seed = as_seed("seed", seed)
         if np.any(noise_vec > 0):

@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from . import schema
 from .errors import ParameterError, RunInterrupted, SimulationDiverged
 from .models.base import FloatArray
 
@@ -76,45 +77,76 @@ DASK_CONNECT_TIMEOUT = "10s"
 NOMINAL = -1
 _NOMINAL_KEY = 2**32 - 1
 
-# The keys a TOML configuration may use, per table ("" = the top level / [sweep]).
-_TABLES: dict[str, dict[str, str]] = {
+# The keys a TOML configuration may use, per table, as key -> (SweepConfig field, type); the
+# tables [gains] and [grid] take any gain name (checked by SweepConfig).
+_TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
     "sweep": {
-        "name": "name",
-        "samples": "samples",
-        "seed": "seed",
-        "nominal": "nominal",
-        "keep_trajectories": "keep_trajectories",
+        "name": ("name", schema.STRING),
+        "samples": ("samples", schema.INTEGER),
+        "seed": ("seed", schema.INTEGER),
+        "nominal": ("nominal", schema.BOOLEAN),
+        "keep_trajectories": ("keep_trajectories", schema.BOOLEAN),
     },
     "model": {
-        "urdf": "urdf",
-        "package_dirs": "package_dirs",
-        "controller_model": "controller_model",
-        "scale_inertia": "scale_inertia",
+        "urdf": ("urdf", schema.PATH),
+        "package_dirs": ("package_dirs", schema.PATHS),
+        "controller_model": ("controller_model", schema.STRING),
+        "scale_inertia": ("scale_inertia", schema.BOOLEAN),
     },
-    "controller": {"name": "controller", "law": "law"},
+    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
     "simulation": {
-        "duration": "duration",
-        "dt": "dt",
-        "integrator": "integrator",
-        "torque_limits": "torque_limits",
-        "q0": "q0",
-        "v0": "v0",
+        "duration": ("duration", schema.NUMBER),
+        "dt": ("dt", schema.NUMBER),
+        "integrator": ("integrator", schema.STRING),
+        "torque_limits": ("torque_limits", schema.NUMBER),
+        "q0": ("q0", schema.NUMBERS),
+        "v0": ("v0", schema.NUMBERS),
     },
-    "reference": {"offset": "offset", "amplitude": "amplitude", "omega": "omega", "phase": "phase"},
+    "reference": {
+        "offset": ("offset", schema.NUMBERS),
+        "amplitude": ("amplitude", schema.NUMBERS),
+        "omega": ("omega", schema.NUMBERS),
+        "phase": ("phase", schema.NUMBERS),
+    },
     "uncertainty": {
-        "mass_scale": "mass_scale",
-        "noise": "noise",
-        "disturbance": "disturbance",
-        "disturbance_omega": "disturbance_omega",
+        "mass_scale": ("mass_scale", schema.RANGE),
+        "noise": ("noise", schema.NUMBER),
+        "disturbance": ("disturbance", schema.RANGE),
+        "disturbance_omega": ("disturbance_omega", schema.RANGE),
     },
 }
+
+
+def _schema() -> dict[str, Any]:
+    """The JSON Schema of a sweep file (:mod:`tsmc_pin.schema`)."""
+    tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in _TABLES.items()}
+    tables["controller"].update({gain: schema.NUMBERS for gain in sorted(_all_gains())})
+    return schema.table_schema(
+        tables, open_tables={"gains": schema.NUMBERS, "grid": schema.NUMBERS}
+    )
+
+
+def _field_name(table: str, key: str) -> str:
+    """How the messages call a field of a sweep file: its SweepConfig name, ``gain 'k1'``."""
+    if table == "gains" or (table == "controller" and key not in _TABLES["controller"]):
+        return f"gain {key!r}"
+    if table == "grid":
+        return f"grid {key!r}"
+    return _TABLES[table][key][0]
+
+
+def _is_number(value: Any) -> bool:
+    """A real number, not a boolean (``True`` is not 1 here)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
 
 
 def _interval(
     name: str, value: Any, *, low: float, strict_low: bool = False
 ) -> tuple[float, float]:
     """A (low, high) range from a number (fixed value) or a two-element list."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    if _is_number(value):
         pair = (float(value), float(value))
     elif isinstance(value, (list, tuple)) and len(value) == 2:
         try:
@@ -235,12 +267,11 @@ class SweepConfig:
                 raise ParameterError(
                     f"grid {key!r}", values, f"a gain of {self.controller}: {', '.join(allowed)}"
                 )
-            if isinstance(values, (int, float)):
+            if _is_number(values):
                 values = (values,)
-            try:
-                numbers = tuple(float(v) for v in values)
-            except (TypeError, ValueError):
-                raise ParameterError(f"grid {key!r}", values, "a list of numbers") from None
+            if not isinstance(values, (list, tuple)) or not all(_is_number(v) for v in values):
+                raise ParameterError(f"grid {key!r}", values, "a list of numbers")
+            numbers = tuple(float(v) for v in values)
             if not numbers or not all(math.isfinite(v) for v in numbers):
                 raise ParameterError(f"grid {key!r}", values, "a non-empty list of finite numbers")
             grid[key] = numbers
@@ -251,29 +282,30 @@ class SweepConfig:
             raise ParameterError("seed", self.seed, "an integer >= 0")
         for name in ("duration", "dt"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ParameterError(name, value, "a finite number > 0 [s]")
             set_(self, name, float(value))
         if self.dt > self.duration:
             raise ParameterError("dt", self.dt, f"<= duration ({self.duration:g} s)")
         if self.torque_limits is not None:
-            if not isinstance(self.torque_limits, (int, float)) or not self.torque_limits > 0:
+            if not _is_number(self.torque_limits) or not 0 < self.torque_limits < math.inf:
                 raise ParameterError("torque_limits", self.torque_limits, "a number > 0 [N m]")
         for name in ("q0", "v0", "offset", "amplitude", "omega", "phase"):
             value = getattr(self, name)
-            try:
-                if isinstance(value, (list, tuple)):
-                    set_(self, name, tuple(float(v) for v in value))
-                elif value is not None:
-                    set_(self, name, float(value))
-            except (TypeError, ValueError):
-                raise ParameterError(name, value, "a number or a list of numbers") from None
+            if isinstance(value, (list, tuple)) and value and all(_is_number(v) for v in value):
+                set_(self, name, tuple(float(v) for v in value))
+            elif _is_number(value):
+                set_(self, name, float(value))
+            elif value is not None:
+                raise ParameterError(name, value, "a number or a list of numbers")
             numbers = getattr(self, name)
             if numbers is not None and not np.all(np.isfinite(numbers)):
                 raise ParameterError(name, value, "finite numbers")
         set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
-        if not isinstance(self.noise, (int, float)) or not (0 <= self.noise < math.inf):
-            raise ParameterError("noise", self.noise, "a finite number >= 0")
+        from .simulation import MAX_NOISE
+
+        if not _is_number(self.noise) or not (0 <= self.noise <= MAX_NOISE):
+            raise ParameterError("noise", self.noise, f"a number in [0, {MAX_NOISE:g}]")
         set_(self, "noise", float(self.noise))
         set_(self, "disturbance", _interval("disturbance", self.disturbance, low=0.0))
         set_(
@@ -286,6 +318,21 @@ class SweepConfig:
             set_(self, "urdf", str(self.urdf))
 
     # Shape of the sweep.
+
+    @property
+    def point_count(self) -> int:
+        """Number of grid points (the product of the grid's lengths), without listing them."""
+        return math.prod(len(values) for values in self.grid.values())
+
+    @property
+    def run_count(self) -> int:
+        """Number of runs, ``len(self.tasks())``, without building them."""
+        return self.point_count * (self.samples + (1 if self.nominal else 0))
+
+    @property
+    def steps(self) -> int:
+        """Steps of each run, ``round(duration / dt)``."""
+        return max(1, round(self.duration / self.dt))
 
     @property
     def points(self) -> list[dict[str, float]]:
@@ -326,38 +373,29 @@ class SweepConfig:
         Raises:
             ParameterError: If a table or key is unknown, or a value is refused.
         """
+        schema.validate(data, _schema(), name=_field_name)
         kwargs: dict[str, Any] = {}
         for table, content in data.items():
             if table in ("gains", "grid"):
-                if not isinstance(content, Mapping):
-                    raise ParameterError(f"[{table}]", content, "a table of gain = value")
-                kwargs[table] = dict(content)
+                kwargs.setdefault(table, {}).update(content)
                 continue
-            if table == "controller" and isinstance(content, Mapping):
-                allowed = {**_TABLES["controller"], **{g: g for g in _all_gains()}}
-            elif table in _TABLES:
-                allowed = _TABLES[table]
-            else:
-                raise ParameterError(
-                    "table", f"[{table}]", ", ".join(f"[{t}]" for t in (*_TABLES, "grid"))
-                )
-            if not isinstance(content, Mapping):
-                raise ParameterError(f"[{table}]", content, "a table")
             for key, value in content.items():
-                if key not in allowed:
-                    raise ParameterError(f"[{table}] key", key, ", ".join(sorted(allowed)))
-                if table == "controller" and key in _all_gains():
+                if table == "controller" and key not in _TABLES["controller"]:
                     kwargs.setdefault("gains", {})[key] = value
                 else:
-                    kwargs[allowed[key]] = value
+                    kwargs[_TABLES[table][key][0]] = value
         base = Path(base_dir) if base_dir is not None else None
-        if kwargs.get("urdf") in ("", None):
-            kwargs.pop("urdf", None)
-        elif base is not None and not Path(kwargs["urdf"]).expanduser().is_absolute():
+        if kwargs.get("urdf") == "":
+            kwargs.pop("urdf")
+        elif (
+            base is not None
+            and "urdf" in kwargs
+            and not Path(kwargs["urdf"]).expanduser().is_absolute()
+        ):
             kwargs["urdf"] = str(base / kwargs["urdf"])
         if "package_dirs" in kwargs:
             dirs = kwargs["package_dirs"]
-            dirs = [dirs] if isinstance(dirs, str) else list(dirs)
+            dirs = [dirs] if isinstance(dirs, str) else dirs
             kwargs["package_dirs"] = tuple(
                 str(base / d) if base is not None and not Path(d).is_absolute() else str(d)
                 for d in dirs
@@ -380,7 +418,9 @@ class SweepConfig:
         ``examples/paper_monte_carlo.toml``.
 
         Raises:
-            ParameterError: If the file is missing, not TOML, or refused by :meth:`from_dict`.
+            InputError: If the file is missing, not a regular file, too large or not TOML
+                (see :func:`tsmc_pin.io.read_toml`).
+            ParameterError: If :meth:`from_dict` refuses it.
         """
         from .io import read_toml
 
@@ -709,7 +749,7 @@ class SweepResult:
             "config": self.config.to_dict(),
             "summary": self.summary(),
             "runs": self.runs,
-            "expected_runs": len(self.config.tasks()),
+            "expected_runs": self.config.run_count,
             "interrupted": self.interrupted,
             "elapsed": self.elapsed,
             "workers": self.workers,
@@ -736,7 +776,9 @@ class SweepResult:
         what = {"iae": "IAE summed over the joints", "max_abs_e": "largest |e| over the run"}
         ax.set_xlabel(f"{what.get(metric, metric)} [{unit}]")
         ax.set_ylabel("runs")
-        title = f"{self.config.name}: {values.size} runs"
+        from .plots import plain
+
+        title = f"{plain(self.config.name)}: {values.size} runs"
         ax.set_title(title + (f", {diverged} diverged" if diverged else ""))
         if finite.size or self.nominal:
             ax.legend()
@@ -784,7 +826,9 @@ class SweepResult:
                 color = "k" if np.isfinite(value) and value > middle else "w"  # viridis: light
                 ax.text(j, i, text, ha="center", va="center", color=color, fontsize=8)
             fig.colorbar(image, ax=ax, label=column)
-        ax.set_title(f"{self.config.name}: {column} over {self.config.samples} samples")
+        from .plots import plain
+
+        ax.set_title(f"{plain(self.config.name)}: {column} over {self.config.samples} samples")
         return _save(fig, path)
 
     # Files.
@@ -928,10 +972,12 @@ def default_workers() -> int:
 
 
 def check(config: SweepConfig) -> None:
-    """Build the arm, every grid point's controller and the reference once, here.
+    """Build the arm, a controller for every value of the grid and the reference once, here.
 
     So that a gain out of range or an unreadable URDF stops the sweep before any worker
-    starts, with the toolkit's error naming it.
+    starts, with the toolkit's error naming it. The controllers check each gain on its own,
+    so one controller per grid value covers every combination: a 1000 x 1000 grid costs
+    2000 controllers here, not a million.
 
     Raises:
         UrdfError: If the URDF cannot be loaded.
@@ -939,8 +985,11 @@ def check(config: SweepConfig) -> None:
         ParameterError: If the reference does not fit the arm.
     """
     plant, model = _models(config)
-    for gains in config.points:
-        build_controller(config, model, gains)
+    first = {name: values[0] for name, values in config.grid.items()}  # the first point
+    build_controller(config, model, first)
+    for name, values in config.grid.items():
+        for value in values[1:]:
+            build_controller(config, model, {**first, name: value})
     reference = build_reference(config, plant)
     try:
         np.broadcast_to(np.asarray(reference(0.0)[0], dtype=np.float64), (plant.nv,))
@@ -948,6 +997,54 @@ def check(config: SweepConfig) -> None:
         raise ParameterError(
             "reference", reference, f"scalars or {plant.nv} values per parameter"
         ) from None
+
+
+def check_size(
+    config: SweepConfig,
+    workers: int | None = None,
+    *,
+    local: bool = True,
+    runner: Runner | None = None,
+) -> None:
+    """Refuse a sweep too large for the limits of :mod:`tsmc_pin.bounds`, before any run.
+
+    Counts the runs and the columns of their rows without listing them (a 1000 x 1000 gain
+    grid is refused here, not after building a million controllers), and estimates the
+    memory of the rows, the worker processes and the kept trajectories, and the time.
+
+    Args:
+        config: The sweep.
+        workers: Local worker processes (default: all cores), or Dask threads with
+            ``local=False``.
+        local: The workers are processes of this machine.
+        runner: The runner (default :func:`run_simulation`); another one's simulations are
+            not estimated, only the rows.
+
+    Raises:
+        ParameterError: If a run has more steps than :data:`tsmc_pin.simulation.MAX_STEPS`.
+        ResourceLimitError: If the sweep needs more memory or time than the limits allow.
+        UrdfError: If the URDF cannot be loaded.
+    """
+    from . import bounds
+    from .simulation import check_run_size
+
+    plant, _ = _models(config)
+    check_run_size(plant.nq, plant.nv, config.duration, config.dt)
+    runs = config.run_count
+    count = int(workers) if workers else default_workers()
+    columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
+    simulates = runner is None or runner is run_simulation
+    estimate = bounds.sweep(
+        runs,
+        config.steps if simulates else 0,
+        plant.nq,
+        plant.nv,
+        columns=columns,
+        workers=count,
+        local=local,
+        keep_trajectories=config.keep_trajectories,
+    )
+    bounds.check(estimate)
 
 
 def run_sweep(
@@ -976,14 +1073,19 @@ def run_sweep(
     Raises:
         SweepInterrupted: On Ctrl-C, with the finished runs.
         ParameterError: If ``workers`` < 1, or the scheduler cannot be reached.
+        ResourceLimitError: If the sweep is too large for the limits (see :func:`check_size`).
         InvalidGainError: If a gain is out of range (see :func:`check`).
         UrdfError: If the URDF cannot be loaded.
     """
     run_one = runner if runner is not None else run_simulation
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1
+    ):
+        raise ParameterError("workers", workers, "an integer >= 1")
+    if scheduler is None:
+        check_size(config, workers, runner=run_one)
     check(config)
     tasks = config.tasks()
-    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
-        raise ParameterError("workers", workers, "an integer >= 1")
     result = SweepResult(config)
     if scheduler is not None:
         backend, stream = "dask", _run_dask(run_one, config, tasks, scheduler, result)
@@ -1084,6 +1186,7 @@ def _run_dask(
         client = scheduler
     try:
         result.workers = max(1, sum(client.nthreads().values()))
+        check_size(config, result.workers, local=False, runner=runner)
         futures = client.map(
             _execute, [runner] * len(tasks), [config] * len(tasks), tasks, pure=False
         )

@@ -304,8 +304,12 @@ def verify(
 
     Raises:
         ParameterError: If ``samples`` is not a positive integer or ``seed`` negative.
+        ResourceLimitError: If the samples need more memory or time than the limits of
+            :mod:`tsmc_pin.bounds` allow.
         UrdfError: If the URDF cannot be loaded.
     """
+    from . import bounds
+
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ParameterError("samples", samples, "an integer >= 1")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -313,6 +317,7 @@ def verify(
     paper = urdf is None
     path = Path(PAPER_URDF if urdf is None else urdf)
     model = PinocchioModel.from_urdf(path, package_dirs=package_dirs, locked_joints=locked_joints)
+    bounds.check(bounds.verification(int(samples), model.nq, model.nv))
     report = VerificationReport(urdf=str(path), samples=int(samples), seed=int(seed))
     q, v = sample_states(model, samples, seed)
     tau = sample_torques(model, q, seed)

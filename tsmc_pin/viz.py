@@ -230,6 +230,42 @@ def _check_rate(fps: float, speed: float) -> None:
         raise ParameterError("speed", speed, "in [0.001, 1000]")
 
 
+def frame_count(duration: float, fps: float, speed: float = 1.0) -> int:
+    """Most frames :meth:`Trajectory.resample` makes of ``duration`` seconds.
+
+    Raises:
+        ParameterError: If ``fps``, ``speed`` or ``duration`` is out of range.
+    """
+    _check_rate(fps, speed)
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ParameterError("duration", duration, "a finite time >= 0 [s]")
+    return math.floor(duration / speed * fps + 1e-9) + 2
+
+
+def check_replay(
+    model: DynamicsModel, duration: float, *, fps: float = 30.0, speed: float = 1.0
+) -> Any:
+    """Refuse a replay too large for the limits of :mod:`tsmc_pin.bounds`, before a run.
+
+    :meth:`ArmScene.show_trajectory` checks every replay; the command line calls this first,
+    so that ``view --fps 240 --speed 0.001`` or ``simulate --duration 5000 --html`` is refused
+    before anything is simulated.
+
+    Returns:
+        The :class:`~tsmc_pin.bounds.Estimate`.
+
+    Raises:
+        ParameterError: If ``fps``, ``speed`` or ``duration`` is out of range.
+        ResourceLimitError: If the replay needs more memory or time than the limits allow.
+    """
+    from . import bounds
+
+    frames = frame_count(duration, fps, speed)
+    _, geometry = visual_model(model)
+    moving = sum(1 for obj in geometry.geometryObjects if obj.parentJoint != 0)
+    return bounds.check(bounds.replay(frames, 2 * moving))  # the arm and its ghost
+
+
 def _as_pinocchio(model: DynamicsModel) -> PinocchioModel:
     """The Pinocchio model to draw ``model`` with (the paper arm's URDF for a PaperModel)."""
     from .models.paper_model import PaperModel
@@ -560,6 +596,12 @@ class ArmScene:
         """
         from meshcat.commands import SetAnimation
 
+        from . import bounds
+
+        moving = sum(1 for g in self.arm.visual_model.geometryObjects if g.parentJoint != 0)
+        if self.ghost is not None:
+            moving += len(self.ghost.visual_model.geometryObjects)
+        bounds.check(bounds.replay(frame_count(trajectory.duration, fps, speed), moving))
         frames = trajectory.resample(self.model, fps, speed)
         self.display(frames.q[0], None if frames.q_ref is None else frames.q_ref[0])
         self.draw_paths(

@@ -23,6 +23,7 @@ from typing import NoReturn
 
 from .. import __version__
 from ..errors import TsmcPinError
+from ._stderr import CurrentStderr, native_stderr_to_log, warnings_to_log
 
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMANDS = ("verify", "replicate", "simulate", "view", "inspect", "sweep")
@@ -76,10 +77,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.DEBUG if args.debug else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
+        stream=CurrentStderr(),
     )
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    with native_stderr_to_log(), warnings_to_log():
+        return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the subcommand; turn errors into one line and an exit status."""
     try:
         return int(args.func(args))
     except TsmcPinError as err:

@@ -215,10 +215,13 @@ def _torque_limits(model: Any, spec: list[str] | None) -> Any:
         from ..defaults import torque_limits_from_urdf
 
         return torque_limits_from_urdf(model)
+    from .._validation import check_range
+
     try:
         values = [float(x) for x in spec]
     except ValueError:
         raise ParameterError("--torque-limit", spec, "numbers > 0 or 'urdf'") from None
+    check_range("--torque-limit", _vector(values), model.nv, low=0.0)  # 0: an arm that cannot move
     return values[0] if len(values) == 1 else values
 
 
@@ -280,6 +283,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
     from ..errors import ParameterError
     from ..models import PaperModel, PinocchioModel
     from ..resources import PAPER_URDF
+    from ..simulation import check_run_size
 
     if args.config:
         return _from_config(args)
@@ -322,6 +326,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
     q0 = _vector(args.q0)
     v0 = _vector(args.v0)
     duration = args.duration if args.duration is not None else defaults["duration"]
+    check_run_size(plant.nq, plant.nv, duration, args.dt, continuous=args.control == "continuous")
     torque_limits = _torque_limits(plant, args.torque_limit)
     if torque_limits is not None:
         _warn_torque_demand(nominal, reference, duration, torque_limits)
@@ -365,6 +370,10 @@ def run(args: argparse.Namespace) -> int:
     plant, controller = setup["plant"], setup["controller"]
     check_html_visuals(args.html, plant)
     kwargs = setup["kwargs"]
+    if args.html is not None:  # the replay's size, before the run
+        from ..viz import check_replay
+
+        check_replay(plant, kwargs["duration"])
     where = args.config or args.urdf or "the paper arm"
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "

@@ -77,7 +77,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import ParameterError
-    from ..sweep import SweepConfig, SweepInterrupted, run_sweep
+    from ..sweep import SweepConfig, SweepInterrupted, check_size, run_sweep
 
     config = SweepConfig.from_toml(args.config)
     changes: dict[str, Any] = {}
@@ -102,7 +102,9 @@ def run(args: argparse.Namespace) -> int:
                 hint="pip install 'tsmc_pin[dask]'",
             ) from None
     output = args.output if args.output is not None else Path(f"sweep-{config.name}")
-    tasks = len(config.tasks())
+    if args.scheduler is None:
+        check_size(config, args.workers)  # before anything is printed or started
+    tasks = config.run_count
     where = (
         f"Dask scheduler {args.scheduler}"
         if args.scheduler

@@ -45,6 +45,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--zmq-url",
+        type=zmq_address,
         default=None,
         metavar="URL",
         help="attach to a running Meshcat server (tcp://127.0.0.1:PORT) instead of starting one",
@@ -66,6 +67,21 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def zmq_address(text: str) -> str:
+    """argparse type of ``--zmq-url``: ``tcp://HOST:PORT`` or ``ipc://PATH``, checked here so
+    that a typo is refused before anything is simulated (ZeroMQ would only fail at connect)."""
+    import re
+
+    match = re.fullmatch(r"tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):([0-9]{1,5})", text)
+    if match is not None and 1 <= int(match.group(2)) <= 65535:
+        return text
+    if re.fullmatch(r"ipc://[^\x00-\x1f]+", text):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text[:80]!r} is not a ZeroMQ address: expected tcp://HOST:PORT or ipc://PATH"
+    )
+
+
 def load_model(args: argparse.Namespace) -> Any:
     """The arm to draw: ``--urdf`` (with ``--package-dir`` and ``--lock``) or the paper arm."""
     from ..models import PinocchioModel
@@ -73,6 +89,17 @@ def load_model(args: argparse.Namespace) -> Any:
 
     urdf = args.urdf if args.urdf is not None else PAPER_URDF
     return PinocchioModel.from_urdf(urdf, args.package_dir or None, dict(args.lock) or None)
+
+
+def default_duration(args: argparse.Namespace) -> float:
+    """Simulated time of :func:`default_run`, in [s]."""
+    if args.urdf is None and not args.lock:
+        from ..scenarios import paper_scenario
+
+        return float(paper_scenario().duration)
+    from .. import defaults
+
+    return float(defaults.DEFAULT_DURATION)
 
 
 def default_run(args: argparse.Namespace, model: Any) -> Any:
@@ -123,8 +150,10 @@ def run(args: argparse.Namespace) -> int:
 
         result = Result.load(args.result)
         _check_result(result, model, args.result)
+        viz.check_replay(model, result.duration, fps=args.fps, speed=args.speed)
         where = str(args.result)
     else:
+        viz.check_replay(model, default_duration(args), fps=args.fps, speed=args.speed)
         where = "the default run"
         print(f"Simulating {where} on {args.urdf or 'the paper arm'}...", flush=True)
         result = default_run(args, model)
