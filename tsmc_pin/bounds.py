@@ -19,16 +19,20 @@ worker processes alike.
 the shipped arms and on serial chains of 3 to 128 joints (2-core machine, see
 ``tests/test_bounds.py``, which checks the memory figures against measured peaks):
 
+* every request: :data:`BASE_BYTES` (models, caches, the viewer's page);
 * a simulation keeps about ``8 (4 + 4 nq + 24 nv)`` bytes per step (the result's arrays, the
   reference, the noise and the loop's history; measured peaks are 70-95 % of it) and takes at
   least ``(1 + nv)`` µs per step (twice that with ``control = "continuous"``; measured 5-12 µs
   on 3 DOF, 250 µs on 128);
 * a sweep keeps ``2500 + 200 c`` bytes per run in the parent (``c`` columns of its row, the
-  task and its future), the arrays of every run with ``keep_trajectories``, and per local
-  worker process :data:`WORKER_BYTES` plus one simulation;
-* ``verify`` keeps ``12000 + 16 nv²`` bytes and takes at least ``20 + nv²`` µs per sample;
-* a replay keeps ``2048 + 3072 g`` bytes and takes at least ``30 (1 + g)`` µs per frame, for
-  ``g`` moving geometries of the arm and its ghost.
+  task and its future; measured 2.3 kB serial, 4.6 kB with workers, for 20 columns), the
+  arrays of every run with ``keep_trajectories``, and per local worker process
+  :data:`WORKER_BYTES` plus one simulation;
+* ``verify`` keeps ``1200 + 16 nv²`` bytes and takes at least ``50 + nv²`` µs per sample
+  (measured 1.1 kB and 130 µs on 3 DOF, 12 kB and 1.4 ms on 30);
+* a replay keeps ``2048 + 1536 g`` bytes and takes at least ``30 (1 + g)`` µs per frame, for
+  ``g`` moving geometries of the arm and its ghost (measured 20-23 kB and 450-850 µs per frame
+  for 14-16 geometries, 8 kB and 225 µs for 4).
 
 Memory estimates are upper estimates; time estimates are lower bounds (half to a third of what
 was measured), so only requests that are clearly too large are refused.
@@ -56,6 +60,9 @@ MIN_DEFAULT_MEMORY = 1 << 30
 DEFAULT_TIME = 24 * 3600.0
 #: Memory of one worker process of a sweep (its imports and models), in bytes.
 WORKER_BYTES = 100 << 20
+#: Memory any request brings in besides its arrays (models, caches, the viewer's page), in
+#: bytes: measured 21-22 MiB for ``verify`` and for a replay.
+BASE_BYTES = 32 << 20
 
 
 @dataclass(frozen=True)
@@ -177,7 +184,7 @@ def simulation(steps: int, nq: int, nv: int, *, continuous: bool = False) -> Est
     """One simulation of ``steps`` steps on an arm of ``nq``/``nv`` coordinates."""
     return Estimate(
         "this simulation",
-        (steps + 1) * simulation_bytes_per_step(nq, nv),
+        BASE_BYTES + (steps + 1) * simulation_bytes_per_step(nq, nv),
         steps * simulation_seconds_per_step(nv, continuous=continuous),
         f"{steps} steps of {nv} DOF",
     )
@@ -210,17 +217,17 @@ def sweep(
         continuous: Control re-evaluated at every RK4 stage.
     """
     one = simulation(steps, nq, nv, continuous=continuous)
-    memory = runs * (2500.0 + 200.0 * columns)
+    memory = BASE_BYTES + runs * (2500.0 + 200.0 * columns)
     if keep_trajectories:
         memory += runs * (steps + 1) * 8.0 * (1 + nq + 2 * nv)
     parallel = max(1, min(workers, runs))
     if not local:
         where = f"on {parallel} Dask threads"
     elif parallel == 1:
-        memory += one.memory
+        memory += one.memory - BASE_BYTES
         where = "in this process"
     else:
-        memory += parallel * (WORKER_BYTES + one.memory)
+        memory += parallel * (WORKER_BYTES + one.memory - BASE_BYTES)
         where = f"on {parallel} worker processes"
     return Estimate(
         "this sweep",
@@ -234,8 +241,8 @@ def verification(samples: int, nq: int, nv: int) -> Estimate:
     """``verify`` over ``samples`` random states of an arm of ``nv`` DOF."""
     return Estimate(
         "this verification",
-        samples * (12000.0 + 16.0 * nv * nv),
-        samples * (20.0 + nv * nv) * 1e-6,
+        BASE_BYTES + samples * (1200.0 + 16.0 * nv * nv),
+        samples * (50.0 + nv * nv) * 1e-6,
         f"{samples} samples of {nv} DOF",
     )
 
@@ -244,7 +251,7 @@ def replay(frames: int, geometries: int) -> Estimate:
     """A recorded replay of ``frames`` frames moving ``geometries`` geometries."""
     return Estimate(
         "this replay",
-        frames * (2048.0 + 3072.0 * geometries),
+        BASE_BYTES + frames * (2048.0 + 1536.0 * geometries),
         frames * 30e-6 * (1 + geometries),
         f"{frames} frames of {geometries} moving geometries",
     )

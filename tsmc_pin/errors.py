@@ -288,7 +288,7 @@ def _short(value: Any, limit: int = 60) -> str:
             import numpy as np
 
             array = np.asarray(value)
-            if array.dtype.kind in "biuf":  # numbers: numpy's short form; anything else as is
+            if array.dtype.kind in "iuf":  # numbers: numpy's short form; anything else as is
                 text = np.array2string(array, precision=6, threshold=8)
         except Exception:  # ragged lists and the like keep their repr
             pass

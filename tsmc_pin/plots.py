@@ -75,10 +75,19 @@ def plot_result(
     ]
     if result.s is not None:
         specs.append(("sliding", "sliding variable s", [(result.s, "s", {"color": "tab:purple"})]))
+    missing: set[str] = set()
     for stem, ylabel, series in specs:
         path = folder / f"{prefix}{stem}.png"
-        _figure(path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi, stem in ZOOMED)
+        missing |= _figure(
+            path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi, stem in ZOOMED
+        )
         written.append(path)
+    if missing:
+        logger.warning(
+            "%d characters of the joint names or the title have no glyph in the font and are "
+            "drawn as boxes in the figures",
+            len(missing),
+        )
     logger.info("wrote %d figures to %s", len(written), folder)
     return written
 
@@ -92,7 +101,8 @@ def _figure(
     title: str,
     dpi: int,
     zoom: bool = False,
-) -> None:
+) -> set[str]:
+    """Draw and save one figure; returns matplotlib's messages about missing glyphs."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -125,7 +135,7 @@ def _figure(
     with atomic_path(path) as temp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fig.savefig(temp, format="png", dpi=dpi)
-    _log_missing_glyphs(caught, path)
+    return _missing_glyphs(caught)
 
 
 def plain(text: Any) -> str:
@@ -137,18 +147,13 @@ def plain(text: Any) -> str:
     return str(text).replace("$", r"\$")
 
 
-def _log_missing_glyphs(caught: Sequence[warnings.WarningMessage], path: Path) -> None:
-    """One log line for the characters the font cannot draw (matplotlib warns per glyph)."""
-    glyphs = sorted({str(w.message) for w in caught if "missing from" in str(w.message)})
-    if glyphs:
-        logger.warning(
-            "%s: %d characters of the labels have no glyph in the font and are drawn as boxes",
-            path.name,
-            len(glyphs),
-        )
+def _missing_glyphs(caught: Sequence[warnings.WarningMessage]) -> set[str]:
+    """matplotlib's per-glyph warnings, to be logged once; any other warning is logged."""
+    glyphs = {str(w.message) for w in caught if "missing from" in str(w.message)}
     for w in caught:
         if "missing from" not in str(w.message):
             logger.warning("%s: %s", w.category.__name__, " ".join(str(w.message).split()))
+    return glyphs
 
 
 def _fit_after_transient(ax: Any, t: FloatArray, values: FloatArray) -> None:
