@@ -414,3 +414,25 @@ def test_the_shipped_sweeps_run_under_the_smallest_default(
     config = SweepConfig.from_toml(REPO / "examples" / "paper_gain_grid.toml")
     result = tp.run_sweep(config.replace(samples=1, duration=0.02), workers=1)
     assert result.runs == config.point_count * 2
+
+
+def test_the_error_pickles_with_its_data() -> None:
+    import pickle
+
+    error = tp.ResourceLimitError("this sweep", "time", 7200.0, 3600.0, "TSMC_PIN_MAX_TIME", "x")
+    copy = pickle.loads(pickle.dumps(error))
+    assert (
+        str(copy)
+        == str(error)
+        == (
+            "this sweep (x) would take at least 2.0 h, more than the limit of 1.0 h "
+            "(TSMC_PIN_MAX_TIME)"
+        )
+    )
+    assert (copy.what, copy.needed, copy.limit, copy.variable) == (
+        "this sweep",
+        7200.0,
+        3600.0,
+        "TSMC_PIN_MAX_TIME",
+    )
+    assert isinstance(copy, tp.TsmcPinError) and isinstance(copy, ValueError)

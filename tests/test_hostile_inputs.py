@@ -727,3 +727,32 @@ def test_fuzz_result_members(saved: Path, name: str, dtype: str, shape: tuple[in
             Result.load(path)
         except tp.TsmcPinError:
             pass
+
+
+def test_csv_tables_are_read_through_the_safe_reader(tmp_path: Path) -> None:
+    from tsmc_pin.sweep import read_csv
+
+    good = tmp_path / "runs.csv"
+    good.write_text("run,iae\n0,0.5\n1,0.25\n")
+    assert read_csv(good) == [{"run": 0, "iae": 0.5}, {"run": 1, "iae": 0.25}]
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(tp.InputError, match="it is a FIFO, not a regular CSV file"):
+        read_csv(fifo)
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b'run,iae\n0,"' + b"x" * 200_000 + b'"\n')  # beyond csv's field limit
+    with pytest.raises(tp.InputError, match="not a CSV table of runs"):
+        read_csv(bad)
+    bad.write_bytes(b"run,iae\n0,\xff\n")
+    with pytest.raises(tp.InputError, match="not a CSV table of runs"):
+        read_csv(bad)
+
+
+def test_a_reference_whose_acceleration_overflows_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _toml(tmp_path, "[reference]\nomega = 1e308\n[simulation]\nduration = 0.1\n")
+    assert main(["simulate", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err, r"Sinusoid amplitude \* omega\^2 = .*a finite peak acceleration")
+    assert "RuntimeWarning" not in err

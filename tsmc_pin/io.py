@@ -225,7 +225,7 @@ MAX_TOML_DEPTH = 16
 _FILE_KINDS = (
     (stat.S_ISDIR, "a folder", ""),
     (stat.S_ISFIFO, "a FIFO", " (reading it could block forever)"),
-    (stat.S_ISCHR, "a character device", " (reading it might never end)"),
+    (stat.S_ISCHR, "a character device", ""),
     (stat.S_ISBLK, "a block device", ""),
     (stat.S_ISSOCK, "a socket", ""),
 )

@@ -71,6 +71,15 @@ class Sinusoid:
             raise ParameterError(
                 "Sinusoid sizes", sizes, "scalars or vectors of one common length"
             ) from None
+        _, amplitude, omega, _ = arrays
+        with np.errstate(over="ignore"):  # a peak acceleration that overflows is refused
+            peak = np.abs(amplitude) * omega * omega
+        if not np.all(np.isfinite(peak)):
+            raise ParameterError(
+                "Sinusoid amplitude * omega^2",
+                peak,
+                "a finite peak acceleration (amplitude or omega too large)",
+            )
         object.__setattr__(self, "_arrays", arrays)
 
     @property

@@ -898,13 +898,32 @@ def _write_csv(stream: Any, rows: list[dict[str, Any]]) -> None:
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Read a ``runs.csv`` written by :meth:`SweepResult.save` back into rows (exact floats)."""
-    import csv
+    """Read a ``runs.csv`` written by :meth:`SweepResult.save` back into rows (exact floats).
 
+    The file is opened by :func:`tsmc_pin.io.open_input`: a regular file of at most a tenth
+    of the memory limit (its rows take about ten times its size in memory).
+
+    Raises:
+        InputError: If the file is missing, not a regular file, too large, not UTF-8 or not
+            CSV.
+    """
+    import csv
+    import io as text_io
+
+    from . import bounds
+    from .errors import InputError
+    from .io import open_input
+
+    source = Path(path).expanduser()
+    limit = int(min(bounds.max_memory() / 10, 2**62))
     rows = []
-    with open(Path(path).expanduser(), encoding="utf-8", newline="") as stream:
-        for record in csv.DictReader(stream):
-            rows.append({key: _parse(value) for key, value in record.items()})
+    with open_input(source, what="CSV file", max_bytes=limit) as binary:
+        stream = text_io.TextIOWrapper(binary, encoding="utf-8", newline="")
+        try:
+            for record in csv.DictReader(stream):
+                rows.append({key: _parse(value) for key, value in record.items()})
+        except (csv.Error, UnicodeDecodeError) as err:
+            raise InputError(source, f"not a CSV table of runs ({err})") from None
     return rows
 
 
