@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import json
 import logging
+import struct
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -256,12 +259,24 @@ INFLATION_FLOOR = 64 << 20
 #: Most members of a result archive (it has at most 12).
 MAX_MEMBERS = 64
 _RANKS = {"t": 1, **{name: 2 for name in ARRAYS[1:]}}
+#: What zipfile, zlib and numpy's .npy reader raise on a damaged archive (found by fuzzing:
+#: a flipped byte in a deflate stream raises zlib.error).
+_DECODING_ERRORS = (
+    ValueError,
+    OSError,
+    EOFError,
+    RuntimeError,
+    KeyError,
+    OverflowError,
+    NotImplementedError,
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+)
 
 
 def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dict[str, Any]]:
     """The arrays and the header of a result archive, checked before anything is decoded."""
-    import zipfile
-
     from . import bounds
 
     def refuse(reason: str) -> InputError:
@@ -269,7 +284,7 @@ def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dic
 
     try:
         archive = zipfile.ZipFile(stream)
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+    except _DECODING_ERRORS as err:
         raise refuse(f"not a .npz archive: {err}") from None
     with archive:
         infos = archive.infolist()
@@ -324,7 +339,7 @@ def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dic
             text = str(_npy_read(archive, members["header"]))
         except InputError:
             raise
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, RuntimeError) as err:
+        except _DECODING_ERRORS as err:
             raise refuse(f"{type(err).__name__}: {err}") from None
     try:
         header = json.loads(text)
