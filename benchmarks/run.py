@@ -124,18 +124,24 @@ def law_loop(controller: Any, samples: list[tuple], public: bool = False) -> Any
 
 
 def kernel_loop(controller: Any, samples: list[tuple], jit: bool) -> Any:
-    """``loop(n)``: n calls of the kernel the simulator uses (``Controller._kernel``)."""
-    kernel = controller._kernel(jit)[0]
-    n = controller.model.nv
+    """``loop(n)``: n evaluations of the kernel as the simulator's lean loop makes them
+    (``Controller.kernel``): the error into the law's buffer, the law, the inverse dynamics."""
+    kernel = controller.kernel(jit)
+    law, inverse = kernel.law, kernel.inverse
+    error, acceleration = law.error, law.acceleration
+    model, data = kernel.inverse_model, kernel.inverse_data
     prepared = []
     for q, v, q_ref, v_ref, a in samples:
         x = np.concatenate([q, v])
-        prepared.append((x, x[:n], x[n:], np.concatenate([q_ref, v_ref]), a))
+        prepared.append((x, x[: len(q)], x[len(q) :], np.concatenate([q_ref, v_ref]), a))
     count = len(prepared)
+    subtract = np.subtract
 
     def loop(calls: int) -> None:
         for i in range(calls):
-            kernel(*prepared[i % count])
+            x, q, v, x_ref, a = prepared[i % count]
+            subtract(x, x_ref, error)
+            inverse(model, data, q, v, acceleration(a))
 
     return loop
 

@@ -12,11 +12,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.controllers import TSMC, ComputedTorque, Controller, DiscontinuousTSMC
+from tsmc_pin.controllers import (
+    TSMC,
+    ComputedTorque,
+    Controller,
+    DiscontinuousTSMC,
+    TerminalSlidingMode,
+)
 from tsmc_pin.errors import SimulationDiverged
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.simulation import _Setup
@@ -50,23 +58,45 @@ def pinocchio_arm():
     return tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
 
 
-class ShiftedTSMC(TSMC):
-    """A subclass with a law of its own: its kernel must follow it."""
+class SoftTSM(TerminalSlidingMode):
+    """A reaching law of its own, r(s) = 2 s, through the generic TSM law."""
 
-    def _torque(self, q, v, q_ref, v_ref, a_ref):
-        return super()._torque(q, v, q_ref, v_ref, a_ref) + 1.0
+    name = "soft-tsm"
 
-
-class SoftTSMC(TSMC):
-    """A subclass with its own reaching law."""
+    def __init__(self, model):
+        super().__init__(model, beta=2.0, gamma=1.4, law="derived")
 
     def _reach(self, s):
         return 2.0 * s
 
 
-class SlowCTC(ComputedTorque):
-    def _torque(self, q, v, q_ref, v_ref, a_ref):
-        return 0.5 * super()._torque(q, v, q_ref, v_ref, a_ref)
+class HalfCTC(ComputedTorque):
+    """A subclass with an acceleration law of its own: half the PD terms."""
+
+    def _bind(self, jit=False):
+        law = super()._bind(jit=False)
+        inner = law.acceleration
+
+        def acceleration(a_ref):
+            acc = inner(a_ref)
+            acc[...] = 0.5 * (acc + a_ref)
+            return acc
+
+        return dataclasses.replace(law, acceleration=acceleration)
+
+
+def test_overriding_the_torque_of_an_inverse_dynamics_controller_is_refused():
+    with pytest.raises(TypeError, match="overrides _torque"):
+
+        class Shifted(TSMC):
+            def _torque(self, q, v, q_ref, v_ref, a_ref):
+                return super()._torque(q, v, q_ref, v_ref, a_ref) + 1.0
+
+    with pytest.raises(TypeError, match="overrides _reach"):
+
+        class Soft(TSMC):
+            def _reach(self, s):
+                return 2.0 * s
 
 
 def _controllers(model):
@@ -78,10 +108,18 @@ def _controllers(model):
         DiscontinuousTSMC(model, law="printed"),
         ComputedTorque(model, kp=[50.0, 60.0, 70.0]),
         Damper(model),
-        ShiftedTSMC(model),
-        SoftTSMC(model),
-        SlowCTC(model),
+        SoftTSM(model),
+        HalfCTC(model),
     ]
+
+
+def _evaluate(kernel, q, v, q_ref, v_ref, a_ref):
+    """One evaluation of a kernel as the simulator's lean loop makes it."""
+    law = kernel.law
+    law.error[:] = np.concatenate([q - q_ref, v - v_ref])
+    acc = law.acceleration(a_ref)
+    tau = kernel.inverse(kernel.inverse_model, kernel.inverse_data, q, v, acc)
+    return np.array(tau), None if law.s is None else law.s.copy()
 
 
 @pytest.mark.parametrize("jit", [False, True])
@@ -92,14 +130,15 @@ def test_kernels_equal_torque(variant, jit, pinocchio_arm):
     model = pinocchio_arm if variant == "pinocchio" else tp.PaperModel(variant)
     rng = np.random.default_rng(61)
     for controller in _controllers(model):
-        kernel, s_out = controller._kernel(jit=jit)
+        kernel = controller.kernel(jit=jit)
+        if kernel is None:  # a law of its own, through _torque in the general loop
+            assert isinstance(controller, Damper)
+            continue
         for _ in range(100):
             q, q_ref = rng.uniform(-np.pi, np.pi, (2, 3))
             v, v_ref = rng.uniform(-5, 5, (2, 3))
             a_ref = rng.uniform(-20, 20, 3)
-            x, x_ref = np.concatenate([q, v]), np.concatenate([q_ref, v_ref])
-            tau = kernel(x, x[:3], x[3:], x_ref, a_ref).copy()
-            s = None if s_out is None else s_out.copy()
+            tau, s = _evaluate(kernel, q, v, q_ref, v_ref, a_ref)
             expected = controller._torque(q, v, q_ref, v_ref, a_ref)
             if jit:  # LLVM's pow may differ from numpy's in the last bit
                 scale = 1e-13 * max(1.0, float(np.max(np.abs(expected))))
@@ -163,6 +202,8 @@ def test_public_torque_refuses_wrong_sizes_by_name(position, pinocchio_arm):
 def _run_both(plant, controller, duration, **options):
     runs = []
     for method in ("_run_lean", "_run_general"):
+        if method == "_run_lean" and controller.kernel() is None:
+            continue  # a controller without a kernel runs in the general loop only
         setup = _Setup(
             plant,
             controller,
@@ -178,7 +219,10 @@ def _run_both(plant, controller, duration, **options):
             "rk4",
         )
         try:
-            runs.append(getattr(setup, method)(False))
+            if method == "_run_lean":
+                runs.append(setup._run_lean(False, controller.kernel()))
+            else:
+                runs.append(setup._run_general(False))
         except SimulationDiverged as err:
             runs.append(err)
     return runs
@@ -197,7 +241,7 @@ CASES = {
 def test_lean_loop_equals_general_loop(case, controller_model, pinocchio_arm, numpy_kernels):
     plant = pinocchio_arm.with_mass_scale([1.1, 0.9, 1.05])
     model = pinocchio_arm if controller_model == "pinocchio" else tp.PaperModel()
-    for controller in (TSMC(model), ComputedTorque(model), Damper(model)):
+    for controller in (TSMC(model), ComputedTorque(model), SoftTSM(model), HalfCTC(model)):
         lean, general = _run_both(plant, controller, 0.7, **CASES[case])
         for name in ARRAYS:
             a, b = getattr(lean, name), getattr(general, name)
@@ -254,9 +298,10 @@ def test_metadata_names_the_loop(pinocchio_arm, monkeypatch):
         monkeypatch.setenv("TSMC_PIN_JIT", "1")
         run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01)
         assert run.metadata["loop"] == "lean, compiled laws"
-        for controller in (Damper(pinocchio_arm), ShiftedTSMC(pinocchio_arm)):
-            run = simulate(pinocchio_arm, controller, PAPER_REFERENCE, 0.01)
-            assert run.metadata["loop"] == "lean, numpy"
+        run = simulate(pinocchio_arm, HalfCTC(pinocchio_arm), PAPER_REFERENCE, 0.01)
+        assert run.metadata["loop"] == "lean, numpy"
+    run = simulate(pinocchio_arm, Damper(pinocchio_arm), PAPER_REFERENCE, 0.01)
+    assert run.metadata["loop"] == "general"
 
 
 def test_jit_can_be_switched_off(monkeypatch):

@@ -1,8 +1,8 @@
 """Optional compiled control laws (numba) for the simulator's hot loop.
 
-With numba installed, :meth:`Controller._kernel` computes the arithmetic of the built-in laws
-in one compiled call instead of a dozen numpy calls (each numpy call costs ~0.3 us whatever the
-array size, which dominates on small arms). The compiled laws evaluate the same formulas, joint
+With numba installed, the built-in laws (``InverseDynamicsController._bind``) compute their
+arithmetic in one compiled call instead of a dozen numpy calls (each numpy call costs ~0.3 us
+whatever the array size, which dominates on small arms). The compiled laws evaluate the same formulas, joint
 by joint; ``x ** p`` goes through LLVM's ``pow`` instead of numpy's, so a result may differ from
 the numpy kernels in the last bit (about 1e-16 relative) -- not between runs on the same
 installation. Set the environment variable ``TSMC_PIN_JIT=0`` to use the numpy kernels.
@@ -53,8 +53,7 @@ def _compile() -> dict[str, Callable[..., None]]:
 
     @njit(cache=True, nogil=True)
     def tsm(
-        x: Any,
-        x_ref: Any,
+        error: Any,
         a_ref: Any,
         beta: Any,
         gamma: Any,
@@ -70,8 +69,8 @@ def _compile() -> dict[str, Callable[..., None]]:
     ) -> None:  # pragma: no cover - compiled
         n = a_ref.shape[0]
         for i in range(n):
-            e = x[i] - x_ref[i]
-            de = x[n + i] - x_ref[n + i]
+            e = error[i]
+            de = error[n + i]
             ade = abs(de)
             si = e + beta[i] * np.copysign(ade ** gamma[i], de)
             s[i] = si
@@ -86,10 +85,10 @@ def _compile() -> dict[str, Callable[..., None]]:
             acc[i] = (a_ref[i] - r) - correction
 
     @njit(cache=True, nogil=True)
-    def ctc(x: Any, x_ref: Any, a_ref: Any, kp: Any, kd: Any, acc: Any) -> None:  # pragma: no cover
+    def ctc(error: Any, a_ref: Any, kp: Any, kd: Any, acc: Any) -> None:  # pragma: no cover
         n = a_ref.shape[0]
         for i in range(n):
-            acc[i] = (a_ref[i] - kp[i] * (x[i] - x_ref[i])) - kd[i] * (x[n + i] - x_ref[n + i])
+            acc[i] = (a_ref[i] - kp[i] * error[i]) - kd[i] * error[n + i]
 
     @njit(cache=True, nogil=True)
     def paper_inverse(q: Any, v: Any, a: Any, phi: Any, features: Any) -> Any:  # pragma: no cover

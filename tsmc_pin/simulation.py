@@ -30,7 +30,7 @@ study (:mod:`tsmc_pin.scenarios`).
 carrying the time, the bad state, the first bad joint and the partial :class:`Result`.
 
 **Speed.** RK4 with zero-order hold on a model with ``nq == nv`` runs a lean loop
-(:meth:`_Setup._run_lean`): the controller's kernel (:meth:`Controller._kernel`, compiled
+(:meth:`_Setup._run_lean`): the controller's kernel (:meth:`Controller.kernel`, compiled
 with numba when it is installed, see :mod:`tsmc_pin._jit`), ABA and RNEA bound to their data,
 and the RK4 stages on preallocated arrays. With the numpy kernels it computes exactly what the
 general loop computes. ``docs/performance.md`` has the measurements.
@@ -48,7 +48,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ._validation import as_finite, as_seed, as_vector, check_range
-from .controllers.base import Controller
+from .controllers.base import Controller, Kernel
 from .errors import ModelError, ParameterError, RunInterrupted, SimulationDiverged
 from .models.base import DynamicsModel, FloatArray
 from .result import Result
@@ -305,12 +305,14 @@ class _Setup:
             self.limits = check_range("torque_limits", torque_limits, nv, low=0.0)
 
     def run(self, progress: bool | float) -> Result:
-        if self.euclidean and self.integrator == "rk4" and not getattr(self, "continuous", False):
-            return self._run_lean(progress)
+        if self.euclidean and self.integrator == "rk4" and not self.continuous:
+            kernel = self.controller.kernel()
+            if kernel is not None:
+                return self._run_lean(progress, kernel)
         self.loop = "general"
         return self._run_general(progress)
 
-    def _run_lean(self, progress: bool | float) -> Result:
+    def _run_lean(self, progress: bool | float, kernel: Kernel) -> Result:
         """:meth:`_run_general` for RK4 with zero-order hold when ``nq == nv``: the same
         arithmetic in the same order on preallocated arrays (with the numpy kernels, the same
         numbers bit for bit; with compiled laws, equal to the last bits).
@@ -336,16 +338,20 @@ class _Setup:
         x_hist[0, n:] = self.v0
         q_hist, v_hist = x_hist[:, :n], x_hist[:, n:]
         tau_hist = np.empty((steps + 1, n))
-        has_s = _has_sliding_variable(controller)
+        has_s = controller.has_sliding_variable
         s_hist = np.empty((steps + 1, n)) if has_s else None
-        kernel, s_buffer = controller._kernel()
-        copy_s = has_s and s_buffer is None  # a kernel without its own s array sets .s
-        # A kernel that can give the sliding variable of a whole run at once (the same
-        # numbers) spares the loop a copy per step: s_hist is filled from the history.
-        sliding = getattr(kernel, "sliding_history", None) if has_s else None
+        law = kernel.law
+        error, acceleration, s_buffer = law.error, law.acceleration, law.s
+        inverse, inverse_model, inverse_data = (
+            kernel.inverse,
+            kernel.inverse_model,
+            kernel.inverse_data,
+        )
+        # A law that gives the sliding variable of a whole run at once (the same numbers)
+        # spares the loop a copy per step: s_hist is filled from the history.
+        sliding = kernel.sliding if has_s else None
         record_s = has_s and sliding is None
-        compiled = getattr(kernel, "compiled", False)
-        self.loop = "lean, compiled laws" if compiled else "lean, numpy"
+        self.loop = "lean, compiled laws" if law.compiled else "lean, numpy"
 
         x_ref = np.hstack([self.q_ref, self.v_ref])
         a_ref = self.a_ref
@@ -355,7 +361,7 @@ class _Setup:
         def fill_s(rows: int) -> None:  # s_hist[:rows] from the measured states
             if sliding is not None and rows > 0:
                 measured_hist = x_hist[:rows] + noise[:rows] if noisy else x_hist[:rows]
-                s_hist[:rows] = sliding(measured_hist, x_ref[:rows])  # type: ignore[index]
+                s_hist[:rows] = sliding(measured_hist - x_ref[:rows])  # type: ignore[index]
 
         d_full, d_half = self.d_full, self.d_half
         disturbed = d_full is not None
@@ -387,7 +393,7 @@ class _Setup:
         measured = np.empty(two)
         q_m, v_m = measured[:n], measured[n:]
         aba, pin_model, pin_data = _unbind(plant._dynamics_kernels()[0])
-        add, multiply, dot = np.add, np.multiply, np.dot
+        add, subtract, multiply, dot = np.add, np.subtract, np.multiply, np.dot
 
         limit2 = DIVERGENCE_LIMIT**2
         bar = _progress_bar(progress, steps)
@@ -410,7 +416,10 @@ class _Setup:
                         if common:  # the loop below without its branches
                             for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in rows:  # noqa: B007
                                 add(x, noise_k, measured)
-                                tau = kernel(measured, q_m, v_m, x_ref_k, a_ref_k)
+                                subtract(measured, x_ref_k, error)
+                                tau = inverse(
+                                    inverse_model, inverse_data, q_m, v_m, acceleration(a_ref_k)
+                                )
                                 tau_k[...] = tau
                                 a1[...] = aba(pin_model, pin_data, q1, v1, tau)
                                 multiply(k1, half, slope)
@@ -429,14 +438,21 @@ class _Setup:
                             for k, x_ref_k, a_ref_k, noise_k, tau_k, x_next in rows:
                                 if noisy:
                                     add(x, noise_k, measured)
-                                    tau = kernel(measured, q_m, v_m, x_ref_k, a_ref_k)
+                                    subtract(measured, x_ref_k, error)
+                                    tau = inverse(
+                                        inverse_model, inverse_data, q_m, v_m,
+                                        acceleration(a_ref_k),
+                                    )  # fmt: skip
                                 else:
-                                    tau = kernel(x, q1, v1, x_ref_k, a_ref_k)
+                                    subtract(x, x_ref_k, error)
+                                    tau = inverse(
+                                        inverse_model, inverse_data, q1, v1, acceleration(a_ref_k)
+                                    )
                                 if limited:
                                     clip(tau, lower, limits, out=tau)
                                 tau_k[...] = tau
                                 if record_s:
-                                    s_hist[k] = controller.s if copy_s else s_buffer
+                                    s_hist[k] = s_buffer
                                 if disturbed:
                                     u1 = tau + d_full[k]
                                     u2 = tau + d_half[k]
@@ -498,7 +514,7 @@ class _Setup:
         q_hist = np.empty((steps + 1, nq))
         v_hist = np.empty((steps + 1, nv))
         tau_hist = np.empty((steps + 1, nv))
-        has_s = _has_sliding_variable(controller)
+        has_s = controller.has_sliding_variable
         s_hist = np.empty((steps + 1, nv)) if has_s else None
         q_hist[0] = self.q0
         v_hist[0] = self.v0
@@ -807,10 +823,6 @@ def _rk4_weights(dt: float) -> FloatArray:
     :func:`numpy.dot` with the rows ``(x, k1, k2, k3, k4)``: ``(1, h/6, h/3, h/3, h/6)``."""
     sixth = dt / 6.0
     return np.array([1.0, sixth, 2.0 * sixth, 2.0 * sixth, sixth])
-
-
-def _has_sliding_variable(controller: Controller) -> bool:
-    return type(controller).sliding_variable is not Controller.sliding_variable
 
 
 def _joint_names(model: DynamicsModel) -> tuple[str, ...]:

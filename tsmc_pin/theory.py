@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from .controllers.tsmc import TSMC, _TerminalSlidingMode
+from .controllers.tsmc import TSMC, TerminalSlidingMode
 from .errors import ParameterError
 from .models.base import DynamicsModel, FloatArray
 from .result import Result
@@ -87,7 +87,7 @@ def lyapunov_time_bound(v0: float, alpha: float, beta: float, gamma: float) -> f
 
 
 def reaching_law_check(
-    result: Result, controller: _TerminalSlidingMode, plant: DynamicsModel
+    result: Result, controller: TerminalSlidingMode, plant: DynamicsModel
 ) -> dict[str, float]:
     """Measure how well ṡ along ``result`` follows the reaching law of (17).
 
@@ -347,7 +347,7 @@ def _correlation(x: FloatArray, y: FloatArray) -> float:
 def disturbance_equilibrium(
     result: Result,
     plant: DynamicsModel,
-    controller: _TerminalSlidingMode,
+    controller: TerminalSlidingMode,
     start: float = 3.0,
 ) -> DisturbanceEquilibrium:
     """Compare a run's sliding variable with the equilibrium r⁻¹(d) of its model error.

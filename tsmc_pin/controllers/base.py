@@ -16,6 +16,18 @@ Conventions, stated once for every controller and the simulator:
   controller's own :attr:`Controller.model` (the nominal model, which may differ from the
   plant).
 
+Every built-in controller is an :class:`InverseDynamicsController`:
+
+.. math::
+
+    \tau = M(q)\,a + C(q, v)\,v + G(q), \qquad a = f(e, \dot e, \ddot q_{ref}),
+
+one inverse-dynamics call on an *acceleration law* :math:`f` that depends on the error only.
+A subclass writes :math:`f` once, in :meth:`InverseDynamicsController._bind`, on preallocated
+arrays; the same code serves :meth:`Controller.torque`, the simulator's hot loop (a
+:class:`Kernel`) and, on arrays of many rows, the sliding variable of a whole run. Any other
+feedback law subclasses :class:`Controller` and implements :meth:`Controller._torque`.
+
 After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sliding variable
 (or None for controllers without one).
 """
@@ -25,7 +37,8 @@ from __future__ import annotations
 import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -34,8 +47,57 @@ from ..models.base import DynamicsModel, FloatArray
 
 _FLOAT64 = np.dtype(np.float64)
 
-#: ``kernel(x, q, v, x_ref, a_ref) -> tau``, see :meth:`Controller._kernel`.
-Kernel = Callable[[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray], FloatArray]
+#: ``inverse(model, data, q, v, a) -> tau``: an inverse-dynamics call with its two bound
+#: arguments passed explicitly (calling Pinocchio's C++ directly costs less than a partial).
+Inverse = Callable[[Any, Any, FloatArray, FloatArray, FloatArray], FloatArray]
+
+
+@dataclass(frozen=True, eq=False)
+class BoundLaw:
+    """An acceleration law evaluated on preallocated arrays.
+
+    Before each call the caller writes the error ``(e, ė)`` into :attr:`error`;
+    ``acceleration(a_ref)`` then returns the law's acceleration (the array :attr:`acc`,
+    overwritten by the next call) and writes the sliding variable into :attr:`s`.
+
+    Attributes:
+        error: Input buffer, shape ``(2 nv,)`` (or ``(rows, 2 nv)``): ``(e, ė)``.
+        acceleration: ``acceleration(a_ref) -> acc``.
+        acc: The output buffer, shape ``(nv,)`` (or ``(rows, nv)``).
+        s: The sliding variable's buffer, or None for a law without one.
+        compiled: Whether the arithmetic is compiled (numba), possibly differing from the numpy
+            evaluation in the last bit.
+    """
+
+    error: FloatArray
+    acceleration: Callable[[FloatArray], FloatArray]
+    acc: FloatArray
+    s: FloatArray | None = None
+    compiled: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Kernel:
+    """A controller's law for the simulator's hot loop, on a model with ``nq == nv``.
+
+    One step: write ``(e, ė) = x_measured - x_ref`` into ``law.error``, then
+    ``tau = inverse(inverse_model, inverse_data, q, v, law.acceleration(a_ref))``, ``s`` in
+    ``law.s``.
+
+    Attributes:
+        law: The bound acceleration law (one row).
+        inverse: The controller model's inverse dynamics, ``inverse(model, data, q, v, a)``.
+        inverse_model: First argument of ``inverse`` (a ``pinocchio.Model``, or None).
+        inverse_data: Second argument of ``inverse`` (its ``pinocchio.Data``, or None).
+        sliding: ``sliding(errors) -> s`` for errors of many rows ``(rows, 2 nv)`` at once,
+            the same numbers as the law's ``s`` row by row; None for a law without one.
+    """
+
+    law: BoundLaw
+    inverse: Inverse
+    inverse_model: Any
+    inverse_data: Any
+    sliding: Callable[[FloatArray], FloatArray] | None = None
 
 
 class Controller(ABC):
@@ -50,7 +112,7 @@ class Controller(ABC):
     """
 
     #: Short name, used in results, tables and the CLI.
-    name: str = "controller"
+    name: ClassVar[str] = "controller"
 
     def __init__(self, model: DynamicsModel) -> None:
         if not isinstance(model, DynamicsModel):
@@ -60,7 +122,6 @@ class Controller(ABC):
             )
         self.model = model
         self.s: FloatArray | None = None
-        self._public: tuple[Any, ...] | None = None  # see _public_law, built on first use
         # Revolute and prismatic joints only: q - q_ref is the Lie-group difference.
         self._euclidean = model.nq == model.nv
 
@@ -84,53 +145,18 @@ class Controller(ABC):
             a_ref: Reference acceleration in [rad/s^2], size ``nv``.
 
         Returns:
-            A new array of size ``nv``; :attr:`s` is set to a new array too. The law is
-            evaluated by the controller's kernel (compiled with numba when it is installed,
-            then equal to :meth:`_torque` to the last bits), on buffers owned by the
-            controller: one controller must not be called from several threads at once.
+            A new array of size ``nv``; :attr:`s` is set to a new array too.
 
         Raises:
             ModelError: If an input has the wrong size.
         """
-        # Cheap checks: float64 arrays of the right shapes go straight through; anything else
-        # is checked by name (ModelError) and converted. Finiteness is not checked.
-        fast = self._public
-        if fast is None:
-            fast = self._public = self._public_law()
-        q_shape, v_shape = fast[0], fast[1]
-        try:
-            plain = (
-                q.shape == q_shape
-                and v.shape == v_shape
-                and q_ref.shape == q_shape
-                and v_ref.shape == v_shape
-                and a_ref.shape == v_shape
-                and a_ref.dtype is _FLOAT64
-            )
-        except AttributeError:  # not arrays
-            plain = False
-        if not plain:
-            self._check(q, v, q_ref, v_ref, a_ref)
-            q, v, q_ref, v_ref, a_ref = (
-                np.asarray(value, dtype=np.float64) for value in (q, v, q_ref, v_ref, a_ref)
-            )
-        kernel = fast[2]
-        if kernel is None:  # the law's own _torque
-            if not (q.dtype is _FLOAT64 and v.dtype is _FLOAT64):
-                q, v = np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64)
-            if not (q_ref.dtype is _FLOAT64 and v_ref.dtype is _FLOAT64):
-                q_ref = np.asarray(q_ref, dtype=np.float64)
-                v_ref = np.asarray(v_ref, dtype=np.float64)
-            return self._torque(q, v, q_ref, v_ref, a_ref)
-        x, x_q, x_v, x_ref, ref_q, ref_v, s_out = fast[3:]
-        x_q[...] = q  # converts to float64 as it copies
-        x_v[...] = v
-        ref_q[...] = q_ref
-        ref_v[...] = v_ref
-        tau = kernel(x, x_q, x_v, x_ref, a_ref)
-        if s_out is not None:
-            self.s = s_out.copy()
-        return tau.copy()  # the kernel may reuse its output array
+        self._check(q, v, q_ref, v_ref, a_ref)
+        q, v, q_ref, v_ref, a_ref = (
+            value if isinstance(value, np.ndarray) and value.dtype is _FLOAT64
+            else np.asarray(value, dtype=np.float64)
+            for value in (q, v, q_ref, v_ref, a_ref)
+        )  # fmt: skip
+        return self._torque(q, v, q_ref, v_ref, a_ref)
 
     def error(self, q: FloatArray, q_ref: FloatArray) -> FloatArray:
         """Tracking error ``e = model.difference(q_ref, q)`` in [rad] (or [m]), size ``nv``."""
@@ -144,6 +170,11 @@ class Controller(ABC):
         """The sliding variable at this state, or None if the controller has none."""
         return None
 
+    @property
+    def has_sliding_variable(self) -> bool:
+        """Whether :attr:`s` is set by :meth:`torque` (the TSM controllers)."""
+        return False
+
     def parameters(self) -> dict[str, Any]:
         """The controller's gains and options, JSON-friendly, for result metadata."""
         return {}
@@ -152,42 +183,10 @@ class Controller(ABC):
         """Name, model and parameters, for result metadata."""
         return {"name": self.name, "model": repr(self.model), **self.parameters()}
 
-    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
-        """The law for the simulator's hot loop on a model with ``nq == nv``.
-
-        Returns ``(kernel, s)``: ``kernel(x, q, v, x_ref, a_ref) -> tau`` takes the stacked
-        measured state ``x = (q, v)`` with ``q`` and ``v`` views of it, the stacked reference
-        ``x_ref = (q_ref, v_ref)`` and ``a_ref``, and returns the same torque as
-        :meth:`_torque` (its numbers, bit for bit). ``s`` is the array the kernel writes the
-        sliding variable into at each call (reused: copy it to keep it), or None, in which
-        case :attr:`s` is set as by :meth:`_torque`. The kernel may reuse its output and
-        scratch arrays between calls.
-
-        The default wraps :meth:`_torque`; the built-in controllers compute the law on
-        preallocated arrays instead, in one compiled call when numba is installed (``jit``
-        None: unless ``TSMC_PIN_JIT=0``; see :mod:`tsmc_pin._jit`, whose results may differ
-        from :meth:`_torque` in the last bit), else with numpy (the same numbers, bit for bit).
-        """
-        law, n = self._torque, self.model.nv
-
-        def kernel(
-            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-        ) -> FloatArray:
-            return law(q, v, x_ref[:n], x_ref[n:], a_ref)
-
-        return kernel, None
-
-    def _public_law(self) -> tuple[Any, ...]:
-        """What :meth:`torque` evaluates: ``(q shape, v shape, kernel, x, x_q, x_v, x_ref,
-        ref_q, ref_v, s)``, the :meth:`_kernel` of a built-in law with its input buffers, or
-        kernel None (call :meth:`_torque`) for continuous joints and laws without a kernel
-        of their own."""
-        nq, nv = self.model.nq, self.model.nv
-        if not self._euclidean or type(self)._kernel is Controller._kernel:
-            return ((nq,), (nv,), None)
-        kernel, s_out = self._kernel()
-        x, x_ref = np.zeros(2 * nv), np.zeros(2 * nv)
-        return ((nq,), (nv,), kernel, x, x[:nv], x[nv:], x_ref, x_ref[:nv], x_ref[nv:], s_out)
+    def kernel(self, jit: bool | None = None) -> Kernel | None:
+        """The law for the simulator's lean loop, or None (the default) to go through
+        :meth:`_torque` in the general loop. See :class:`InverseDynamicsController`."""
+        return None
 
     @abstractmethod
     def _torque(
@@ -214,20 +213,134 @@ class Controller(ABC):
                     f"{label} has shape {np.shape(value)}, the controller's model needs ({size},)"
                 )
 
-    def __getstate__(self) -> dict[str, Any]:
-        # The public law's kernel (closures, compiled code) is rebuilt on first use.
-        state = self.__dict__.copy()
-        state["_public"] = None
-        return state
-
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v}" for k, v in self.parameters().items())
         return f"{type(self).__name__}({self.model!r}, {params})"
 
 
+class InverseDynamicsController(Controller):
+    r"""A controller of the form :math:`\tau = M(q)\,a + C(q, v)\,v + G(q)`, with the
+    acceleration :math:`a = f(e, \dot e, \ddot q_{ref})` of an *acceleration law*.
+
+    A subclass implements :meth:`_bind`, the law on preallocated arrays, and (if it has a
+    sliding variable) :meth:`_sliding` for many rows at once; :meth:`_torque`,
+    :meth:`torque`, and the simulator's :class:`Kernel` are derived from them, so the
+    law is written once and every path computes the same numbers. A subclass must not
+    override :meth:`_torque` (it would disagree with the kernel the simulator runs):
+    defining one raises :class:`TypeError` when the class is created.
+    """
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "_torque" in cls.__dict__:
+            raise TypeError(
+                f"{cls.__name__} overrides _torque of an InverseDynamicsController: write its "
+                "acceleration law in _bind instead (or subclass Controller for another law)"
+            )
+
+    def __init__(self, model: DynamicsModel) -> None:
+        super().__init__(model)
+        self._numpy_law: BoundLaw | None = None  # _bind(jit=False), built on first use
+        self._public: Kernel | None = None  # the kernel of torque(), built on first use
+
+    @abstractmethod
+    def _bind(self, jit: bool | None = False) -> BoundLaw:
+        """The acceleration law on new preallocated arrays of one row.
+
+        With ``jit`` False, numpy operations (whose numbers every path shares); with None or
+        True, compiled with numba when it is installed (see :mod:`tsmc_pin._jit`: ``None``
+        follows ``TSMC_PIN_JIT``), else numpy.
+        """
+
+    def _sliding(self, error: FloatArray) -> FloatArray | None:
+        """The sliding variable for errors ``(rows, 2 nv)``, as the law computes it, or None."""
+        return None
+
+    def kernel(self, jit: bool | None = None) -> Kernel | None:
+        if not self._euclidean:  # continuous joints: e is a Lie-group difference
+            return None
+        inverse, model, data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
+        sliding = self._sliding if self.has_sliding_variable else None
+        return Kernel(self._bind(jit), inverse, model, data, sliding)
+
+    def torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        # The kernel of the simulator (compiled with numba when installed), on the
+        # controller's own buffers: one controller must not be called from several threads.
+        kernel = self._public
+        if kernel is None:
+            if not self._euclidean:
+                return super().torque(q, v, q_ref, v_ref, a_ref)
+            kernel = self._public = self.kernel()
+            assert kernel is not None
+        # Cheap checks: float64 arrays of the right shapes go straight through; anything else
+        # is checked by name (ModelError) and converted. Finiteness is not checked.
+        shape = kernel.law.acc.shape
+        try:
+            plain = (
+                q.shape == shape
+                and v.shape == shape
+                and q_ref.shape == shape
+                and v_ref.shape == shape
+                and a_ref.shape == shape
+                and q.dtype is _FLOAT64
+                and v.dtype is _FLOAT64
+                and a_ref.dtype is _FLOAT64
+            )
+        except AttributeError:  # not arrays
+            plain = False
+        if not plain:
+            self._check(q, v, q_ref, v_ref, a_ref)
+            q, v, q_ref, v_ref, a_ref = (
+                np.asarray(value, dtype=np.float64) for value in (q, v, q_ref, v_ref, a_ref)
+            )
+        law, n = kernel.law, self.model.nv
+        np.subtract(q, q_ref, law.error[:n])
+        np.subtract(v, v_ref, law.error[n:])
+        acc = law.acceleration(a_ref)
+        tau = kernel.inverse(kernel.inverse_model, kernel.inverse_data, q, v, acc)
+        if law.s is not None:
+            self.s = law.s.copy()
+        return np.array(tau, dtype=np.float64)  # a new array: the inverse may reuse its own
+
+    def _torque(
+        self,
+        q: FloatArray,
+        v: FloatArray,
+        q_ref: FloatArray,
+        v_ref: FloatArray,
+        a_ref: FloatArray,
+    ) -> FloatArray:
+        law = self._numpy_law
+        if law is None:
+            law = self._numpy_law = self._bind(jit=False)
+        n = self.model.nv
+        if self._euclidean:
+            np.subtract(q, q_ref, law.error[:n])
+        else:
+            law.error[:n] = self.model.difference(q_ref, q)
+        np.subtract(v, v_ref, law.error[n:])
+        acc = law.acceleration(a_ref)
+        if law.s is not None:
+            self.s = law.s.copy()
+        return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Bound laws (closures, compiled code) are rebuilt on first use.
+        state = self.__dict__.copy()
+        state["_numpy_law"] = state["_public"] = None
+        return state
+
+
 def bind_dynamics(
     dynamics: Callable[..., FloatArray],
-) -> tuple[Callable[..., FloatArray], Any, Any]:
+) -> tuple[Inverse, Any, Any]:
     """``(function, model, data)`` with ``function(model, data, q, v, a) == dynamics(q, v, a)``:
     a ``functools.partial(pin.rnea, model, data)`` (see ``DynamicsModel._dynamics_kernels``)
     is unwrapped, since calling C++ directly costs less than through the partial; anything

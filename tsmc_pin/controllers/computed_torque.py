@@ -14,13 +14,14 @@ from typing import Any
 
 import numpy as np
 
+from .. import _jit
 from .._validation import check_range
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, Kernel, bind_dynamics, gain_to_json
+from .base import BoundLaw, InverseDynamicsController, gain_to_json
 from .tsmc import Gain
 
 
-class ComputedTorque(Controller):
+class ComputedTorque(InverseDynamicsController):
     """Computed-torque PD controller.
 
     Args:
@@ -39,53 +40,30 @@ class ComputedTorque(Controller):
         self.kp = check_range("kp", kp, model.nv, low=0.0, gain=True)
         self.kd = check_range("kd", kd, model.nv, low=0.0, gain=True)
 
-    def _torque(
-        self,
-        q: FloatArray,
-        v: FloatArray,
-        q_ref: FloatArray,
-        v_ref: FloatArray,
-        a_ref: FloatArray,
-    ) -> FloatArray:
-        e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
-        acc = a_ref - self.kp * e - self.kd * (v - v_ref)
-        return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
-
-    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
-        if not self._euclidean or type(self)._torque is not ComputedTorque._torque:
-            return super()._kernel(jit)  # continuous joints, or a subclass's own law
-        from .. import _jit
-
+    def _bind(self, jit: bool | None = False) -> BoundLaw:
         n = self.model.nv
         kp, kd = self.kp, self.kd
-        rnea, pin_model, pin_data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
+        error, acc = np.zeros(2 * n), np.empty(n)
         if _jit.enabled(jit):
-            law, out = _jit.laws()["ctc"], np.empty(n)  # type: ignore[index]
+            law = _jit.laws()["ctc"]  # type: ignore[index]
 
-            def compiled(
-                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-            ) -> FloatArray:
-                law(x, x_ref, a_ref, kp, kd, out)
-                return rnea(pin_model, pin_data, q, v, out)
+            def compiled(a_ref: FloatArray) -> FloatArray:
+                law(error, a_ref, kp, kd, acc)
+                return acc
 
-            compiled.compiled = True  # type: ignore[attr-defined]
-            return compiled, None
-        error = np.empty(2 * n)
+            return BoundLaw(error, compiled, acc, compiled=True)
         e, de = error[:n], error[n:]
-        p_term, d_term, acc = np.empty(n), np.empty(n), np.empty(n)
+        p_term, d_term = np.empty(n), np.empty(n)
         subtract, multiply = np.subtract, np.multiply
 
-        def kernel(
-            x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-        ) -> FloatArray:
-            subtract(x, x_ref, error)
+        def acceleration(a_ref: FloatArray) -> FloatArray:
             multiply(kp, e, p_term)
             multiply(kd, de, d_term)
             subtract(a_ref, p_term, acc)
             subtract(acc, d_term, acc)
-            return rnea(pin_model, pin_data, q, v, acc)
+            return acc
 
-        return kernel, None
+        return BoundLaw(error, acceleration, acc)
 
     def parameters(self) -> dict[str, Any]:
         return {"kp": gain_to_json(self.kp), "kd": gain_to_json(self.kd)}

@@ -42,15 +42,16 @@ derivation, ``law="printed"`` the formula as printed, so the two can be compared
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import numpy as np
 
+from .. import _jit
 from .._validation import check_range
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
-from .base import Controller, Kernel, bind_dynamics, gain_to_json
+from .base import BoundLaw, InverseDynamicsController, gain_to_json
 
 Law = Literal["derived", "printed"]
 #: The two forms of the |ė| term: the derivation's sig(ė)^(2-γ), and the paper's |ė|^(2-γ).
@@ -59,8 +60,16 @@ LAWS: tuple[str, ...] = ("derived", "printed")
 Gain = float | Sequence[float] | FloatArray
 
 
-class _TerminalSlidingMode(Controller):
-    """Shared part of the TSM controllers: the surface (11), eq. (12) and the |ė| term."""
+class TerminalSlidingMode(InverseDynamicsController):
+    r"""Base of the TSM controllers: the surface (11), eq. (12) and the |ė| term.
+
+    The acceleration law is :math:`a = \ddot q_d - r(s) - (\beta\gamma)^{-1}
+    \mathrm{sig}(\dot e)^{2-\gamma}` (see the module docstring), with the reaching law
+    :math:`r(s)` of a subclass's :meth:`_reach`. Here :meth:`_bind` evaluates :meth:`_reach`
+    as it is written; :class:`TSMC` and :class:`DiscontinuousTSMC` evaluate theirs fused into
+    the law (a subclass of those two changes the reaching law by writing its own
+    :meth:`_bind`; overriding only ``_reach`` there raises :class:`TypeError`).
+    """
 
     def __init__(self, model: DynamicsModel, beta: Gain, gamma: Gain, law: Law) -> None:
         super().__init__(model)
@@ -75,6 +84,10 @@ class _TerminalSlidingMode(Controller):
         self._gamma_minus_one = self.gamma - 1.0
         self._two_minus_gamma = 2.0 - self.gamma
         self._printed = law == "printed"
+
+    @property
+    def has_sliding_variable(self) -> bool:
+        return True
 
     def sliding_variable(
         self, q: FloatArray, v: FloatArray, q_ref: FloatArray, v_ref: FloatArray
@@ -92,8 +105,9 @@ class _TerminalSlidingMode(Controller):
         """The ṡ the proof (17) assumes: −βγ diag(|ė|^(γ−1)) r(s)."""
         return -self._beta_gamma * np.abs(e_dot) ** self._gamma_minus_one * self._reach(s)
 
-    def _reach(self, s: FloatArray) -> FloatArray:  # pragma: no cover - abstract in spirit
-        raise NotImplementedError
+    def _reach(self, s: FloatArray) -> FloatArray:
+        """The reaching law r(s) of (16) or (14)."""
+        raise NotImplementedError(f"{type(self).__name__} defines no reaching law")
 
     def reaching_equilibrium(self, d: Any) -> FloatArray:
         """The s where the reaching law balances a matched disturbance: r(s) = d.
@@ -109,150 +123,103 @@ class _TerminalSlidingMode(Controller):
         """
         raise NotImplementedError  # pragma: no cover
 
-    def _torque(
-        self,
-        q: FloatArray,
-        v: FloatArray,
-        q_ref: FloatArray,
-        v_ref: FloatArray,
-        a_ref: FloatArray,
-    ) -> FloatArray:
-        e = q - q_ref if self._euclidean else self.model.difference(q_ref, q)
-        de = v - v_ref
-        ade = np.abs(de)
-        s = e + self.beta * np.copysign(ade**self.gamma, de)
-        self.s = s
-        power = ade**self._two_minus_gamma  # |ė|^(2−γ) (printed) or sig(ė)^(2−γ)
-        if not self._printed:
-            power = np.copysign(power, de)
-        acc = self._acceleration(a_ref, s, power)
-        return self.model.inverse_dynamics(q, v, acc)  # M acc + C q̇ + G
-
-    def _acceleration(self, a_ref: FloatArray, s: FloatArray, power: FloatArray) -> FloatArray:
-        """The law's acceleration ``a_ref − r(s) − power / (βγ)``, ``power`` the |ė| term."""
-        return a_ref - self._reach(s) - self._inv_beta_gamma * power
-
-    def _kernel(self, jit: bool | None = None) -> tuple[Kernel, FloatArray | None]:
-        # _torque on preallocated arrays: the same operations in the same order (so the same
-        # numbers), as ufunc calls with out= and one inverse-dynamics call. ė is kept twice,
-        # so that both powers of |ė| (γ and 2 − γ) are one call on a (2, n) array (same-shape
-        # operands: broadcasting a (n,) against a (2, n) costs more than two calls); the TSMC's
-        # last terms are one matrix-vector product, as in TSMC._acceleration.
-        cls = type(self)
-        if (
-            not self._euclidean
-            or cls._torque is not _TerminalSlidingMode._torque
-            or (cls._reach, cls._acceleration)
-            not in (
-                (TSMC._reach, TSMC._acceleration),
-                (DiscontinuousTSMC._reach, _TerminalSlidingMode._acceleration),
-            )
-        ):  # continuous joints, or a subclass with a law of its own: wrap its _torque
-            return super()._kernel(jit)
-        from .. import _jit
-
+    def _sliding(self, error: FloatArray) -> FloatArray:
+        # The law's s for many rows of (e, ė) at once: the same operations, so the same numbers.
         n = self.model.nv
-        rnea, pin_model, pin_data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
-        if _jit.enabled(jit):
-            law, s_out, acc_out = _jit.laws()["tsm"], np.empty(n), np.empty(n)  # type: ignore[index]
-            beta, gamma, two_minus_gamma = self.beta, self.gamma, self._two_minus_gamma
-            inv_beta_gamma, printed = self._inv_beta_gamma, self._printed
-            continuous, gain1, gain2, exponent = self._jit_reach()
+        de = error[:, n:]
+        return error[:, :n] + self.beta * np.copysign(np.abs(de) ** self.gamma, de)
 
-            def compiled(
-                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-            ) -> FloatArray:
-                law(
-                    x, x_ref, a_ref, beta, gamma, two_minus_gamma, inv_beta_gamma, printed,
-                    continuous, gain1, gain2, exponent, s_out, acc_out,
-                )  # fmt: skip
-                return rnea(pin_model, pin_data, q, v, acc_out)
+    def _surface(
+        self,
+        s: FloatArray | None = None,
+        powers: FloatArray | None = None,
+        factors: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, Callable[[], None]]:
+        """The first half of every TSM law on one row, written once for all of them.
 
-            compiled.compiled = True  # type: ignore[attr-defined]
-            return compiled, s_out
+        Returns ``(error, s, powers, surface)``: ``surface()`` reads ``error = (e, ė)``,
+        computes both powers of |ė| (γ and 2 − γ) in one call on the ``(2, n)`` array
+        ``powers`` (ė is kept twice for it), signs them (only the first for the printed law),
+        scales the two rows by ``factors`` (default ``(β, 1)``: ``powers[0]`` becomes
+        β sig(ė)^γ, ``powers[1]`` sig(ė)^(2−γ), or |ė|^(2−γ) when printed) and writes
+        ``s = e + β sig(ė)^γ``. ``s`` and ``powers`` may be views into a caller's array; the
+        arrays are reused between calls.
+        """
+        n = self.model.nv
         exponents = np.vstack([self.gamma, self._two_minus_gamma])
+        if factors is None:
+            factors = np.vstack([self.beta, np.ones(n)])
+        s = np.empty(n) if s is None else s
+        powers = np.empty((2, n)) if powers is None else powers
+        buffer = np.empty(3 * n)  # (e, ė, ė)
+        error, e, de, de_copy = buffer[: 2 * n], buffer[:n], buffer[n : 2 * n], buffer[2 * n :]
+        de_twice, ade_twice, scaled_sig = buffer[n:].reshape(2, n), np.empty((2, n)), powers[0]
         printed = self._printed
-        continuous, gain1, _, rho = self._jit_reach()
-        error = np.empty(3 * n)  # (e, ė, ė)
-        e, de, de_copy = error[:n], error[n : 2 * n], error[2 * n :]
-        e_and_de, de_twice = error[: 2 * n], error[n:].reshape(2, n)
-        ade_twice = np.empty((2, n))
-        subtract, add, multiply, dot = np.subtract, np.add, np.multiply, np.dot
-        absolute, power, copysign, sign = np.abs, np.power, np.copysign, np.sign
-        if continuous:
-            # TSMC._acceleration: one product of its combination matrix with
-            # terms = (a_ref, s, sig(s)^rho, sig(ė)^(2−γ)); the two powers of |ė| are
-            # computed in the last two blocks (the first is β sig(ė)^γ until s is known).
-            combination, beta = self._combination, self.beta
-            terms = np.empty(4 * n)
-            a_copy, s, sig_s = terms[:n], terms[n : 2 * n], terms[2 * n : 3 * n]
-            powers = terms[2 * n :].reshape(2, n)
-            scaled_sig, acc = powers[0], np.empty(n)
+        add, multiply, absolute, exp, copysign = np.add, np.multiply, np.abs, np.power, np.copysign
 
-            def kernel(
-                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-            ) -> FloatArray:
-                subtract(x, x_ref, e_and_de)
-                de_copy[...] = de
-                absolute(de_twice, ade_twice)
-                power(ade_twice, exponents, powers)
-                if printed:
-                    copysign(scaled_sig, de, scaled_sig)
-                else:
-                    copysign(powers, de_twice, powers)
-                multiply(beta, scaled_sig, scaled_sig)
-                add(e, scaled_sig, s)
-                absolute(s, sig_s)
-                power(sig_s, rho, sig_s)
-                copysign(sig_s, s, sig_s)
-                a_copy[...] = a_ref
-                dot(combination, terms, acc)
-                return rnea(pin_model, pin_data, q, v, acc)
+        def surface() -> None:
+            de_copy[...] = de
+            absolute(de_twice, ade_twice)
+            exp(ade_twice, exponents, powers)
+            if printed:
+                copysign(scaled_sig, de, scaled_sig)
+            else:
+                copysign(powers, de_twice, powers)
+            multiply(factors, powers, powers)
+            add(e, scaled_sig, s)
 
-        else:
-            factors = np.vstack([self.beta, self._inv_beta_gamma])
-            powers = np.empty((2, n))  # (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)) once scaled
-            scaled_sig, correction = powers[0], powers[1]
-            s, r, acc = np.empty(n), np.empty(n), np.empty(n)
+        return error, s, powers, surface
 
-            def kernel(
-                x: FloatArray, q: FloatArray, v: FloatArray, x_ref: FloatArray, a_ref: FloatArray
-            ) -> FloatArray:
-                subtract(x, x_ref, e_and_de)
-                de_copy[...] = de
-                absolute(de_twice, ade_twice)
-                power(ade_twice, exponents, powers)
-                if printed:
-                    copysign(scaled_sig, de, scaled_sig)
-                else:
-                    copysign(powers, de_twice, powers)
-                multiply(factors, powers, powers)
-                add(e, scaled_sig, s)
-                sign(s, r)  # r = k sign(s)
-                multiply(gain1, r, r)
-                subtract(a_ref, r, acc)
-                subtract(acc, correction, acc)
-                return rnea(pin_model, pin_data, q, v, acc)
+    def _bind(self, jit: bool | None = False) -> BoundLaw:
+        # The generic law: a_ref − r(s) − sig(ė)^(2−γ) / (βγ) with the subclass's _reach.
+        error, s, powers, surface = self._surface()
+        reach, inv_beta_gamma, power = self._reach, self._inv_beta_gamma, powers[1]
+        acc = np.empty(self.model.nv)
 
-        beta, gamma = self.beta, self.gamma
+        def acceleration(a_ref: FloatArray) -> FloatArray:
+            surface()
+            acc[...] = a_ref - reach(s) - inv_beta_gamma * power
+            return acc
 
-        def sliding_history(x_measured: FloatArray, x_reference: FloatArray) -> FloatArray:
-            # The kernel's s for many steps at once (rows of stacked (q, v)): the same
-            # operations as _torque, so the same numbers.
-            de = x_measured[:, n:] - x_reference[:, n:]
-            return (x_measured[:, :n] - x_reference[:, :n]) + beta * np.copysign(
-                np.abs(de) ** gamma, de
+        return BoundLaw(error, acceleration, acc, s)
+
+    def _compiled(
+        self, continuous: bool, gain1: FloatArray, gain2: FloatArray, rho: FloatArray
+    ) -> BoundLaw | None:
+        """The law compiled with numba (:mod:`tsmc_pin._jit`), or None without numba."""
+        laws = _jit.laws()
+        if laws is None:
+            return None
+        n = self.model.nv
+        law, error, s, acc = laws["tsm"], np.zeros(2 * n), np.empty(n), np.empty(n)
+        beta, gamma, two_minus_gamma = self.beta, self.gamma, self._two_minus_gamma
+        inv_beta_gamma, printed = self._inv_beta_gamma, self._printed
+
+        def acceleration(a_ref: FloatArray) -> FloatArray:
+            law(
+                error, a_ref, beta, gamma, two_minus_gamma, inv_beta_gamma, printed,
+                continuous, gain1, gain2, rho, s, acc,
+            )  # fmt: skip
+            return acc
+
+        return BoundLaw(error, acceleration, acc, s, compiled=True)
+
+
+class _FusedReaching:
+    """For TSMC and DiscontinuousTSMC, whose reaching law is fused into their _bind: a
+    subclass that overrides ``_reach`` must write its ``_bind`` too."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "_reach" in cls.__dict__ and "_bind" not in cls.__dict__:
+            raise TypeError(
+                f"{cls.__name__} overrides _reach of {cls.__mro__[1].__name__}, whose reaching "
+                "law is fused into its _bind: subclass TerminalSlidingMode to define a "
+                "reaching law of your own"
             )
 
-        kernel.sliding_history = sliding_history  # type: ignore[attr-defined]
-        return kernel, s
 
-    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
-        """The reaching law for the kernels: (continuous, k1 or k, k2, rho)."""
-        raise NotImplementedError  # pragma: no cover
-
-
-class TSMC(_TerminalSlidingMode):
+class TSMC(_FusedReaching, TerminalSlidingMode):
     r"""The continuous nonsingular terminal sliding mode controller of eq. (16).
 
     .. math::
@@ -302,15 +269,31 @@ class TSMC(_TerminalSlidingMode):
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
 
-    def _acceleration(self, a_ref: FloatArray, s: FloatArray, power: FloatArray) -> FloatArray:
-        # The kernel's product (see _kernel), unless a subclass has a reaching law of its own.
-        if type(self)._reach is not TSMC._reach:
-            return super()._acceleration(a_ref, s, power)
-        sig_s = np.copysign(np.abs(s) ** self.rho, s)
-        return np.dot(self._combination, np.concatenate((a_ref, s, sig_s, power)))
+    def _bind(self, jit: bool | None = False) -> BoundLaw:
+        if _jit.enabled(jit):
+            compiled = self._compiled(True, self.k1, self.k2, self.rho)
+            if compiled is not None:
+                return compiled
+        # One product of the combination matrix with terms = (a_ref, s, sig(s)^ρ,
+        # sig(ė)^(2−γ)); the surface writes s and both powers of |ė| straight into terms
+        # (the first power, β sig(ė)^γ, is then overwritten by sig(s)^ρ).
+        n = self.model.nv
+        terms = np.empty(4 * n)
+        a_copy, sig_s = terms[:n], terms[2 * n : 3 * n]
+        error, s, _, surface = self._surface(terms[n : 2 * n], terms[2 * n :].reshape(2, n))
+        acc, combination, rho = np.empty(n), self._combination, self.rho
+        absolute, power, copysign, dot = np.abs, np.power, np.copysign, np.dot
 
-    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
-        return True, self.k1, self.k2, self.rho
+        def acceleration(a_ref: FloatArray) -> FloatArray:
+            surface()
+            absolute(s, sig_s)
+            power(sig_s, rho, sig_s)
+            copysign(sig_s, s, sig_s)
+            a_copy[...] = a_ref
+            dot(combination, terms, acc)
+            return acc
+
+        return BoundLaw(error, acceleration, acc, s)
 
     def reaching_equilibrium(self, d: Any) -> FloatArray:
         """r⁻¹(d) for r(s) = k1 s + k2 sig(s)^ρ (see the base class), by bisection.
@@ -341,7 +324,7 @@ class TSMC(_TerminalSlidingMode):
         }
 
 
-class DiscontinuousTSMC(_TerminalSlidingMode):
+class DiscontinuousTSMC(_FusedReaching, TerminalSlidingMode):
     r"""The discontinuous terminal sliding mode controller of eq. (14).
 
     .. math::
@@ -380,9 +363,28 @@ class DiscontinuousTSMC(_TerminalSlidingMode):
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k * np.sign(s)
 
-    def _jit_reach(self) -> tuple[bool, FloatArray, FloatArray, FloatArray]:
-        zeros = np.zeros_like(self.k)
-        return False, self.k, zeros, zeros
+    def _bind(self, jit: bool | None = False) -> BoundLaw:
+        if _jit.enabled(jit):
+            zeros = np.zeros_like(self.k)
+            compiled = self._compiled(False, self.k, zeros, zeros)
+            if compiled is not None:
+                return compiled
+        # The surface scales its two powers into (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)).
+        n = self.model.nv
+        factors = np.vstack([self.beta, self._inv_beta_gamma])
+        error, s, powers, surface = self._surface(factors=factors)
+        correction, r, acc, gain = powers[1], np.empty(n), np.empty(n), self.k
+        subtract, multiply, sign = np.subtract, np.multiply, np.sign
+
+        def acceleration(a_ref: FloatArray) -> FloatArray:
+            surface()
+            sign(s, r)  # r = k sign(s)
+            multiply(gain, r, r)
+            subtract(a_ref, r, acc)
+            subtract(acc, correction, acc)
+            return acc
+
+        return BoundLaw(error, acceleration, acc, s)
 
     def reaching_equilibrium(self, d: Any) -> FloatArray:
         """r⁻¹(d) for r(s) = k sign(s): s = 0 (the sliding mode) where |d| < k, else NaN.
