@@ -2,10 +2,10 @@
 
 With numba installed, the built-in laws (``InverseDynamicsController._bind``) compute their
 arithmetic in one compiled call instead of a dozen numpy calls (each numpy call costs ~0.3 us
-whatever the array size, which dominates on small arms). The compiled laws evaluate the same formulas, joint
-by joint; ``x ** p`` goes through LLVM's ``pow`` instead of numpy's, so a result may differ from
-the numpy kernels in the last bit (about 1e-16 relative) -- not between runs on the same
-installation. Set the environment variable ``TSMC_PIN_JIT=0`` to use the numpy kernels.
+whatever the array size, which dominates on small arms). The compiled laws evaluate the same
+formulas, joint by joint; ``x ** p`` goes through LLVM's ``pow`` instead of numpy's, so a result
+may differ from the numpy kernels in the last bit (about 1e-16 relative) -- not between runs on
+the same installation. Set the environment variable ``TSMC_PIN_JIT=0`` to use the numpy kernels.
 
 numba is imported (and the laws compiled, or loaded from numba's cache) on first use only, so
 ``import tsmc_pin`` stays fast and numba stays optional.

@@ -87,7 +87,7 @@ def check_range(
         ParameterError: If a value is outside the interval (InvalidGainError for gains).
     """
     error = InvalidGainError if gain else ParameterError
-    allowed = _interval(low, high, low_inclusive, high_inclusive)
+    allowed = interval(low, high, low_inclusive, high_inclusive)
     try:
         array = as_vector(name, value, size, broadcast=True)
     except ParameterError as err:
@@ -102,7 +102,8 @@ def check_range(
     return array
 
 
-def _interval(low: float | None, high: float | None, low_inc: bool, high_inc: bool) -> str:
+def interval(low: float | None, high: float | None, low_inc: bool, high_inc: bool) -> str:
+    """An interval as the errors write it: ``"(1, 2)"``, ``"> 0"``, ``"<= 5"``."""
     if low is not None and high is not None:
         return f"{'[' if low_inc else '('}{low:g}, {high:g}{']' if high_inc else ')'}"
     if low is not None:

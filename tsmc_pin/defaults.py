@@ -42,11 +42,13 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
 
 from ._validation import as_finite, as_vector, check_range
+from .controllers.tsmc import TSMC_SPEC
 from .errors import ModelError, ParameterError
 from .models.base import DynamicsModel, FloatArray
 from .references import Sinusoid
@@ -78,21 +80,9 @@ DEFAULT_DURATION = 5.0
 MAX_CHECK_SAMPLES = 100_000
 
 #: TSMC gains for any arm at a 1 ms control step; see the module docstring for the choice.
-DEFAULT_GAINS: Mapping[str, float] = {
-    "beta": 0.5,
-    "gamma": 1.5,
-    "k1": 300.0,
-    "k2": 300.0,
-    "rho": 0.9,
-}
+DEFAULT_GAINS: Mapping[str, float] = MappingProxyType(TSMC_SPEC.arm_gains)
 #: The gains of the paper's Section V, for comparison.
-PAPER_GAINS: Mapping[str, float] = {
-    "beta": 3.0,
-    "gamma": 1.5,
-    "k1": 35.0,
-    "k2": 35.0,
-    "rho": 0.9,
-}
+PAPER_GAINS: Mapping[str, float] = MappingProxyType(TSMC_SPEC.default_gains())
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 

@@ -32,7 +32,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ._validation import as_finite, as_vector, check_range
-from .controllers import CONTROLLERS, LAWS, TSMC, ComputedTorque, Controller, DiscontinuousTSMC
+from .controllers import CONTROLLERS, LAWS, Controller, controller_spec
 from .errors import ParameterError
 from .models.base import DynamicsModel, FloatArray
 from .references import PAPER_REFERENCE
@@ -43,14 +43,13 @@ logger = logging.getLogger(__name__)
 
 #: Table II of the paper: IAE of joints 1, 2, 3.
 PAPER_IAE: tuple[float, float, float] = (0.05503, 0.05513, 0.05502)
-#: The TSMC gains of Section V.
-PAPER_GAINS: dict[str, float] = {"beta": 3.0, "gamma": 1.5, "k1": 35.0, "k2": 35.0, "rho": 0.9}
-#: Gains of the comparison controllers (our choice): the switching gain k of (14) equal to k1,
-#: and a computed-torque PD critically damped at 10 rad/s.
+#: The TSMC gains of Section V (the defaults of :class:`~tsmc_pin.TSMC`).
+PAPER_GAINS: dict[str, float] = controller_spec("tsmc").default_gains()
+#: Gains of every registered controller on the paper arm: the paper's for the TSMC, our choice
+#: for the others (the switching gain k of (14) equal to k1, a computed-torque PD critically
+#: damped at 10 rad/s).
 COMPARISON_GAINS: dict[str, dict[str, float]] = {
-    "tsmc": PAPER_GAINS,
-    "tsmc-discontinuous": {"beta": 3.0, "gamma": 1.5, "k": 35.0},
-    "ctc": {"kp": 100.0, "kd": 20.0},
+    name: spec.default_gains() for name, spec in CONTROLLERS.items()
 }
 MODELS: tuple[str, ...] = ("closed-form", "pinocchio")
 PLANT_MODELS: tuple[str, ...] = ("pinocchio", "printed")
@@ -105,8 +104,7 @@ class PaperScenario:
             raise ParameterError("model", self.model, " or ".join(map(repr, MODELS)))
         if self.law not in LAWS:
             raise ParameterError("law", self.law, " or ".join(map(repr, LAWS)))
-        if self.controller not in CONTROLLERS:
-            raise ParameterError("controller", self.controller, ", ".join(CONTROLLERS))
+        spec = controller_spec(self.controller)
         if self.plant_model not in PLANT_MODELS:
             raise ParameterError("plant_model", self.plant_model, " or ".join(PLANT_MODELS))
         if self.control not in CONTROLS:
@@ -121,13 +119,7 @@ class PaperScenario:
             raise ParameterError("dt", self.dt, f"in (0, duration = {self.duration:g}] s")
         check_range("mass_scale", self.mass_scale, 3, low=0.0)
         check_range("noise", self.noise, 3, low=0.0, low_inclusive=True)
-        unknown = set(self.gains or {}) - set(COMPARISON_GAINS[self.controller])
-        if unknown:
-            raise ParameterError(
-                "gains",
-                sorted(unknown),
-                f"gains of {self.controller}: {', '.join(COMPARISON_GAINS[self.controller])}",
-            )
+        spec.check_gain_names(self.gains or {}, "gains")
 
     # The pieces.
 
@@ -160,16 +152,12 @@ class PaperScenario:
     def build_controller(self, model: DynamicsModel | None = None) -> Controller:
         """The controller with the scenario's gains, on ``model`` (default: the nominal one)."""
         model = self.controller_model() if model is None else model
-        gains = {**COMPARISON_GAINS[self.controller], **(self.gains or {})}
-        if self.controller == "tsmc":
-            return TSMC(model, law=self.law, **gains)  # type: ignore[arg-type]
-        if self.controller == "tsmc-discontinuous":
-            return DiscontinuousTSMC(model, law=self.law, **gains)  # type: ignore[arg-type]
-        return ComputedTorque(model, **gains)
+        spec = controller_spec(self.controller)
+        return spec.build(model, self.gains, self.law if spec.laws else None)
 
     def assumptions(self) -> dict[str, Any]:
         """Everything the run assumes, JSON-friendly (the ``assumptions`` of the replicate JSON)."""
-        gains = {**COMPARISON_GAINS[self.controller], **(self.gains or {})}
+        gains = {**controller_spec(self.controller).default_gains(), **(self.gains or {})}
         return {
             "q0": as_vector("q0", self.q0, 3, broadcast=True).tolist(),
             "v0": as_vector("v0", self.v0, 3, broadcast=True).tolist(),

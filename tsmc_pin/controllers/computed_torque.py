@@ -15,10 +15,14 @@ from typing import Any
 import numpy as np
 
 from .. import _jit
-from .._validation import check_range
 from ..models.base import DynamicsModel, FloatArray
 from .base import BoundLaw, InverseDynamicsController, gain_to_json
+from .registry import ControllerSpec, GainSpec
 from .tsmc import Gain
+
+# Our choice of gains: a PD critically damped at 10 rad/s.
+KP = GainSpec("kp", "Kp", "proportional gain", 100.0, unit="1/s^2")
+KD = GainSpec("kd", "Kd", "derivative gain", 20.0, unit="1/s")
 
 
 class ComputedTorque(InverseDynamicsController):
@@ -35,10 +39,10 @@ class ComputedTorque(InverseDynamicsController):
 
     name = "ctc"
 
-    def __init__(self, model: DynamicsModel, kp: Gain = 100.0, kd: Gain = 20.0) -> None:
+    def __init__(self, model: DynamicsModel, kp: Gain = KP.default, kd: Gain = KD.default) -> None:
         super().__init__(model)
-        self.kp = check_range("kp", kp, model.nv, low=0.0, gain=True)
-        self.kd = check_range("kd", kd, model.nv, low=0.0, gain=True)
+        self.kp = KP.check(kp, model.nv)
+        self.kd = KD.check(kd, model.nv)
 
     def _bind(self, jit: bool | None = False) -> BoundLaw:
         n = self.model.nv
@@ -67,3 +71,8 @@ class ComputedTorque(InverseDynamicsController):
 
     def parameters(self) -> dict[str, Any]:
         return {"kp": gain_to_json(self.kp), "kd": gain_to_json(self.kd)}
+
+
+COMPUTED_TORQUE_SPEC = ControllerSpec(
+    "ctc", ComputedTorque, "computed torque with a PD outer loop (baseline)", (KP, KD)
+)

@@ -48,16 +48,24 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import _jit
-from .._validation import check_range
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
 from .base import BoundLaw, InverseDynamicsController, gain_to_json
+from .registry import ControllerSpec, GainSpec
 
 Law = Literal["derived", "printed"]
 #: The two forms of the |ė| term: the derivation's sig(ė)^(2-γ), and the paper's |ė|^(2-γ).
 LAWS: tuple[str, ...] = ("derived", "printed")
 
 Gain = float | Sequence[float] | FloatArray
+
+# The gains, with the paper's values (Section V) as defaults; k of (14) is our choice, = k1.
+BETA = GainSpec("beta", "β", "surface gain", 3.0)
+GAMMA = GainSpec("gamma", "γ", "surface exponent", 1.5, low=1.0, high=2.0)
+K1 = GainSpec("k1", "k1", "linear reaching gain", 35.0, unit="1/s")
+K2 = GainSpec("k2", "k2", "power reaching gain", 35.0)
+RHO = GainSpec("rho", "ρ", "power reaching exponent", 0.9, low=0.0, high=1.0)
+K = GainSpec("k", "k", "switching gain", 35.0, unit="rad/s^2")
 
 
 class TerminalSlidingMode(InverseDynamicsController):
@@ -77,8 +85,8 @@ class TerminalSlidingMode(InverseDynamicsController):
             raise ParameterError("law", law, " or ".join(repr(x) for x in LAWS))
         nv = model.nv
         self.law: Law = law
-        self.beta = check_range("beta", beta, nv, low=0.0, gain=True)
-        self.gamma = check_range("gamma", gamma, nv, low=1.0, high=2.0, gain=True)
+        self.beta = BETA.check(beta, nv)
+        self.gamma = GAMMA.check(gamma, nv)
         self._beta_gamma = self.beta * self.gamma
         self._inv_beta_gamma = 1.0 / self._beta_gamma
         self._gamma_minus_one = self.gamma - 1.0
@@ -249,18 +257,18 @@ class TSMC(_FusedReaching, TerminalSlidingMode):
     def __init__(
         self,
         model: DynamicsModel,
-        beta: Gain = 3.0,
-        gamma: Gain = 1.5,
-        k1: Gain = 35.0,
-        k2: Gain = 35.0,
-        rho: Gain = 0.9,
+        beta: Gain = BETA.default,
+        gamma: Gain = GAMMA.default,
+        k1: Gain = K1.default,
+        k2: Gain = K2.default,
+        rho: Gain = RHO.default,
         law: Law = "derived",
     ) -> None:
         super().__init__(model, beta, gamma, law)
         nv = model.nv
-        self.k1 = check_range("k1", k1, nv, low=0.0, gain=True)
-        self.k2 = check_range("k2", k2, nv, low=0.0, gain=True)
-        self.rho = check_range("rho", rho, nv, low=0.0, high=1.0, gain=True)
+        self.k1 = K1.check(k1, nv)
+        self.k2 = K2.check(k2, nv)
+        self.rho = RHO.check(rho, nv)
         # a_ref − k1 s − k2 sig(s)^ρ − sig(ė)^(2−γ) / (βγ) as one matrix-vector product.
         self._combination = np.hstack(
             [np.eye(nv), -np.diag(self.k1), -np.diag(self.k2), -np.diag(self._inv_beta_gamma)]
@@ -352,13 +360,13 @@ class DiscontinuousTSMC(_FusedReaching, TerminalSlidingMode):
     def __init__(
         self,
         model: DynamicsModel,
-        beta: Gain = 3.0,
-        gamma: Gain = 1.5,
-        k: Gain = 35.0,
+        beta: Gain = BETA.default,
+        gamma: Gain = GAMMA.default,
+        k: Gain = K.default,
         law: Law = "derived",
     ) -> None:
         super().__init__(model, beta, gamma, law)
-        self.k = check_range("k", k, model.nv, low=0.0, gain=True)
+        self.k = K.check(k, model.nv)
 
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k * np.sign(s)
@@ -403,6 +411,26 @@ class DiscontinuousTSMC(_FusedReaching, TerminalSlidingMode):
             "k": gain_to_json(self.k),
             "law": self.law,
         }
+
+
+#: TSMC gains for any arm at a 1 ms control step, not the paper's: see :mod:`tsmc_pin.defaults`.
+ARM_GAINS: dict[str, float] = {"beta": 0.5, "gamma": 1.5, "k1": 300.0, "k2": 300.0, "rho": 0.9}
+
+TSMC_SPEC = ControllerSpec(
+    "tsmc",
+    TSMC,
+    "continuous nonsingular terminal sliding mode control, eq. (16)",
+    (BETA, GAMMA, K1, K2, RHO),
+    laws=LAWS,
+    arm_gains=ARM_GAINS,
+)
+DISCONTINUOUS_TSMC_SPEC = ControllerSpec(
+    "tsmc-discontinuous",
+    DiscontinuousTSMC,
+    "discontinuous terminal sliding mode control, eq. (14)",
+    (BETA, GAMMA, K),
+    laws=LAWS,
+)
 
 
 def reaching_law_residual(
