@@ -27,7 +27,7 @@ from tsmc_pin.controllers import (
 )
 from tsmc_pin.errors import SimulationDiverged
 from tsmc_pin.references import PAPER_REFERENCE
-from tsmc_pin.simulation import _Setup
+from tsmc_pin.simulation import SimulationOptions
 
 ARRAYS = ("t", "q", "v", "x", "e", "tau", "s")
 
@@ -200,29 +200,39 @@ def test_public_torque_refuses_wrong_sizes_by_name(position, pinocchio_arm):
 
 
 def _run_both(plant, controller, duration, **options):
+    """The same run through the lean loop (when the controller has a kernel) and the general
+    loop, each on a fresh stepper and recorder."""
+    from tsmc_pin.simulation import loops
+    from tsmc_pin.simulation.inputs import RunInputs
+    from tsmc_pin.simulation.plant import ModelPlant
+    from tsmc_pin.simulation.recorder import Recorder
+
+    settings = SimulationOptions(
+        duration,
+        1e-3,
+        noise=options.get("noise", 0.0),
+        seed=options.get("seed"),
+        torque_limits=options.get("torque_limits"),
+    )
+    the_plant = ModelPlant(plant)
+    disturbance = options.get("disturbance")
+    inputs = RunInputs.prepare(
+        plant, PAPER_REFERENCE, settings, disturbance, the_plant.fractions(settings)
+    )
     runs = []
-    for method in ("_run_lean", "_run_general"):
-        if method == "_run_lean" and controller.kernel() is None:
+    for lean in (True, False):
+        kernel = controller.kernel()
+        if lean and kernel is None:
             continue  # a controller without a kernel runs in the general loop only
-        setup = _Setup(
-            plant,
-            controller,
-            PAPER_REFERENCE,
-            duration,
-            1e-3,
-            None,
-            None,
-            options.get("noise", 0.0),
-            options.get("seed"),
-            options.get("disturbance"),
-            options.get("torque_limits"),
-            "rk4",
+        recorder = Recorder(
+            the_plant, controller, settings, inputs, disturbed=disturbance is not None
         )
+        stepper = the_plant.stepper(settings)
         try:
-            if method == "_run_lean":
-                runs.append(setup._run_lean(False, controller.kernel()))
+            if lean:
+                runs.append(loops.run_lean(recorder, inputs, kernel, stepper, False))
             else:
-                runs.append(setup._run_general(False))
+                runs.append(loops.run_general(recorder, inputs, controller, stepper, False))
         except SimulationDiverged as err:
             runs.append(err)
     return runs
@@ -293,6 +303,8 @@ def test_metadata_names_the_loop(pinocchio_arm, monkeypatch):
     run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01)
     assert run.metadata["loop"] == "lean, numpy"
     run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01, integrator="euler")
+    assert run.metadata["loop"] == "lean, numpy"  # the lean loop takes any integrator
+    run = simulate(pinocchio_arm, TSMC(pinocchio_arm), PAPER_REFERENCE, 0.01, control="continuous")
     assert run.metadata["loop"] == "general"
     if _has_jit():
         monkeypatch.setenv("TSMC_PIN_JIT", "1")

@@ -34,7 +34,6 @@ After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sli
 
 from __future__ import annotations
 
-import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,7 +42,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ModelError
-from ..models.base import DynamicsModel, FloatArray
+from ..models.base import DynamicsModel, FloatArray, bind_dynamics
 
 _FLOAT64 = np.dtype(np.float64)
 
@@ -336,26 +335,6 @@ class InverseDynamicsController(Controller):
         state = self.__dict__.copy()
         state["_numpy_law"] = state["_public"] = None
         return state
-
-
-def bind_dynamics(
-    dynamics: Callable[..., FloatArray],
-) -> tuple[Inverse, Any, Any]:
-    """``(function, model, data)`` with ``function(model, data, q, v, a) == dynamics(q, v, a)``:
-    a ``functools.partial(pin.rnea, model, data)`` (see ``DynamicsModel._dynamics_kernels``)
-    is unwrapped, since calling C++ directly costs less than through the partial; anything
-    else is wrapped."""
-    if (
-        isinstance(dynamics, functools.partial)
-        and len(dynamics.args) == 2
-        and not dynamics.keywords
-    ):
-        return dynamics.func, dynamics.args[0], dynamics.args[1]
-
-    def call(model: Any, data: Any, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
-        return dynamics(q, v, a)
-
-    return call, None, None
 
 
 def gain_to_json(value: FloatArray) -> float | list[float]:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -165,3 +167,25 @@ class DynamicsModel(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(nq={self.nq}, nv={self.nv}, joints={list(self.joint_names)})"
+
+
+def bind_dynamics(
+    dynamics: Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+) -> tuple[Callable[..., FloatArray], Any, Any]:
+    """``(function, model, data)`` with ``function(model, data, q, v, u) == dynamics(q, v, u)``.
+
+    A ``functools.partial(pin.aba, model, data)`` (see :meth:`DynamicsModel._dynamics_kernels`)
+    is unwrapped, since calling Pinocchio's C++ directly costs less than through the partial
+    (about 50 ns a call); anything else is wrapped.
+    """
+    if (
+        isinstance(dynamics, functools.partial)
+        and len(dynamics.args) == 2
+        and not dynamics.keywords
+    ):
+        return dynamics.func, dynamics.args[0], dynamics.args[1]
+
+    def call(model: Any, data: Any, q: FloatArray, v: FloatArray, u: FloatArray) -> FloatArray:
+        return dynamics(q, v, u)
+
+    return call, None, None
