@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-import tsmc_pin.scenarios as sc
+import tsmc_pin.experiments.paper as sc
+from tsmc_pin.experiments.theory import disturbance_equilibrium, tsm_time
 from tsmc_pin.io import write_json
-from tsmc_pin.theory import disturbance_equilibrium, tsm_time
 
 #: After the transient: the sliding phase from e = 0.2 rad reaches 0.01 rad in 2.3 s.
 START = 3.0

@@ -2,7 +2,7 @@
 
 import sys
 
-import tsmc_pin.scenarios as sc
+import tsmc_pin.experiments.paper as sc
 from tsmc_pin.plots import plot_result
 
 

@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
-import tsmc_pin.scenarios as sc
+import tsmc_pin.experiments.paper as sc
 from tsmc_pin.controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
+from tsmc_pin.experiments.theory import finite_time_report, reaching_law_check, surface_start
 from tsmc_pin.io import write_json
 from tsmc_pin.models import PaperModel, PinocchioModel
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.resources import PAPER_URDF
 from tsmc_pin.simulation import simulate
-from tsmc_pin.theory import finite_time_report, reaching_law_check, surface_start
 
 
 def table(headers: list[str], rows: list[list[Any]]) -> str:

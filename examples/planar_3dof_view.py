@@ -4,7 +4,7 @@ import sys
 
 import tsmc_pin as tp
 from tsmc_pin import viz
-from tsmc_pin.scenarios import paper_scenario
+from tsmc_pin.experiments.paper import paper_scenario
 
 
 def main(path: str = "planar_3dof.html") -> None:

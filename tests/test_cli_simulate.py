@@ -9,8 +9,8 @@ import pytest
 
 from tsmc_pin import PAPER_URDF
 from tsmc_pin.cli import main
+from tsmc_pin.experiments.paper import PAPER_IAE, paper_scenario
 from tsmc_pin.result import Result
-from tsmc_pin.scenarios import PAPER_IAE, paper_scenario
 
 
 def test_replicate_prints_the_table_and_writes_json_and_figures(tmp_path, capsys):

@@ -16,7 +16,7 @@ from test_viz import _gone, linux_only, listening_addresses
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
-from tsmc_pin.scenarios import paper_scenario
+from tsmc_pin.experiments.paper import paper_scenario
 
 UR_LIKE = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "ur_like.urdf"
 

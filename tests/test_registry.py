@@ -42,7 +42,7 @@ def test_spec_defaults_are_the_class_defaults(name):
 
 def test_arm_defaults_replace_the_paper_gains_of_the_tsmc_only():
     assert controller_spec("tsmc").default_gains(arm=True) == dict(tp.DEFAULT_GAINS)
-    assert controller_spec("tsmc").default_gains() == dict(tp.scenarios.PAPER_GAINS)
+    assert controller_spec("tsmc").default_gains() == dict(tp.experiments.paper.PAPER_GAINS)
     for name in ("tsmc-discontinuous", "ctc"):
         spec = controller_spec(name)
         assert spec.default_gains(arm=True) == spec.default_gains()

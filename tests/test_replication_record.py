@@ -1,7 +1,7 @@
 """The replication record: the mass error as a matched disturbance and its finite-gain equilibrium.
 
-See the module docstring of :mod:`tsmc_pin.theory` and docs/replication.md ("Why an error
-persists", "Why the joints differ").
+See the module docstring of :mod:`tsmc_pin.experiments.theory` and docs/replication.md ("Why an
+error persists", "Why the joints differ").
 """
 
 from __future__ import annotations
@@ -10,9 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tsmc_pin import PAPER_URDF, PinocchioModel, scenarios, theory
+from tsmc_pin import PAPER_URDF, PinocchioModel
 from tsmc_pin.controllers import TSMC, DiscontinuousTSMC
 from tsmc_pin.errors import ParameterError
+from tsmc_pin.experiments import paper as scenarios
+from tsmc_pin.experiments import theory
 from tsmc_pin.references import PAPER_REFERENCE, Sinusoid
 from tsmc_pin.simulation import simulate
 from tsmc_pin.testing import arms

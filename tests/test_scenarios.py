@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tsmc_pin import PAPER_URDF, PinocchioModel, scenarios, theory
+from tsmc_pin import PAPER_URDF, PinocchioModel
 from tsmc_pin.controllers import TSMC
 from tsmc_pin.errors import InvalidGainError, ParameterError
+from tsmc_pin.experiments import paper as scenarios
+from tsmc_pin.experiments import theory
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.simulation import simulate
 

@@ -39,14 +39,14 @@ from .errors import (
     TsmcPinError,
     UrdfError,
 )
+from .experiments.paper import PAPER_IAE, PaperScenario, paper_scenario
 from .inspect import Inspection, inspect_urdf
 from .meshes import mesh_references
 from .models import DynamicsModel, PaperModel, PinocchioModel
-from .parameters import PaperParameters
+from .models.paper_parameters import PaperParameters
 from .references import PAPER_REFERENCE, Constant, Sinusoid
 from .resources import PAPER_URDF, urdf_dir
 from .result import Result
-from .scenarios import PAPER_IAE, PaperScenario, paper_scenario
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
 from .verify import VerificationReport, verify

@@ -107,7 +107,7 @@ def _schema() -> dict[str, Any]:
 
 
 def _controller_gains() -> dict[str, tuple[str, ...]]:
-    from .scenarios import COMPARISON_GAINS
+    from .experiments.paper import COMPARISON_GAINS
 
     return {name: tuple(gains) for name, gains in COMPARISON_GAINS.items()}
 
@@ -123,7 +123,7 @@ class ScenarioConfig:
         controller: ``"tsmc"``, ``"tsmc-discontinuous"`` or ``"ctc"``.
         law: ``"derived"`` or ``"printed"`` (TSM controllers).
         gains: Gains that replace the defaults (:func:`tsmc_pin.defaults.default_gains` for
-            TSMC, the comparison gains of :mod:`tsmc_pin.scenarios` otherwise).
+            TSMC, the comparison gains of :mod:`tsmc_pin.experiments.paper` otherwise).
         reference: ``offset``, ``amplitude``, ``omega``, ``phase`` of a
             :class:`~tsmc_pin.Sinusoid`, or None for :func:`~tsmc_pin.defaults.default_reference`.
         reference_limits: ``"refuse"`` or ``"clip"`` a reference that leaves the joint limits.
@@ -278,10 +278,10 @@ class ScenarioConfig:
         """
         from . import defaults
         from .controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+        from .experiments.paper import COMPARISON_GAINS
         from .models import PinocchioModel
         from .references import Sinusoid
         from .resources import PAPER_URDF
-        from .scenarios import COMPARISON_GAINS
         from .simulation import check_run_size
 
         model = PinocchioModel.from_urdf(

@@ -76,8 +76,8 @@ import pinocchio as pin
 from .errors import ParameterError
 from .models.base import FloatArray
 from .models.paper_model import CORIOLIS_FACTORS, GRAVITY_FACTORS, MASS_FACTORS, PaperModel
+from .models.paper_parameters import PaperParameters
 from .models.pinocchio_model import PinocchioModel
-from .parameters import PaperParameters
 from .resources import PAPER_URDF
 
 logger = logging.getLogger(__name__)

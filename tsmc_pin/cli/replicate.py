@@ -114,8 +114,8 @@ def _one_or_three(values: list[float] | None) -> Any:
 
 
 def build_scenario(args: argparse.Namespace) -> Any:
-    """The scenario of the command line (defaults: :func:`tsmc_pin.scenarios.paper_scenario`)."""
-    from ..scenarios import paper_scenario
+    """The scenario of the command line (defaults: :func:`tsmc_pin.paper_scenario`)."""
+    from ..experiments.paper import paper_scenario
 
     changes: dict[str, Any] = {"law": args.law, "seed": args.seed, "control": args.control}
     for name in ("q0", "v0", "mass_scale"):
@@ -128,8 +128,8 @@ def build_scenario(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..experiments.paper import PAPER_IAE, iae_ratio
     from ..io import write_json
-    from ..scenarios import PAPER_IAE, iae_ratio
 
     scenario = build_scenario(args)
     assumptions = scenario.assumptions()
@@ -199,13 +199,14 @@ def _gains(gains: dict[str, Any]) -> str:
 
 
 def _sensitivity(scenario: Any) -> dict[str, Any]:
-    from ..scenarios import PAPER_IAE, fit_initial_position, iae_spread, sensitivity
+    from ..experiments.paper import PAPER_IAE, iae_spread, sensitivity_study
 
     print(
         "\nSensitivity of the IAE to the assumptions the paper leaves open "
         "(each row changes the baseline):"
     )
-    rows = sensitivity(scenario)
+    study = sensitivity_study(scenario)
+    rows = study["rows"]
     print(
         format_table(
             [
@@ -226,60 +227,38 @@ def _sensitivity(scenario: Any) -> dict[str, Any]:
         "(spread = (max - min) / mean of the three IAE; Table II: "
         f"{100 * iae_spread(PAPER_IAE):.2f} %)"
     )
-    fits = {}
-    for control, how in (("zoh", "torque held over each step"), ("continuous", "law per stage")):
-        base = scenario.replace(mass_scale=1.0, control=control)
-        fit = fits[control] = fit_initial_position(base)
+    for key, how in (
+        ("fit_initial_position", "torque held over each step"),
+        ("fit_initial_position_continuous", "law per stage"),
+    ):
+        fit = study[key]
         if fit["q0"] is None:
             print(
                 f"\nNo initial angle at rest in [0, 0.2] rad matches Table II's mean IAE on the "
                 f"nominal plant ({how})."
             )
             continue
-        fit["spread"] = iae_spread(fit["iae"])
         print(
             f"\nNominal plant, {how}: at rest at q0 = {fit['q0']:.4f} rad on every joint, a "
             "one-parameter fit of Table II's mean IAE, gives "
             + ", ".join(f"{x:.5f}" for x in fit["iae"])
             + f" (spread {100 * fit['spread']:.2f} %)"
         )
-    return {
-        "rows": rows,
-        "fit_initial_position": fits["zoh"],
-        "fit_initial_position_continuous": fits["continuous"],
-    }
+    return study
 
 
 def _evidence(scenario: Any) -> dict[str, Any]:
-    from ..controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
-    from ..models import PinocchioModel
-    from ..references import PAPER_REFERENCE
-    from ..resources import PAPER_URDF
-    from ..scenarios import comparison
-    from ..simulation import simulate
-    from ..theory import finite_time_report, reaching_law_check, surface_start
+    from ..experiments.evidence import evidence
 
-    nominal = PinocchioModel.from_urdf(PAPER_URDF)
-    out: dict[str, Any] = {}
+    report = evidence(scenario)
     print(
         "\n(a) Reaching law of (17), noise-free nominal runs: ṡ from eq. (12) with the "
         "plant's acceleration (q0 = v0 = 0, 2 s), and the finite difference of the recorded "
         "s on a run that starts on s = 0 with ė = -0.5 rad/s (1 s):"
     )
     rows = []
-    start = surface_start(3.0, 1.5, -0.5, *PAPER_REFERENCE(0.0)[:2])
     for law in ("derived", "printed"):
-        controller = TSMC(nominal, law=law)
-        run = simulate(nominal, controller, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
-        check = reaching_law_check(run, controller, nominal)
-        check["random_states_residual"] = reaching_law_residual(nominal, law, 1000, 0)
-        on_surface = simulate(nominal, controller, PAPER_REFERENCE, 1.0, q0=start[0], v0=start[1])
-        fd = reaching_law_check(on_surface, controller, nominal)
-        check["surface_start_rms_residual_fd"] = fd["rms_residual_fd"]
-        check["surface_start_rms_two_e_dot"] = float(
-            np.sqrt(np.mean((2 * np.minimum(on_surface.e_dot, 0.0)) ** 2))
-        )
-        out[f"reaching_law_{law}"] = check
+        check = report[f"reaching_law_{law}"]
         rows.append(
             (
                 law,
@@ -305,9 +284,7 @@ def _evidence(scenario: Any) -> dict[str, Any]:
             rows,
         )
     )
-    switching = DiscontinuousTSMC(nominal)
-    run = simulate(nominal, switching, PAPER_REFERENCE, 2.0, q0=0.0, v0=0.0)
-    check = out["reaching_law_discontinuous"] = reaching_law_check(run, switching, nominal)
+    check = report["reaching_law_discontinuous"]
     print(
         "    discontinuous law (14), same run: max |ṡ - ṡ(17) with k sign(s)| = "
         f"{check['max_residual_exact']:.2g} (relative {check['relative_exact']:.2g}); "
@@ -322,27 +299,21 @@ def _evidence(scenario: Any) -> dict[str, Any]:
         "    the test is predicted (pred) against measured (meas) time to the threshold; the "
         "bounds are times to exactly 0, longer than any time to 1e-2 by construction"
     )
-    finite: dict[str, Any] = {}
-    table = []
-    for dt in (1e-3, 5e-5):
-        controller = TSMC(nominal)
-        run = simulate(nominal, controller, PAPER_REFERENCE, 3.5, dt=dt, q0=0.0, v0=0.0)
-        report = finite_time_report(run, controller, eps_s=1e-2, eps_e=1e-2)
-        finite[f"dt={dt:g}"] = report
-        for row in report:
-            table.append(
-                (
-                    f"{dt:g}",
-                    row["joint"],
-                    row["theta_reach_predicted"],
-                    row["theta_reach_measured"],
-                    row["theta_reach_bound"],
-                    row["t_reach_measured"],
-                    row["t_slide_predicted"],
-                    row["t_slide_measured"],
-                    row["t_slide_bound"],
-                )
-            )
+    table = [
+        (
+            key.removeprefix("dt="),
+            row["joint"],
+            row["theta_reach_predicted"],
+            row["theta_reach_measured"],
+            row["theta_reach_bound"],
+            row["t_reach_measured"],
+            row["t_slide_predicted"],
+            row["t_slide_measured"],
+            row["t_slide_bound"],
+        )
+        for key, rows_dt in report["finite_time"].items()
+        for row in rows_dt
+    ]
     print(
         format_table(
             [
@@ -359,13 +330,10 @@ def _evidence(scenario: Any) -> dict[str, Any]:
             table,
         )
     )
-    out["finite_time"] = finite
     print(
         "\n(c) Controllers on the scenario (settling band 0.05 rad; chattering = total "
         "variation of τ, whole run / second half):"
     )
-    rows_c = comparison(scenario)
-    out["comparison"] = rows_c
     print(
         format_table(
             [
@@ -387,8 +355,8 @@ def _evidence(scenario: Any) -> dict[str, Any]:
                     float(np.sum(r["chattering_second_half"])),
                     float(np.max(r["max_abs_error_final"])),
                 )
-                for r in rows_c
+                for r in report["comparison"]
             ],
         )
     )
-    return out
+    return report

@@ -289,8 +289,8 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
         return _from_config(args)
     locks = dict(args.lock)
     if args.urdf is None:
+        from ..experiments.paper import COMPARISON_GAINS
         from ..references import PAPER_REFERENCE
-        from ..scenarios import COMPARISON_GAINS
 
         nominal = PinocchioModel.from_urdf(PAPER_URDF)
         if locks:
@@ -353,7 +353,7 @@ def build_run(args: argparse.Namespace) -> dict[str, Any]:
 def _urdf_defaults(model: Any, controller: str) -> tuple[Any, float, dict[str, Any]]:
     """Reference, duration and gains for a URDF arm, from :mod:`tsmc_pin.defaults`."""
     from .. import defaults
-    from ..scenarios import COMPARISON_GAINS
+    from ..experiments.paper import COMPARISON_GAINS
 
     gains = dict(COMPARISON_GAINS[controller])
     if controller == "tsmc":

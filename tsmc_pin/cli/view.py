@@ -94,7 +94,7 @@ def load_model(args: argparse.Namespace) -> Any:
 def default_duration(args: argparse.Namespace) -> float:
     """Simulated time of :func:`default_run`, in [s]."""
     if args.urdf is None and not args.lock:
-        from ..scenarios import paper_scenario
+        from ..experiments.paper import paper_scenario
 
         return float(paper_scenario().duration)
     from .. import defaults
@@ -105,7 +105,7 @@ def default_duration(args: argparse.Namespace) -> float:
 def default_run(args: argparse.Namespace, model: Any) -> Any:
     """Simulate the default run: the paper's scenario, or the default reference on a URDF."""
     if args.urdf is None and not args.lock:
-        from ..scenarios import paper_scenario
+        from ..experiments.paper import paper_scenario
 
         return paper_scenario().run(progress=1.0)
     from .. import defaults

@@ -39,8 +39,8 @@ import numpy as np
 
 from .._validation import as_vector
 from ..errors import ModelError, ParameterError
-from ..parameters import PaperParameters
 from .base import DynamicsModel, FloatArray
+from .paper_parameters import PaperParameters
 
 Variant = Literal["corrected", "printed"]
 VARIANTS: tuple[str, ...] = ("corrected", "printed")

@@ -19,7 +19,7 @@ hold its output over each step. We model the controller as what it would be on a
 digital controller running at 1 kHz, reading the sensors once per period and holding its
 torque (ZOH), and integrate the continuous plant accurately with RK4 within each period. The
 difference between the two readings of the paper is part of the replication's sensitivity
-study (:mod:`tsmc_pin.scenarios`); ``control="continuous"`` is the other reading.
+study (:mod:`tsmc_pin.experiments.paper`); ``control="continuous"`` is the other reading.
 
 **Coordinates.** Initial positions and references are in tangent coordinates (see
 :mod:`tsmc_pin.controllers.base`); the configuration is advanced with

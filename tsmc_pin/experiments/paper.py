@@ -31,13 +31,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._validation import as_finite, as_vector, check_range
-from .controllers import CONTROLLERS, LAWS, Controller, controller_spec
-from .errors import ParameterError
-from .models.base import DynamicsModel, FloatArray
-from .references import PAPER_REFERENCE
-from .result import Result
-from .simulation import CONTROLS, INTEGRATORS, simulate
+from .._validation import as_finite, as_vector, check_range
+from ..controllers import CONTROLLERS, LAWS, Controller, controller_spec
+from ..errors import ParameterError
+from ..models.base import DynamicsModel, FloatArray
+from ..references import PAPER_REFERENCE
+from ..result import Result
+from ..simulation import CONTROLS, INTEGRATORS, simulate
 
 logger = logging.getLogger(__name__)
 
@@ -130,8 +130,8 @@ class PaperScenario:
 
     def plant(self) -> DynamicsModel:
         """Pinocchio ABA on the paper URDF with the link masses scaled (J_i kept)."""
-        from .models import PaperModel, PinocchioModel
-        from .resources import PAPER_URDF
+        from ..models import PaperModel, PinocchioModel
+        from ..resources import PAPER_URDF
 
         if self.plant_model == "printed":
             return PaperModel("printed").with_mass_scale(self.mass_scales)
@@ -140,8 +140,8 @@ class PaperScenario:
 
     def controller_model(self) -> DynamicsModel:
         """The nominal model the controller computes its law on."""
-        from .models import PaperModel, PinocchioModel
-        from .resources import PAPER_URDF
+        from ..models import PaperModel, PinocchioModel
+        from ..resources import PAPER_URDF
 
         if self.plant_model == "printed":
             return PaperModel("printed")
@@ -409,3 +409,26 @@ def comparison(
             }
         )
     return rows
+
+
+def sensitivity_study(base: PaperScenario | None = None) -> dict[str, Any]:
+    """:func:`sensitivity`, and the initial angle at rest that fits Table II's mean IAE on the
+    nominal plant with the torque held and with the law per stage
+    (``tsmc-pin replicate --sensitivity``).
+
+    Returns:
+        ``{"rows": sensitivity(base), "fit_initial_position": ...,
+        "fit_initial_position_continuous": ...}``; each fit as
+        :func:`fit_initial_position` returns it, with its ``spread`` when it found one.
+    """
+    base = paper_scenario() if base is None else base
+    study: dict[str, Any] = {"rows": sensitivity(base)}
+    for key, control in (
+        ("fit_initial_position", "zoh"),
+        ("fit_initial_position_continuous", "continuous"),
+    ):
+        fit = fit_initial_position(base.replace(mass_scale=1.0, control=control))
+        if fit["q0"] is not None:
+            fit["spread"] = iae_spread(fit["iae"])
+        study[key] = fit
+    return study

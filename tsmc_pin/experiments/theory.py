@@ -63,10 +63,10 @@ from typing import Any
 
 import numpy as np
 
-from .controllers.tsmc import TSMC, TerminalSlidingMode
-from .errors import ParameterError
-from .models.base import DynamicsModel, FloatArray
-from .result import Result
+from ..controllers.tsmc import TSMC, TerminalSlidingMode
+from ..errors import ParameterError
+from ..models.base import DynamicsModel, FloatArray
+from ..result import Result
 
 
 def fast_tsm_time(x0: Any, alpha: Any, beta: Any, gamma: Any) -> FloatArray:
