@@ -5,7 +5,7 @@ import numpy as np
 import tsmc_pin as tp
 from tsmc_pin import defaults
 from tsmc_pin.controllers import TSMC
-from tsmc_pin.inspect import inspect_urdf
+from tsmc_pin.inspection import inspect_urdf
 from tsmc_pin.simulation import simulate
 
 URDF = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like_hand.urdf"

@@ -128,7 +128,7 @@ def test_external_entity_is_not_read_by_the_cli(tmp_path: Path) -> None:
 
 
 def test_huge_urdf_exits_2(tmp_path: Path) -> None:
-    from tsmc_pin.urdf import MAX_URDF_BYTES
+    from tsmc_pin.descriptions import MAX_URDF_BYTES
 
     huge = tmp_path / "huge.urdf"
     with open(huge, "wb") as stream:

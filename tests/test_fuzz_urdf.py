@@ -3,7 +3,7 @@
 Seeded random mutations of the shipped urdf/planar_3dof.urdf (weird numbers, deleted,
 duplicated and swapped lines, renamed links, flipped bytes, hostile snippets, other joint
 types) are written to files and loaded by :meth:`PinocchioModel.from_urdf` and
-:func:`tsmc_pin.urdf.load_yourdfpy` in a separate process, so that a segfault or a hang in
+:func:`tsmc_pin.descriptions.load_yourdfpy` in a separate process, so that a segfault or a hang in
 Pinocchio or urdfdom fails the test (with the mutant that did it) instead of killing pytest.
 
 Each mutant must give either a model that is sane (finite, non-negative masses; M symmetric
@@ -114,7 +114,7 @@ WORKER = textwrap.dedent(
     from pathlib import Path
     import numpy as np
     import tsmc_pin as tp
-    from tsmc_pin.urdf import load_yourdfpy
+    from tsmc_pin.descriptions import load_yourdfpy
 
     warnings.simplefilter("ignore")
 

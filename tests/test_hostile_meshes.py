@@ -30,13 +30,15 @@ import pytest
 from test_cli_errors import _assert_one_error_line
 
 import tsmc_pin as tp
-from tsmc_pin import mesh_files, meshes, viz
-from tsmc_pin import urdf as urdf_mod
+from tsmc_pin import descriptions as urdf_mod
+from tsmc_pin import viz
 from tsmc_pin.cli import main
-from tsmc_pin.mesh_files import MeshLimits, check_mesh
-from tsmc_pin.mesh_files import stl as stl_format
-from tsmc_pin.mesh_files._base import png
-from tsmc_pin.urdf import MeshFolders, resolve_mesh_path
+from tsmc_pin.descriptions import MeshFolders, mesh_files, resolve_mesh_path
+from tsmc_pin.descriptions import visuals as meshes
+from tsmc_pin.descriptions import visuals as visuals_mod
+from tsmc_pin.descriptions.mesh_files import MeshLimits, check_mesh
+from tsmc_pin.descriptions.mesh_files import stl as stl_format
+from tsmc_pin.descriptions.mesh_files._base import png
 
 SECRET = "TOP-SECRET-5f3a9c"
 
@@ -44,7 +46,7 @@ SECRET = "TOP-SECRET-5f3a9c"
 @pytest.fixture(autouse=True)
 def _fresh(monkeypatch: pytest.MonkeyPatch) -> None:
     """Each test warns afresh, without the ROS paths of whoever runs the tests."""
-    monkeypatch.setattr(urdf_mod, "_WARNED", set())
+    monkeypatch.setattr(visuals_mod, "_WARNED", set())
     for name in ("ROS_PACKAGE_PATH", "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH"):
         monkeypatch.delenv(name, raising=False)
 
@@ -483,8 +485,8 @@ def test_a_fifo_mesh_or_texture_is_never_waited_on(tmp_path: Path) -> None:
         f"""
         from pathlib import Path
         import tsmc_pin as tp
-        from tsmc_pin.mesh_files import check_mesh
-        from tsmc_pin.urdf import MeshFolders
+        from tsmc_pin.descriptions.mesh_files import check_mesh
+        from tsmc_pin.descriptions import MeshFolders
         folders = MeshFolders.of({str(robot)!r})
         try:
             check_mesh(Path({str(robot / "l1.stl")!r}), folders)
@@ -766,7 +768,7 @@ def test_many_missing_files_are_summed_up(tmp_path: Path, caplog: pytest.LogCapt
     with caplog.at_level("WARNING"):
         tp.PinocchioModel.from_urdf(urdf)
     warnings = _warnings(caplog)
-    assert len(warnings) == urdf_mod.WARN_EACH + 1
+    assert len(warnings) == meshes.WARN_EACH + 1
     assert "m0.stl" in warnings[0] and "(hint: pass the folder that contains" in warnings[0]
     summary = f"and 3 more mesh or texture files cannot be used (tsmc-pin inspect --urdf {urdf}"
     assert warnings[-1].startswith(f"{urdf}: {summary}"), warnings[-1]

@@ -9,7 +9,7 @@ import pytest
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
-from tsmc_pin.inspect import inspect_urdf
+from tsmc_pin.inspection import inspect_urdf
 from tsmc_pin.testing import arms
 
 EXAMPLES = tp.urdf_dir() / "examples"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin import meshes
+from tsmc_pin.descriptions import visuals as meshes
 from tsmc_pin.testing import arms
 
 EXAMPLES = tp.urdf_dir() / "examples"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.urdf import load_yourdfpy
+from tsmc_pin.descriptions import load_yourdfpy
 
 TABLE_I = {
     "L1": 0.5,

@@ -3,8 +3,8 @@
 The fixtures live in tests/data/hostile (one broken thing each, described in its comment);
 the cases that need the test's own files (a secret, a FIFO, a huge file, symbolic links) are
 built here. Every case goes through :meth:`PinocchioModel.from_urdf` and
-:func:`tsmc_pin.urdf.load_yourdfpy`; tests/test_cli_errors.py runs the same table through the
-command line.
+:func:`tsmc_pin.descriptions.load_yourdfpy`; tests/test_cli_errors.py runs the same table
+through the command line.
 """
 
 from __future__ import annotations
@@ -19,8 +19,10 @@ from pathlib import Path
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin import urdf as urdf_mod
-from tsmc_pin.urdf import load_yourdfpy, resolve_mesh_path
+from tsmc_pin import descriptions as urdf_mod
+from tsmc_pin.descriptions import checks as checks_mod
+from tsmc_pin.descriptions import load_yourdfpy, resolve_mesh_path
+from tsmc_pin.descriptions import visuals as visuals_mod
 
 HOSTILE = Path(__file__).parent / "data" / "hostile"
 
@@ -126,8 +128,8 @@ def test_every_fixture_has_an_expected_message() -> None:
 def test_visual_files_never_block_the_dynamics(
     name: str, caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(urdf_mod, "_WARNED", set())  # warned once per process otherwise
-    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+    monkeypatch.setattr(visuals_mod, "_WARNED", set())  # warned once per process otherwise
+    with caplog.at_level("WARNING", logger="tsmc_pin.descriptions"):
         model = tp.PinocchioModel.from_urdf(VISUAL / f"{name}.urdf")
         robot = load_yourdfpy(VISUAL / f"{name}.urdf")
     assert model.nv == 1 and robot.base_link == "base"
@@ -171,7 +173,7 @@ def test_triangle_inequality_violation_is_a_warning(caplog: pytest.LogCaptureFix
     # No rigid body has principal moments (0.1, 0.1, 1), but many real URDFs do (PR2's
     # sensor mount, Allegro, Romeo in example-robot-data) and M stays positive definite.
     path = HOSTILE / "accepted" / "triangle_inequality.urdf"
-    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+    with caplog.at_level("WARNING", logger="tsmc_pin.descriptions"):
         model = tp.PinocchioModel.from_urdf(path)
     assert model.nv == 1
     assert any(
@@ -192,7 +194,7 @@ def test_a_bad_inertia_that_never_moves_is_a_warning(
         'iyy="0.1" iyz="0" izz="0.1"/></inertial></link><joint name="j2" type="continuous">'
         '<parent link="l1"/><child link="l2"/><axis xyz="0 0 1"/></joint></robot>',
     )
-    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+    with caplog.at_level("WARNING", logger="tsmc_pin.descriptions"):
         model = tp.PinocchioModel.from_urdf(_write(tmp_path, welded))
     assert model.joint_names == ("j2",)
     assert any("the link never moves, so it is ignored" in r.getMessage() for r in caplog.records)
@@ -351,7 +353,7 @@ def test_external_entity_file_is_never_opened(tmp_path: Path) -> None:
     script = textwrap.dedent(
         f"""
         import tsmc_pin as tp
-        from tsmc_pin.urdf import load_yourdfpy
+        from tsmc_pin.descriptions import load_yourdfpy
         for load in (tp.PinocchioModel.from_urdf, load_yourdfpy):
             try:
                 load({str(path)!r})
@@ -469,7 +471,7 @@ def test_urdfdom_errors_on_stderr_become_urdf_errors(
 ) -> None:
     # Skip our checks to hand urdfdom a mass it cannot read: it prints an error, drops the
     # inertial and returns a model anyway. The loader must refuse it, not pass it on.
-    monkeypatch.setattr(urdf_mod, "_check_link_values", lambda path, link, moves=True: None)
+    monkeypatch.setattr(checks_mod, "_check_link_values", lambda path, link, moves=True: None)
     with pytest.raises(tp.UrdfError, match=r"urdfdom\) refuses it: Inertial: mass \[nan\]"):
         tp.PinocchioModel.from_urdf(HOSTILE / "nan_mass.urdf")
     _, errors = capfd.readouterr()
@@ -488,7 +490,7 @@ def test_non_finite_dynamics_are_refused_even_past_the_number_checks(
     path = _write(tmp_path, text)
     with pytest.raises(tp.UrdfError, match="out of range"):
         tp.PinocchioModel.from_urdf(path)
-    monkeypatch.setattr(urdf_mod, "MAX_MAGNITUDE", float("inf"))
+    monkeypatch.setattr(checks_mod, "MAX_MAGNITUDE", float("inf"))
     with pytest.raises(tp.UrdfError, match="mass matrix or the gravity torques are not finite"):
         tp.PinocchioModel.from_urdf(path)
 

@@ -380,7 +380,7 @@ def test_continuous_joints_near_pi_are_compared_exactly(tmp_path: Path) -> None:
     """Pinocchio's SO(2) difference is off by ~1e-13 rad near ±π; FK reads (cos, sin)."""
     text = serial_chain_urdf(3).replace('type="revolute"', 'type="continuous"')
     model = tp.PinocchioModel.from_urdf(_write(tmp_path, "cont", text))
-    robot = __import__("tsmc_pin.urdf", fromlist=["load_yourdfpy"]).load_yourdfpy(
+    robot = __import__("tsmc_pin.descriptions", fromlist=["load_yourdfpy"]).load_yourdfpy(
         tmp_path / "cont.urdf", build_scene_graph=False
     )
     x = np.array([math.pi - 2.2e-5, -math.pi + 1e-7, 3.0])
@@ -393,8 +393,8 @@ def test_continuous_joints_near_pi_are_compared_exactly(tmp_path: Path) -> None:
 
 def test_fast_kinematics_equal_yourdfpys_scene_graph(tmp_path: Path) -> None:
     """The composed joint transforms are yourdfpy's FK (mimic, fixed and prismatic joints)."""
-    from tsmc_pin.resources import urdf_dir
-    from tsmc_pin.urdf import load_yourdfpy
+    from tsmc_pin import urdf_dir
+    from tsmc_pin.descriptions import load_yourdfpy
 
     root = urdf_dir() / "examples"
     for relative in (

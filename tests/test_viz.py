@@ -177,7 +177,7 @@ def test_visual_model_draws_a_placeholder_for_a_missing_mesh(
     shutil.copytree(UR_LIKE.parents[1], package)
     model = tp.PinocchioModel.from_urdf(package / "urdf" / "ur_like.urdf")
     (package / "meshes" / "ur_forearm_link.stl").unlink()  # gone after loading
-    with caplog.at_level("WARNING", logger="tsmc_pin.urdf"):
+    with caplog.at_level("WARNING", logger="tsmc_pin.descriptions"):
         _, geometry = viz.visual_model(model)
     assert any("ur_forearm_link.stl" in r.getMessage() for r in caplog.records)
     forearm = [g for g in geometry.geometryObjects if g.name.startswith("forearm_link")]

@@ -25,6 +25,8 @@ from .defaults import (
     mass_scales,
     torque_limits_from_urdf,
 )
+from .descriptions.resources import PAPER_URDF, urdf_dir
+from .descriptions.visuals import mesh_references
 from .errors import (
     InputError,
     InvalidGainError,
@@ -40,12 +42,10 @@ from .errors import (
     UrdfError,
 )
 from .experiments.paper import PAPER_IAE, PaperScenario, paper_scenario
-from .inspect import Inspection, inspect_urdf
-from .meshes import mesh_references
+from .inspection import Inspection, inspect_urdf
 from .models import DynamicsModel, PaperModel, PinocchioModel
 from .models.paper_parameters import PaperParameters
 from .references import PAPER_REFERENCE, Constant, Sinusoid
-from .resources import PAPER_URDF, urdf_dir
 from .result import Result
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep

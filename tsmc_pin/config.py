@@ -278,10 +278,10 @@ class ScenarioConfig:
         """
         from . import defaults
         from .controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+        from .descriptions.resources import PAPER_URDF
         from .experiments.paper import COMPARISON_GAINS
         from .models import PinocchioModel
         from .references import Sinusoid
-        from .resources import PAPER_URDF
         from .simulation import check_run_size
 
         model = PinocchioModel.from_urdf(

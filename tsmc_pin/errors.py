@@ -66,8 +66,8 @@ class MeshError(UrdfError):
         reason: What is wrong, naming the link and the file.
         mesh: The mesh file, or None.
         status: ``"broken"`` (not a valid file of its format), ``"too large"`` (beyond a bound
-            of :class:`tsmc_pin.mesh_files.MeshLimits`), ``"missing"`` or ``"refused"`` (a file
-            it needs is not there, or lies outside the allowed folders).
+            of :class:`~tsmc_pin.descriptions.mesh_files.MeshLimits`), ``"missing"`` or
+            ``"refused"`` (a file it needs is not there, or lies outside the allowed folders).
     """
 
     def __init__(

@@ -489,8 +489,8 @@ def _models(config: SweepConfig) -> tuple[Any, Any]:
     if cache is None:
         cache = _local.models = {}
     if key not in cache:
+        from .descriptions.resources import PAPER_URDF
         from .models import PaperModel, PinocchioModel
-        from .resources import PAPER_URDF
 
         plant = PinocchioModel.from_urdf(
             config.urdf or PAPER_URDF, package_dirs=list(config.package_dirs) or None

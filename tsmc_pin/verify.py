@@ -73,12 +73,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .descriptions.resources import PAPER_URDF
 from .errors import ParameterError
 from .models.base import FloatArray
 from .models.paper_model import CORIOLIS_FACTORS, GRAVITY_FACTORS, MASS_FACTORS, PaperModel
 from .models.paper_parameters import PaperParameters
 from .models.pinocchio_model import PinocchioModel
-from .resources import PAPER_URDF
 
 logger = logging.getLogger(__name__)
 
@@ -709,7 +709,7 @@ def _kinematics_checks(
     q: FloatArray,
     closed: PaperModel | None,
 ) -> list[Check]:
-    from .urdf import load_yourdfpy
+    from .descriptions.loading import load_yourdfpy
 
     robot = load_yourdfpy(path, package_dirs, build_scene_graph=False)
     kinematics = _YourdfpyKinematics(robot)

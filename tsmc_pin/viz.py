@@ -44,8 +44,8 @@ from .viz_server import LOOPBACK, MeshcatServer, ViewerError, import_meshcat
 if TYPE_CHECKING:
     import pinocchio as pin
 
-    from .mesh_files import MeshLimits
-    from .meshes import VisualFiles
+    from .descriptions.mesh_files import MeshLimits
+    from .descriptions.visuals import VisualFiles
     from .models.base import DynamicsModel
     from .models.pinocchio_model import PinocchioModel
 
@@ -274,7 +274,7 @@ def _as_pinocchio(model: DynamicsModel) -> PinocchioModel:
     if isinstance(model, PinocchioModel):
         return model
     if isinstance(model, PaperModel):
-        from .resources import PAPER_URDF
+        from .descriptions.resources import PAPER_URDF
 
         return PinocchioModel.from_urdf(PAPER_URDF)
     raise ModelError(
@@ -287,14 +287,14 @@ def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Vis
 
     What the viewer refuses is refused here, before any other work: a command that will
     write a page calls it first. Missing meshes and the files meshes name that are dropped
-    are logged as warnings (:func:`tsmc_pin.meshes.visual_files`).
+    are logged as warnings (:func:`tsmc_pin.descriptions.visuals.visual_files`).
 
     Raises:
         ModelError: If the model has no URDF to read the geometry from.
         UrdfError: If the URDF is refused.
         MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
     """
-    from .meshes import visual_files
+    from .descriptions.visuals import visual_files
 
     pmodel, urdf_path, root = _urdf_of(model)
     return visual_files(urdf_path, root, pmodel.package_dirs, limits)
@@ -302,7 +302,7 @@ def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Vis
 
 def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
     """The Pinocchio model to draw ``model`` with, its URDF and the checked ``<robot>``."""
-    from .urdf import check_urdf_tree, parse_urdf_xml, read_urdf_text
+    from .descriptions import check_urdf_tree, parse_urdf_xml, read_urdf_text
 
     pmodel = _as_pinocchio(model)
     if pmodel.urdf_path is None:
@@ -323,7 +323,7 @@ def visual_model(
 
     The visual meshes are checked (:func:`check_visuals`), and Pinocchio is handed a URDF
     that names only their checked copies, by absolute path, with a placeholder box for
-    each mesh that cannot be drawn (:func:`tsmc_pin.meshes.viewer_urdf`): neither its
+    each mesh that cannot be drawn (:func:`tsmc_pin.descriptions.visuals.viewer_urdf`): neither its
     lookup nor meshcat's reads any other file. Locked joints are removed from both with
     :func:`pinocchio.buildReducedModel`, at the positions they were locked at.
 
@@ -334,7 +334,7 @@ def visual_model(
     """
     import pinocchio as pin
 
-    from .meshes import viewer_urdf, visual_files
+    from .descriptions.visuals import viewer_urdf, visual_files
 
     pmodel, urdf_path, root = _urdf_of(model)
     visuals = visual_files(urdf_path, root, pmodel.package_dirs, limits)
@@ -371,8 +371,8 @@ def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None
     refuse the first that fails, naming its link and file, with assimp's whole message."""
     import coal
 
+    from .descriptions.mesh_files import store
     from .errors import MeshError
-    from .mesh_files import store
 
     for uri, mesh in visuals.meshes.items():
         try:

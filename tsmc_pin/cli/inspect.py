@@ -29,7 +29,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..inspect import inspect_urdf
+    from ..inspection import inspect_urdf
     from ..io import write_json
 
     report = inspect_urdf(args.urdf, args.package_dir, dict(args.lock) or None)

@@ -280,9 +280,9 @@ def _warn_torque_demand(nominal: Any, reference: Any, duration: float, limits: A
 def build_run(args: argparse.Namespace) -> dict[str, Any]:
     """Plant, controller, reference and simulate() keyword arguments from the command line."""
     from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+    from ..descriptions.resources import PAPER_URDF
     from ..errors import ParameterError
     from ..models import PaperModel, PinocchioModel
-    from ..resources import PAPER_URDF
     from ..simulation import check_run_size
 
     if args.config:

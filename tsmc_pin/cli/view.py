@@ -84,8 +84,8 @@ def zmq_address(text: str) -> str:
 
 def load_model(args: argparse.Namespace) -> Any:
     """The arm to draw: ``--urdf`` (with ``--package-dir`` and ``--lock``) or the paper arm."""
+    from ..descriptions.resources import PAPER_URDF
     from ..models import PinocchioModel
-    from ..resources import PAPER_URDF
 
     urdf = args.urdf if args.urdf is not None else PAPER_URDF
     return PinocchioModel.from_urdf(urdf, args.package_dir or None, dict(args.lock) or None)

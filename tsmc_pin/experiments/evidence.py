@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from ..controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
+from ..descriptions.resources import PAPER_URDF
 from ..models import PinocchioModel
 from ..references import PAPER_REFERENCE
-from ..resources import PAPER_URDF
 from ..simulation import simulate
 from .paper import PaperScenario, comparison, paper_scenario
 from .theory import finite_time_report, reaching_law_check, surface_start

@@ -130,8 +130,8 @@ class PaperScenario:
 
     def plant(self) -> DynamicsModel:
         """Pinocchio ABA on the paper URDF with the link masses scaled (J_i kept)."""
+        from ..descriptions.resources import PAPER_URDF
         from ..models import PaperModel, PinocchioModel
-        from ..resources import PAPER_URDF
 
         if self.plant_model == "printed":
             return PaperModel("printed").with_mass_scale(self.mass_scales)
@@ -140,8 +140,8 @@ class PaperScenario:
 
     def controller_model(self) -> DynamicsModel:
         """The nominal model the controller computes its law on."""
+        from ..descriptions.resources import PAPER_URDF
         from ..models import PaperModel, PinocchioModel
-        from ..resources import PAPER_URDF
 
         if self.plant_model == "printed":
             return PaperModel("printed")

@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validation import as_finite, as_vector
+from ..descriptions.loading import load_description
 from ..errors import ModelError, ParameterError, UrdfError
 from .base import DynamicsModel, FloatArray
 
@@ -70,8 +71,8 @@ class PinocchioModel(DynamicsModel):
             package_dirs: Folders that contain the packages named in ``package://`` URIs
                 (the folder *containing* the package folder). The ROS package paths of the
                 environment and the URDF's own tree are searched too
-                (:class:`tsmc_pin.urdf.MeshFolders`). Mesh files are not needed for the
-                dynamics: one that is missing or outside these folders is warned about.
+                (:class:`~tsmc_pin.descriptions.folders.MeshFolders`). Mesh files are not needed
+                for the dynamics: one that is missing or outside these folders is warned about.
             locked_joints: Joints to freeze, as a mapping from joint name to position in
                 [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
 
@@ -84,11 +85,16 @@ class PinocchioModel(DynamicsModel):
                 whose master is not locked, ...).
             ParameterError: If a locked position is not finite or outside the joint's limits.
         """
-        from ..urdf import load_urdf_model, parse_urdf_xml, read_urdf_text
-
-        urdf_path, text = read_urdf_text(path)
-        locks = _complete_mimic_locks(urdf_path, parse_urdf_xml(urdf_path, text), locked_joints)
-        return load_urdf_model(cls, path, package_dirs, locks or None)
+        loaded = load_description(path, package_dirs, locked_joints)
+        try:
+            model = cls(loaded.model, urdf_path=loaded.path, package_dirs=loaded.package_dirs)
+            if loaded.locked_joints:
+                model = model.locked(loaded.locked_joints)
+            model.check_loadable()
+        except ModelError as err:
+            raise UrdfError(loaded.path, err.reason, hint=err.hint) from None
+        logger.debug("loaded %s: nq=%d nv=%d", loaded.path, model.nq, model.nv)
+        return model
 
     def copy(self) -> PinocchioModel:
         """An independent copy (own ``model`` and ``data``)."""
@@ -237,6 +243,21 @@ class PinocchioModel(DynamicsModel):
                 return named[-1]
         return bodies[-1]
 
+    def check_loadable(self) -> None:
+        """Refuse a model whose dynamics cannot be simulated: a mass matrix or gravity torques
+        that are not finite at the neutral configuration, or a singular mass matrix
+        (:meth:`check_mass_matrix`).
+
+        Raises:
+            ModelError: Saying which.
+        """
+        q = self.neutral()
+        if not (np.all(np.isfinite(self.mass_matrix(q))) and np.all(np.isfinite(self.gravity(q)))):
+            raise ModelError(
+                "the mass matrix or the gravity torques are not finite (numbers too large?)"
+            )
+        self.check_mass_matrix()
+
     def check_mass_matrix(self) -> None:
         """Refuse a model whose mass matrix is singular (a joint that moves no mass).
 
@@ -318,63 +339,6 @@ class PinocchioModel(DynamicsModel):
 
 #: Patterns of end-effector frame names, most specific first (see ``end_effector_frame``).
 _END_EFFECTOR_NAMES = (r"tcp", r"tool0", r"end_?effector", r"eef", r"(^|_)ee($|_)", r"flange")
-
-
-def _complete_mimic_locks(
-    path: Path, root: Any, locked_joints: Mapping[str, float] | None
-) -> dict[str, float]:
-    """Lock each mimic joint with its master, at ``multiplier * master + offset``.
-
-    Args:
-        path: The URDF, for messages.
-        root: Its parsed ``<robot>`` element.
-        locked_joints: The joints the user locks, name -> position in [rad] or [m].
-
-    Returns:
-        The locks with the mimic joints added (the input is not modified).
-
-    Raises:
-        UrdfError: If a mimic joint's master is not locked (naming what to lock), or a mimic
-            joint is locked at a value that disagrees with its master's.
-    """
-    mimics: dict[str, tuple[str, float, float]] = {}
-    for joint in root.iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is None:
-            continue
-        try:
-            multiplier = float(mimic.get("multiplier", "1"))
-            offset = float(mimic.get("offset", "0"))
-        except ValueError:
-            raise UrdfError(
-                path, f"joint {joint.get('name')!r}: mimic multiplier or offset is not a number"
-            ) from None
-        mimics[str(joint.get("name"))] = (str(mimic.get("joint")), multiplier, offset)
-    locks = dict(locked_joints or {})
-    for _ in range(len(mimics)):  # a chain of mimics settles in at most this many passes
-        for name, (master, multiplier, offset) in mimics.items():
-            if master in locks and name not in locks:
-                locks[name] = multiplier * float(locks[master]) + offset
-                logger.info("locked mimic joint %s at %g with %s", name, locks[name], master)
-    for name, (master, multiplier, offset) in mimics.items():
-        if master not in locks:
-            moving = f"is locked while {master!r} moves" if name in locks else "is not locked"
-            raise UrdfError(
-                path,
-                f"joint {name!r} mimics {master!r} and {moving}; tsmc_pin does not simulate "
-                "mimic joints",
-                hint=f"lock {master!r} and {name!r} follows it: --lock {master}=VALUE "
-                f"(or locked_joints={{{master!r}: VALUE}})",
-            )
-        expected = multiplier * float(locks[master]) + offset
-        if abs(float(locks[name]) - expected) > 1e-9 * max(1.0, abs(expected)):
-            raise UrdfError(
-                path,
-                f"joint {name!r} is locked at {float(locks[name]):g} but mimics {master!r} "
-                f"locked at {float(locks[master]):g}, which puts it at {expected:g}",
-                hint=f"leave {name!r} out of the locked joints; it follows {master!r}",
-            )
-    return locks
 
 
 def _body_name(model: pin.Model, joint_id: int) -> str:

@@ -789,8 +789,8 @@ def write_examples(root: str | Path | None = None) -> list[Path]:
     Returns:
         The paths written.
     """
+    from ..descriptions.resources import urdf_dir
     from ..io import atomic_path
-    from ..resources import urdf_dir
 
     base = Path(root) if root is not None else urdf_dir() / "examples"
     written = []
@@ -806,7 +806,7 @@ def write_examples(root: str | Path | None = None) -> list[Path]:
 
 def stale_examples(root: str | Path | None = None) -> list[str]:
     """Relative paths of shipped example files that are missing or differ from the generator."""
-    from ..resources import urdf_dir
+    from ..descriptions.resources import urdf_dir
 
     base = Path(root) if root is not None else urdf_dir() / "examples"
     return [

@@ -18,9 +18,10 @@ it busy for a minute), and fails on a lying header with a message cut off; a 50 
 3. follows every file the mesh names (Collada images, OBJ material libraries and the
    textures they name, glTF buffers and images) with the rule of the URDF's own files: the
    name, lexically normalised, must lie in an allowed folder
-   (:class:`tsmc_pin.urdf.MeshFolders`), and the file must be regular and within the same
-   bounds. An image or material library that fails is dropped with a warning naming it (the
-   mesh is drawn without it); a glTF buffer cannot be dropped, so the mesh is then not drawn;
+   (:class:`tsmc_pin.descriptions.folders.MeshFolders`), and the file must be regular and
+   within the same bounds. An image or material library that fails is dropped with a warning
+   naming it (the mesh is drawn without it); a glTF buffer cannot be dropped, so the mesh is
+   then not drawn;
 4. returns the mesh's bytes rewritten so that every file it names is a checked copy (a
    content-addressed name in the same folder), with those copies.
 
@@ -46,7 +47,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import MeshError
+from ...errors import MeshError
 from . import collada, gltf, obj, stl
 from ._base import (
     FORMATS,
@@ -62,7 +63,7 @@ from ._base import (
 )
 
 if TYPE_CHECKING:
-    from ..urdf import MeshFolders
+    from ..folders import MeshFolders
 
 logger = logging.getLogger(__name__)
 
@@ -80,7 +81,7 @@ __all__ = [
 ]
 
 
-#: The bounds used when none are given. Assign ``tsmc_pin.mesh_files.LIMITS =
+#: The bounds used when none are given. Assign ``tsmc_pin.descriptions.mesh_files.LIMITS =
 #: MeshLimits(file_bytes=...)`` to lift one for a session.
 LIMITS = MeshLimits()
 

@@ -1,5 +1,6 @@
-"""What every format checker of :mod:`tsmc_pin.mesh_files` shares: the bounds, the results,
-reading a file safely, and the files a mesh names (checked with the URDF's containment rule)."""
+"""What every format checker of :mod:`tsmc_pin.descriptions.mesh_files` shares: the bounds,
+the results, reading a file safely, and the files a mesh names (checked with the URDF's
+containment rule)."""
 
 from __future__ import annotations
 
@@ -16,10 +17,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import unquote, urlparse
 
-from ..errors import MeshError
+from ...errors import MeshError
+from ..folders import lexical_path
 
 if TYPE_CHECKING:
-    from ..urdf import MeshFolders, MeshStatus
+    from ..folders import MeshFolders, MeshStatus
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,7 @@ QUADRATIC = "assimp splits a face into triangles in time growing with the square
 
 SIMPLIFY = (
     "simplify the mesh (decimate it in Blender or MeshLab, or with trimesh), or lift the "
-    "bound in Python: tsmc_pin.mesh_files.LIMITS = MeshLimits(...)"
+    "bound in Python: tsmc_pin.descriptions.mesh_files.LIMITS = MeshLimits(...)"
 )
 
 
@@ -287,8 +289,6 @@ class Context:
         )
 
     def _fetch(self, reference: str, kind: str, base: Path, uri: bool) -> tuple[Path | None, bytes]:
-        from ..urdf import lexical_path
-
         if not reference:
             raise Refusal("refused", "an empty file name")
         if reference[:5].lower() == "data:":

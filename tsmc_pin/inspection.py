@@ -2,10 +2,10 @@
 
 :func:`inspect_urdf` reads the file with the toolkit's hardened parser and its checks, then
 yourdfpy (joints and links as written), Pinocchio (degrees of freedom: a continuous joint has
-nq = 2, nv = 1) and the mesh resolver (:mod:`tsmc_pin.meshes`). Unlike loading a model, it
-reports problems instead of raising (a mimic joint not locked), lists every mesh and texture
-file that is missing, outside the allowed folders, broken or too large for the viewer (the
-dynamics do not need them: a model loads without them), and says what to do about them.
+nq = 2, nv = 1) and the mesh resolver (:mod:`tsmc_pin.descriptions.visuals`). Unlike loading a
+model, it reports problems instead of raising (a mimic joint not locked), lists every mesh and
+texture file that is missing, outside the allowed folders, broken or too large for the viewer
+(the dynamics do not need them: a model loads without them), and says what to do about them.
 """
 
 from __future__ import annotations
@@ -20,11 +20,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .descriptions.checks import check_urdf_tree
+from .descriptions.visuals import MeshReference, quiet_mesh_warnings, references_in_tree
+from .descriptions.xml import canonical_text, parse_urdf_xml, read_urdf_text
 from .errors import TsmcPinError, UrdfError
-from .meshes import MeshReference, references_in_tree
+from .models.pinocchio_model import PinocchioModel
 
 if TYPE_CHECKING:
-    from .mesh_files import NamedFile
+    from .descriptions.mesh_files import NamedFile
 
 logger = logging.getLogger(__name__)
 
@@ -196,15 +199,6 @@ def inspect_urdf(
     """
     import pinocchio as pin
     import yourdfpy
-
-    from .models.pinocchio_model import PinocchioModel
-    from .urdf import (
-        canonical_text,
-        check_urdf_tree,
-        parse_urdf_xml,
-        quiet_mesh_warnings,
-        read_urdf_text,
-    )
 
     path, text = read_urdf_text(urdf)
     root = parse_urdf_xml(path, text)

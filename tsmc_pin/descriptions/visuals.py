@@ -4,18 +4,18 @@ A description names mesh files (``<mesh filename>`` in visuals and collisions) a
 files (``<texture filename>`` of materials), and the meshes name more files (images, material
 libraries, buffers). None of them is needed for the dynamics, which come from the inertials:
 
-* :func:`tsmc_pin.urdf.check_meshes` (every model load) only locates them and warns about
+* :func:`check_meshes` (every model load) only locates them and warns about
   those that are missing or outside the allowed folders;
 * :func:`mesh_references` *reports* every one (``tsmc-pin inspect``), and with
   ``contents=True`` also checks each visual mesh and the files it names
-  (:func:`tsmc_pin.mesh_files.check_mesh`);
+  (:func:`tsmc_pin.descriptions.mesh_files.check_mesh`);
 * :func:`visual_files` is what the viewer draws: each visual mesh checked and rewritten to
   name only checked copies; a missing one (or one outside the allowed folders, or of a
   format that is not checked) is replaced by a placeholder with a warning; a broken one,
-  or meshes beyond the bounds of :class:`tsmc_pin.mesh_files.MeshLimits`, are refused
+  or meshes beyond the bounds of :class:`tsmc_pin.descriptions.mesh_files.MeshLimits`, are refused
   (:class:`~tsmc_pin.errors.MeshError`).
 
-The rules of where a file may be are :func:`tsmc_pin.urdf.locate_mesh`'s: ``package://NAME/...``
+The rules of where a file may be are :func:`~tsmc_pin.descriptions.folders.locate_mesh`'s: ``package://NAME/...``
 in the folders the user names (``--package-dir``), the ROS package paths of the environment
 (``ROS_PACKAGE_PATH``, ``AMENT_PREFIX_PATH``/share) and the description's own tree (a folder
 ``NAME`` next to it, or an ancestor ``NAME`` holding a ``package.xml``); relative, absolute
@@ -26,19 +26,150 @@ when reading; remote URIs refused.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import dataclasses
 import logging
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
-from .errors import MeshError
+from ..errors import MeshError
 
 if TYPE_CHECKING:
+    from lxml import etree
+
+    from .folders import MeshStatus
     from .mesh_files import CheckedMesh, MeshLimits, NamedFile
-    from .urdf import MeshStatus
+
+
+from . import mesh_files
+from .folders import Located, MeshFolders, locate_mesh
+from .xml import canonical_text, parse_urdf_xml, read_urdf_text
 
 logger = logging.getLogger(__name__)
+
+#: What a file named by a URDF is for, by the element that names it.
+FileUse = Literal["visual", "collision", "texture", "other"]
+
+
+def file_elements(root: etree._Element) -> Iterator[tuple[etree._Element, str | None, FileUse]]:
+    """Every ``<mesh>`` and ``<texture>`` of the URDF, with its link (None outside a link)
+    and its use: ``"visual"`` or ``"collision"`` mesh, ``"texture"`` (of a material), or
+    ``"other"`` (a mesh outside a link's visual or collision, e.g. in a ``<gazebo>`` block)."""
+    for element in root.iter("mesh", "texture"):
+        link = next(element.iterancestors("link"), None)
+        name = None if link is None else str(link.get("name"))
+        use: FileUse = "other"
+        if element.tag == "texture":
+            use = "texture"
+        else:
+            block = next(element.iterancestors("visual", "collision"), None)
+            if block is not None and link is not None:
+                use = "visual" if block.tag == "visual" else "collision"
+        yield element, name, use
+
+
+def describe_owner(link: str | None) -> str:
+    """``link 'NAME'`` or ``a <robot> child``, for messages."""
+    return f"link {link!r}" if link is not None else "a <robot> child"
+
+
+#: What a file that cannot be used means, by use (appended to the warning).
+CONSEQUENCE = {
+    "visual": "the dynamics do not need it; the viewer draws a placeholder box instead",
+    "collision": "the dynamics do not need it and the viewer does not draw collision meshes",
+    "texture": "the dynamics do not need it and the viewer does not use URDF textures",
+    "other": "tsmc_pin does not use it",
+}
+
+
+def check_meshes(
+    path: str | Path, root: etree._Element, package_dirs: Sequence[str | Path] | None = None
+) -> dict[str, Path]:
+    """Resolve every ``<mesh filename>`` and ``<texture filename>`` with :func:`locate_mesh`.
+
+    Visual files never block the dynamics: one that is missing, remote or outside the
+    allowed folders is not looked at, and a warning naming it is logged (once per process),
+    saying what it means. Nothing is opened.
+
+    Returns:
+        The resolved file of each distinct filename that was found.
+    """
+    urdf_path = Path(path)
+    folders = MeshFolders.of(urdf_path.parent, package_dirs)
+    resolved: dict[str, Path] = {}
+    seen: set[str] = set()
+    problems: list[str] = []
+    for element, link, use in file_elements(root):
+        uri = element.get("filename") or ""
+        if uri in seen or (use == "texture" and not uri.strip()):
+            continue  # an empty texture filename means no texture (iCub writes them)
+        seen.add(uri)
+        located = locate_mesh(uri, folders, "texture" if use == "texture" else "mesh")
+        if located.path is not None:
+            resolved[uri] = located.path
+        else:
+            problems.append(unusable_file(link, located, use))
+    warn_many(urdf_path, problems, "mesh or texture files cannot be used")
+    return resolved
+
+
+def unusable_file(link: str | None, located: Located, use: FileUse) -> str:
+    """The warning about a file that cannot be used: where, why, what it means, the hint."""
+    hint = f" (hint: {located.hint})" if located.hint else ""
+    return f"{describe_owner(link)}: {located.reason}; {CONSEQUENCE[use]}{hint}"
+
+
+#: How many problems of one kind are warned about one by one; the rest are counted.
+WARN_EACH = 3
+
+
+def warn_many(path: str | Path, messages: Sequence[str], summary: str) -> None:
+    """Warn about the first :data:`WARN_EACH` ``messages`` one by one (:func:`warn_once`) and
+    about the others in one line, which says how to list them all."""
+    for message in messages[:WARN_EACH]:
+        warn_once(path, message)
+    if len(messages) > WARN_EACH:
+        warn_once(
+            path,
+            f"and {len(messages) - WARN_EACH} more {summary} "
+            f"(tsmc-pin inspect --urdf {path} lists them all)",
+        )
+
+
+_WARNED: set[tuple[str, str]] = set()
+_WARNED_LOCK = threading.Lock()
+
+
+_QUIET: contextvars.ContextVar[bool] = contextvars.ContextVar("quiet_meshes", default=False)
+
+
+@contextlib.contextmanager
+def quiet_mesh_warnings() -> Iterator[None]:
+    """Within the block, :func:`warn_once` says nothing (a caller that reports the same
+    problems itself, like ``inspect``, uses it)."""
+    token = _QUIET.set(True)
+    try:
+        yield
+    finally:
+        _QUIET.reset(token)
+
+
+def warn_once(path: str | Path, message: str) -> None:
+    """Log ``path: message`` as a warning, the first time in this process only."""
+    if _QUIET.get():
+        return
+    key = (str(path), message)
+    with _WARNED_LOCK:
+        if key in _WARNED:
+            return
+        if len(_WARNED) > 10_000:  # a long session: forget, rather than grow without bound
+            _WARNED.clear()
+        _WARNED.add(key)
+    logger.warning("%s: %s", path, message)
 
 
 @dataclass(frozen=True)
@@ -113,8 +244,6 @@ def mesh_references(
         UrdfError: If the URDF itself cannot be read or parsed (problems of its files are
             reported, not raised).
     """
-    from .urdf import parse_urdf_xml, read_urdf_text
-
     path, text = read_urdf_text(urdf)
     root = parse_urdf_xml(path, text)
     return references_in_tree(path, root, package_dirs, contents=contents)
@@ -129,9 +258,6 @@ def references_in_tree(
     limits: MeshLimits | None = None,
 ) -> list[MeshReference]:
     """:func:`mesh_references` on an already parsed ``<robot>`` element of the file ``path``."""
-    from . import mesh_files
-    from .urdf import MeshFolders, file_elements, locate_mesh
-
     limits = limits or mesh_files.LIMITS
     folders = MeshFolders.of(Path(path).parent, package_dirs)
     found: list[MeshReference] = []
@@ -177,8 +303,6 @@ def references_in_tree(
 
 
 def _replace(ref: MeshReference, **changes: Any) -> MeshReference:
-    import dataclasses
-
     return dataclasses.replace(ref, **changes)
 
 
@@ -201,8 +325,6 @@ def package_search_dirs(
     it an unchecked URDF. The viewer gives Pinocchio only absolute names of checked copies
     (:func:`visual_files`), so no lookup of Pinocchio's is used.
     """
-    from .urdf import MeshFolders
-
     folders = MeshFolders.of(Path(urdf).expanduser().parent, package_dirs)
     return [d for d in (*folders.package_dirs, *folders.ros_dirs) if d.is_dir()]
 
@@ -243,19 +365,9 @@ def visual_files(
 
     Raises:
         MeshError: Naming the link and the mesh, if a mesh is broken or beyond a bound of
-            ``limits`` (default :data:`tsmc_pin.mesh_files.LIMITS`), or if the meshes
+            ``limits`` (default :data:`tsmc_pin.descriptions.mesh_files.LIMITS`), or if the meshes
             together exceed the bounds for one description.
     """
-    from . import mesh_files
-    from .urdf import (
-        MeshFolders,
-        describe_owner,
-        file_elements,
-        locate_mesh,
-        unusable_file,
-        warn_many,
-    )
-
     limits = limits or mesh_files.LIMITS
     urdf_path = Path(path)
     folders = MeshFolders.of(urdf_path.parent, package_dirs)
@@ -308,14 +420,12 @@ def visual_files(
 def _check_totals(
     urdf_path: Path, by_path: dict[Path, tuple[str, CheckedMesh]], limits: MeshLimits
 ) -> None:
-    from .mesh_files import SIMPLIFY
-
     if len(by_path) > limits.files:
         raise MeshError(
             urdf_path,
             f"the URDF names more than {limits.files} visual mesh files, the limit for one "
             "description",
-            SIMPLIFY,
+            mesh_files.SIMPLIFY,
             status="too large",
         )
     size = sum(mesh.size for _, mesh in by_path.values())
@@ -327,7 +437,7 @@ def _check_totals(
             f"the visual meshes add up to {size / 2**20:.1f} MiB (and more may follow), more "
             f"than the limit of {limits.total_bytes / 2**20:.0f} MiB for one description "
             f"(the largest, of {owner}: {largest.path.name}, {largest.size / 2**20:.1f} MiB)",
-            SIMPLIFY,
+            mesh_files.SIMPLIFY,
             largest.path,
             "too large",
         )
@@ -336,7 +446,7 @@ def _check_totals(
             urdf_path,
             f"the visual meshes have {triangles} triangles (and more may follow), more than "
             f"the limit of {limits.total_triangles} for one description",
-            SIMPLIFY,
+            mesh_files.SIMPLIFY,
             status="too large",
         )
 
@@ -348,16 +458,14 @@ PLACEHOLDER_RGBA = "1 0 1 0.5"
 
 def viewer_urdf(root: Any, visuals: VisualFiles) -> str:
     """The URDF text to hand Pinocchio for the viewer: every visual mesh an absolute name of
-    its checked copy (written with :func:`tsmc_pin.mesh_files.store`), every other visual mesh
+    its checked copy (written with :func:`~tsmc_pin.descriptions.mesh_files.store`), every other
+    visual mesh
     a translucent magenta box of :data:`PLACEHOLDER_SIZE`, and no other file name at all
     (collisions, textures and meshes outside visuals are removed), so that neither Pinocchio
     nor meshcat looks anything up."""
     import copy
 
     from lxml import etree
-
-    from .mesh_files import store
-    from .urdf import canonical_text, file_elements
 
     tree = copy.deepcopy(root)
     for collision in list(tree.iter("collision")):
@@ -367,7 +475,7 @@ def viewer_urdf(root: Any, visuals: VisualFiles) -> str:
         uri = element.get("filename") or ""
         if use == "visual" and uri in visuals.meshes:
             if uri not in stored:
-                stored[uri] = str(store(visuals.meshes[uri]))
+                stored[uri] = str(mesh_files.store(visuals.meshes[uri]))
             element.set("filename", stored[uri])
             continue
         parent = element.getparent()

@@ -11,7 +11,7 @@ def urdf_dir() -> Path:
     In an installed wheel it is ``tsmc_pin/urdf``; in a source checkout (editable install) it
     is the repository's top-level ``urdf/`` folder.
     """
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parent.parent  # the tsmc_pin package
     installed = here / "urdf"
     if installed.is_dir():
         return installed

@@ -1,0 +1,292 @@
+"""Where the files a description names may be read from, decided before anything is opened.
+
+The description file (and every file it or its meshes name) is untrusted; the folders the user
+names, the ROS package folders of the environment and the description's own folder are
+trusted, symbolic links inside them included (see docs/any_urdf.md, "Where description files
+may be"). :class:`MeshFolders` holds those folders and :func:`locate_mesh` applies the rules.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+from urllib.parse import unquote, urlparse
+
+from ..errors import UrdfError
+
+if TYPE_CHECKING:
+    pass
+
+
+from ._text import clip
+
+logger = logging.getLogger(__name__)
+
+#: A package name as ROS allows it (no path separators, no leading dot).
+_PACKAGE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
+#: Files that make a folder a ROS package: ``package.xml`` (catkin, ament), ``manifest.xml``
+#: (rosbuild). An ancestor of the description's folder is taken as the package ``NAME`` of
+#: ``package://NAME/...`` only when it is named ``NAME`` and holds one of them.
+PACKAGE_MARKERS = ("package.xml", "manifest.xml")
+
+
+def lexical_path(path: str | Path) -> Path:
+    """``path`` made absolute with ``.`` and ``..`` removed lexically, symbolic links kept.
+
+    Containment is decided on this path (what the description and the user name), not on
+    the target of a symbolic link: a colcon ``--symlink-install`` workspace, where every
+    installed file links into ``src/``, is inside its install folder.
+    """
+    return Path(os.path.abspath(os.path.expanduser(os.fspath(path))))
+
+
+def ros_package_dirs(environ: Mapping[str, str] | None = None) -> tuple[Path, ...]:
+    """Folders of packages named by the ROS environment, in the order ROS searches them.
+
+    Each absolute entry of ``ROS_PACKAGE_PATH`` (ROS 1: a folder of packages, or a package)
+    and ``PREFIX/share`` for each absolute entry of ``AMENT_PREFIX_PATH`` (ROS 2). Only
+    existing folders; no recursive crawl (pass nested source trees with ``--package-dir``).
+    ``CMAKE_PREFIX_PATH`` is not used: it is a build setting that often names ``/usr/local``.
+    """
+    env = os.environ if environ is None else environ
+    found: list[Path] = []
+    for variable, suffix in (("ROS_PACKAGE_PATH", ""), ("AMENT_PREFIX_PATH", "share")):
+        for entry in env.get(variable, "").split(os.pathsep):
+            if not entry or not os.path.isabs(entry):
+                continue
+            folder = lexical_path(entry) / suffix if suffix else lexical_path(entry)
+            with contextlib.suppress(OSError, ValueError):
+                if folder.is_dir() and folder not in found:
+                    found.append(folder)
+    return tuple(found)
+
+
+def _is_package(folder: Path) -> bool:
+    try:
+        return any((folder / marker).is_file() for marker in PACKAGE_MARKERS)
+    except (OSError, ValueError):
+        return False
+
+
+@dataclass(frozen=True)
+class MeshFolders:
+    """The folders the files a description names may be read from (all absolute, lexical).
+
+    Attributes:
+        description: The description's folder.
+        package_dirs: The folders the user named (``--package-dir``, ``package_dirs=``).
+        ros_dirs: The ROS package folders of the environment (:func:`ros_package_dirs`).
+        enclosing: The nearest of the description's folder and its ancestors that is a ROS
+            package (holds a :data:`PACKAGE_MARKERS` file), or None.
+    """
+
+    description: Path
+    package_dirs: tuple[Path, ...] = ()
+    ros_dirs: tuple[Path, ...] = ()
+    enclosing: Path | None = None
+
+    @classmethod
+    def of(
+        cls, urdf_dir: str | Path, package_dirs: Sequence[str | Path] | None = ()
+    ) -> MeshFolders:
+        """The folders of a description in ``urdf_dir`` with the user's ``package_dirs``."""
+        base = lexical_path(urdf_dir)
+        enclosing = next((a for a in (base, *base.parents) if _is_package(a)), None)
+        dirs = tuple(_unique([lexical_path(d) for d in package_dirs or ()]))
+        return cls(base, dirs, ros_package_dirs(), enclosing)
+
+    @property
+    def allowed(self) -> tuple[Path, ...]:
+        """Every folder a file may lie in: the description's folder, its enclosing package,
+        the user's folders and the ROS package folders."""
+        first = [self.description] + ([self.enclosing] if self.enclosing else [])
+        return tuple(_unique(first + list(self.package_dirs) + list(self.ros_dirs)))
+
+    def contains(self, path: str | Path) -> bool:
+        """True when ``path`` (lexically normalised) lies inside an allowed folder."""
+        candidate = lexical_path(path)
+        return any(_inside(candidate, root) for root in self.allowed)
+
+    def package_roots(self, name: str) -> list[Path]:
+        """Where the package ``name`` of ``package://name/...`` may be, in search order.
+
+        ``DIR/name`` (or ``DIR`` itself, when named ``name``) for each user folder, then each
+        ROS folder; then the description's own tree: a folder ``name`` next to the
+        description, the description's folder when named ``name``, and an ancestor named
+        ``name`` that is a ROS package (the layout ``name/urdf/robot.urdf``). Never an
+        arbitrary parent: from ``/tmp/robot.urdf``, ``package://etc/passwd`` is not found.
+        """
+        roots: list[Path] = []
+        for folder in (*self.package_dirs, *self.ros_dirs):
+            roots.append(folder / name)
+            if folder.name == name:
+                roots.append(folder)
+        roots.append(self.description / name)
+        if self.description.name == name:
+            roots.append(self.description)
+        roots += [a for a in self.description.parents if a.name == name and _is_package(a)]
+        return _unique(roots)
+
+    def unmarked_ancestor(self, name: str) -> Path | None:
+        """An ancestor named ``name`` that is not taken as a package (no package.xml)."""
+        return next(
+            (a for a in self.description.parents if a.name == name and not _is_package(a)),
+            None,
+        )
+
+
+MeshStatus = Literal["ok", "missing", "refused", "broken", "too large", "unsupported"]
+
+
+@dataclass(frozen=True)
+class Located:
+    """Where a file name of a description leads.
+
+    Attributes:
+        path: The file (absolute, lexical), or None.
+        status: ``"ok"``, ``"missing"`` (no such file where it may be) or ``"refused"``
+            (remote, malformed, or outside the allowed folders: never looked at).
+        reason: Why, when the status is not ``"ok"``.
+        hint: How to fix it, when known.
+        root: The package folder a ``package://`` file was found in (the files a mesh
+            names may lie in it too), or None.
+    """
+
+    path: Path | None
+    status: MeshStatus
+    reason: str | None = None
+    hint: str | None = None
+    root: Path | None = None
+
+
+_PACKAGE_HINT = "pass the folder that contains the package: --package-dir DIR (package_dirs=[DIR])"
+
+
+def locate_mesh(uri: str, folders: MeshFolders, what: str = "mesh") -> Located:
+    """Where the ``filename`` ``uri`` of a ``<mesh>`` (or ``<texture>``) leads, without
+    opening anything.
+
+    ``package://NAME/REST`` (or ``package:///NAME/REST``) is ``ROOT/REST`` for the first
+    package root of :meth:`MeshFolders.package_roots` that has it, and must stay inside
+    that root. A relative path is relative to the description's folder; it, an absolute
+    path or a ``file://`` URI must lie inside an allowed folder (:attr:`MeshFolders.allowed`).
+    Containment is lexical (:func:`lexical_path`): ``..`` is removed from the path as
+    written, symbolic links inside the allowed folders are followed when the file is read.
+    Files outside are not even looked up.
+
+    Args:
+        uri: The ``filename`` attribute as written.
+        folders: The folders of the description.
+        what: ``"mesh"`` or ``"texture"``, for messages.
+    """
+    shown = clip(uri, 120)
+    if not uri or not uri.strip():
+        return Located(None, "refused", f"a <{what}> has an empty filename")
+    if "\x00" in uri:
+        return Located(None, "refused", f"{what} {shown!r} cannot be looked up: embedded null byte")
+    try:
+        return _locate(uri, folders, what, shown)
+    except (OSError, RuntimeError, ValueError) as err:  # a name too long, a NUL byte, a loop
+        why = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        return Located(None, "refused", f"{what} {shown!r} cannot be looked up: {why}")
+
+
+def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
+    parsed = urlparse(uri)
+    scheme = parsed.scheme.lower()
+    if scheme == "package":
+        package = parsed.netloc
+        rest = unquote(parsed.path).lstrip("/")
+        if not package:  # package:///NAME/REST (Talos in example-robot-data): the same thing
+            package, _, rest = rest.partition("/")
+        if not _PACKAGE_NAME.fullmatch(package) or not rest:
+            return Located(None, "refused", f"{what} {shown!r} is not a valid package:// URI")
+        roots = folders.package_roots(package)
+        for root in roots:
+            candidate = lexical_path(root / rest)
+            if not _inside(candidate, root):
+                return Located(
+                    None, "refused", f"{what} {shown!r} points outside its package folder"
+                )
+        for root in roots:
+            candidate = lexical_path(root / rest)
+            if candidate.is_file():
+                return Located(candidate, "ok", root=root)
+        existing = [r for r in roots if r.is_dir()]
+        looked = ", ".join(str(r) for r in existing[:4]) + (", ..." if len(existing) > 4 else "")
+        where = f"looked for in {looked}" if existing else "no such package in the folders"
+        hint = _PACKAGE_HINT
+        unmarked = folders.unmarked_ancestor(package)
+        if unmarked is not None:
+            hint = (
+                f"{unmarked} is named {package!r} but holds no package.xml, so it is not taken "
+                f"as the package; pass --package-dir {unmarked.parent} (or add a package.xml)"
+            )
+        return Located(
+            None,
+            "missing",
+            f"{what} {shown!r} not found (package {package!r}: {where})",
+            hint,
+        )
+    if scheme in ("", "file") or (len(scheme) == 1 and os.name == "nt"):
+        if scheme == "file" and parsed.netloc not in ("", "localhost"):
+            return Located(None, "refused", f"{what} {shown!r} is on another host")
+        raw = unquote(parsed.path) if scheme == "file" else uri
+        candidate = lexical_path(folders.description / Path(raw).expanduser())
+        if not folders.contains(candidate):
+            return Located(
+                None,
+                "refused",
+                f"{what} {shown!r} points outside the URDF's folder and the package folders",
+                "keep meshes next to the URDF or in a folder given as --package-dir",
+            )
+        if not candidate.is_file():
+            return Located(
+                None, "missing", f"{what} {shown!r} not found ({candidate} is not a file)"
+            )
+        return Located(candidate, "ok")
+    return Located(
+        None,
+        "refused",
+        f"{what} {shown!r} uses the {scheme}:// scheme; tsmc_pin reads only local files",
+    )
+
+
+def resolve_mesh_path(
+    uri: str, urdf_dir: str | Path, package_dirs: Sequence[str | Path] = ()
+) -> Path:
+    """Resolve a mesh ``filename`` of a URDF to an existing file inside the allowed folders.
+
+    The rules are :func:`locate_mesh`'s, with the folders of :meth:`MeshFolders.of`.
+
+    Returns:
+        The file, absolute and lexically normalised (symbolic links not resolved).
+
+    Raises:
+        UrdfError: If the URI is remote, empty, malformed, escapes the allowed folders, or
+            the file is missing.
+    """
+    located = locate_mesh(uri, MeshFolders.of(urdf_dir, package_dirs))
+    if located.path is None:
+        raise UrdfError(lexical_path(urdf_dir) / "<urdf>", str(located.reason), hint=located.hint)
+    return located.path
+
+
+def _inside(candidate: Path, root: Path) -> bool:
+    return candidate == root or root in candidate.parents
+
+
+def _unique(paths: list[Path]) -> list[Path]:
+    seen: list[Path] = []
+    for p in paths:
+        if p not in seen:
+            seen.append(p)
+    return seen
