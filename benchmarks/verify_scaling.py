@@ -1,4 +1,4 @@
-"""Time ``tsmc_pin.verify`` on generated serial chains of 7 to 128 joints.
+"""Time ``tsmc_pin.experiments.verification`` on generated serial chains of 7 to 128 joints.
 
 Usage::
 

@@ -166,7 +166,7 @@ def test_internal_error_exits_1(
 ) -> None:
     import importlib
 
-    verify_module = importlib.import_module("tsmc_pin.verify")
+    verify_module = importlib.import_module("tsmc_pin.experiments.verification")
 
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("something inside broke")
@@ -183,7 +183,7 @@ def test_keyboard_interrupt_exits_130(
 ) -> None:
     import importlib
 
-    verify_module = importlib.import_module("tsmc_pin.verify")
+    verify_module = importlib.import_module("tsmc_pin.experiments.verification")
 
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
@@ -200,7 +200,7 @@ def test_a_multi_line_message_is_printed_on_one_line(
 
     import numpy as np
 
-    verify_module = importlib.import_module("tsmc_pin.verify")
+    verify_module = importlib.import_module("tsmc_pin.experiments.verification")
 
     def refuses(*args: object, **kwargs: object) -> None:
         raise tp.ParameterError("q0", np.eye(3), "3 numbers")

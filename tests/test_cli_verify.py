@@ -40,7 +40,9 @@ def test_verify_exits_one_when_a_check_fails(
 ) -> None:
     import importlib
 
-    verify_module = importlib.import_module("tsmc_pin.verify")  # tp.verify is the function
+    verify_module = importlib.import_module(
+        "tsmc_pin.experiments.verification"
+    )  # tp.verify is the function
 
     original = verify_module.verify
 

@@ -8,7 +8,7 @@ For each chain:
 * the loader accepts it, and the model invariants hold at random states: M symmetric positive
   definite, RNEA(q, v, ABA(q, v, tau)) = tau, ABA = M^-1 (tau - C v - G), Property II
   (Ṁ - 2C skew-symmetric, Ṁ from RNEA derivatives), finite torques;
-* ``tsmc_pin.verify`` passes every check on it (including FK against yourdfpy);
+* ``tsmc_pin.experiments.verification`` passes every check on it (including FK against yourdfpy);
 * a TSMC simulation either finishes with finite arrays or raises a toolkit error, never a raw
   exception or a silent NaN.
 
@@ -27,9 +27,9 @@ from hypothesis import strategies as st
 
 import tsmc_pin as tp
 from tsmc_pin.controllers import TSMC
+from tsmc_pin.experiments.verification import mass_matrix_derivative
 from tsmc_pin.references import Sinusoid
 from tsmc_pin.simulation import simulate
-from tsmc_pin.verify import mass_matrix_derivative
 
 SETTINGS = settings(
     max_examples=40,

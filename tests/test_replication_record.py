@@ -67,7 +67,7 @@ def test_switching_law_follows_the_weighted_law_not_eq_13(arm):
 
 
 def test_verify_lists_the_eq_13_erratum(paper_pinocchio):
-    from tsmc_pin.verify import derivation_errata
+    from tsmc_pin.experiments.verification import derivation_errata
 
     rng = np.random.default_rng(0)
     q, v = rng.uniform(-np.pi, np.pi, (4, 3)), rng.uniform(-5, 5, (4, 3))

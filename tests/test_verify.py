@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.verify import mass_matrix_derivative
+from tsmc_pin.experiments.verification import mass_matrix_derivative
 
 EXPECTED_ERRATA = {
     "a2",

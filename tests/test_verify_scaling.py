@@ -22,7 +22,9 @@ from hypothesis import strategies as st
 import tsmc_pin as tp
 from tsmc_pin.testing.arms import cylinder_inertia, serial_chain_urdf
 
-verify_module = importlib.import_module("tsmc_pin.verify")  # tp.verify is the function
+verify_module = importlib.import_module(
+    "tsmc_pin.experiments.verification"
+)  # tp.verify is the function
 TermScales = verify_module.TermScales
 
 RNEA = "RNEA(q, q̇, ABA(q, q̇, τ)) = τ"

@@ -42,6 +42,7 @@ from .errors import (
     UrdfError,
 )
 from .experiments.paper import PAPER_IAE, PaperScenario, paper_scenario
+from .experiments.verification import VerificationReport, verify
 from .inspection import Inspection, inspect_urdf
 from .models import DynamicsModel, PaperModel, PinocchioModel
 from .models.paper_parameters import PaperParameters
@@ -49,7 +50,6 @@ from .references import PAPER_REFERENCE, Constant, Sinusoid
 from .result import Result
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
-from .verify import VerificationReport, verify
 from .viz import ArmScene, LiveViewer, ViewerStyle, export_html, export_result_html
 from .viz_server import MeshcatServer, ViewerError
 

@@ -23,7 +23,8 @@ def register(subparsers: Any) -> None:
         "consistency and forward kinematics against yourdfpy, and list every typo of the "
         "printed model. With --urdf, run the checks that need no closed form on that arm. "
         "Each tolerance scales with the magnitude of the terms it compares (see "
-        "tsmc_pin.verify), so light, heavy and long arms are held to the same standard.",
+        "tsmc_pin.experiments.verification), so light, heavy and long arms are held to the "
+        "same standard.",
     )
     add_urdf_arguments(parser)
     add_lock_argument(parser)
@@ -48,8 +49,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..experiments.verification import verify
     from ..io import write_json
-    from ..verify import verify
 
     report = verify(
         args.urdf,

@@ -199,7 +199,8 @@ def load_yourdfpy(
     """Read a URDF with yourdfpy, after the same checks as :func:`load_description`.
 
     ``build_scene_graph=False`` skips trimesh's scene graph (``get_transform`` is then not
-    available; :mod:`tsmc_pin.verify` composes yourdfpy's joint transforms itself).
+    available; :mod:`tsmc_pin.experiments.verification` composes yourdfpy's joint transforms
+    itself).
 
     yourdfpy parses with lxml's default parser (entities on) and looks for meshes in every
     parent folder, and trimesh follows the files a mesh names, so yourdfpy is only ever

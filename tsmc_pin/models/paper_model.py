@@ -23,7 +23,7 @@ with :math:`a_2 = J_2 + J_3 + m_2 L_{c2}^2 + m_3 (L_2^2 + L_{c3}^2)` and the pap
 coefficients. The ``"printed"`` variant evaluates the equations exactly as printed; where the
 print is garbled (the last term of :math:`C_2`, printed "``- b2 (2q̇1 + q̇2 + q̇3) + sin(q3)``")
 we read the stray "+" as a product: :math:`-b_2 (2\dot q_1 + \dot q_2 + \dot q_3) \sin q_3`.
-:mod:`tsmc_pin.verify` lists every printed term that disagrees with Pinocchio.
+:mod:`tsmc_pin.experiments.verification` lists every printed term that disagrees with Pinocchio.
 
 Every entry is stored as a sum of *terms*, one per trigonometric factor, so that the
 verification can point at the wrong term: :meth:`PaperModel.mass_matrix_terms`,

@@ -73,12 +73,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .descriptions.resources import PAPER_URDF
-from .errors import ParameterError
-from .models.base import FloatArray
-from .models.paper_model import CORIOLIS_FACTORS, GRAVITY_FACTORS, MASS_FACTORS, PaperModel
-from .models.paper_parameters import PaperParameters
-from .models.pinocchio_model import PinocchioModel
+from .. import bounds
+from ..controllers import reaching_law_residual
+from ..descriptions.loading import load_yourdfpy
+from ..descriptions.resources import PAPER_URDF
+from ..errors import ParameterError
+from ..models.base import FloatArray
+from ..models.paper_model import CORIOLIS_FACTORS, GRAVITY_FACTORS, MASS_FACTORS, PaperModel
+from ..models.paper_parameters import PaperParameters
+from ..models.pinocchio_model import PinocchioModel
 
 logger = logging.getLogger(__name__)
 
@@ -308,8 +311,6 @@ def verify(
             :mod:`tsmc_pin.bounds` allow.
         UrdfError: If the URDF cannot be loaded.
     """
-    from . import bounds
-
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ParameterError("samples", samples, "an integer >= 1")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -709,8 +710,6 @@ def _kinematics_checks(
     q: FloatArray,
     closed: PaperModel | None,
 ) -> list[Check]:
-    from .descriptions.loading import load_yourdfpy
-
     robot = load_yourdfpy(path, package_dirs, build_scene_graph=False)
     kinematics = _YourdfpyKinematics(robot)
     n = min(len(q), FK_SAMPLES)
@@ -924,8 +923,6 @@ def derivation_errata(model: PinocchioModel, q: FloatArray, v: FloatArray) -> li
         mdot = mass_matrix_derivative(model, qi, vi)
         c = model.coriolis_matrix(qi, vi)
         printed_form = max(printed_form, abs(float(x @ (0.5 * mdot - 2.0 * c) @ x)))
-    from .controllers import reaching_law_residual
-
     samples = min(len(q), 1000)
     printed_law = reaching_law_residual(model, "printed", samples, 0)
     derived_law = reaching_law_residual(model, "derived", samples, 0)
