@@ -39,6 +39,7 @@ from .errors import (
     SimulationDiverged,
     SimulationError,
     TsmcPinError,
+    UnreachableTarget,
     UrdfError,
 )
 from .experiments.paper import PAPER_IAE, PaperScenario, paper_scenario
@@ -46,7 +47,19 @@ from .experiments.verification import VerificationReport, verify
 from .inspection import Inspection, inspect_urdf
 from .models import DynamicsModel, PaperModel, PinocchioModel
 from .models.paper_parameters import PaperParameters
-from .references import PAPER_REFERENCE, Constant, Sinusoid
+from .references import (
+    PAPER_REFERENCE,
+    Constant,
+    JointLimits,
+    PointToPoint,
+    RecordedReference,
+    Reference,
+    Sinusoid,
+    TaskSpaceReference,
+    Waypoints,
+    build_reference,
+    task_space_error,
+)
 from .result import Result
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
@@ -70,6 +83,7 @@ __all__ = [
     "InputError",
     "Inspection",
     "InvalidGainError",
+    "JointLimits",
     "LiveViewer",
     "MeshError",
     "MeshcatServer",
@@ -80,6 +94,9 @@ __all__ = [
     "PaperScenario",
     "ParameterError",
     "PinocchioModel",
+    "PointToPoint",
+    "RecordedReference",
+    "Reference",
     "ResourceLimitError",
     "Result",
     "RunInterrupted",
@@ -90,12 +107,16 @@ __all__ = [
     "SweepConfig",
     "SweepInterrupted",
     "SweepResult",
+    "TaskSpaceReference",
     "TsmcPinError",
+    "UnreachableTarget",
     "UrdfError",
     "VerificationReport",
     "ViewerError",
     "ViewerStyle",
+    "Waypoints",
     "__version__",
+    "build_reference",
     "check_reference_limits",
     "check_reference_torques",
     "default_gains",
@@ -110,6 +131,7 @@ __all__ = [
     "reaching_law_residual",
     "run_sweep",
     "simulate",
+    "task_space_error",
     "torque_limits_from_urdf",
     "urdf_dir",
     "verify",

@@ -12,7 +12,8 @@ The hierarchy::
     │   └── MeshError(path, reason, hint, mesh, status)
     ├── ModelError(reason, hint)                 (also ValueError)
     ├── ParameterError(name, value, allowed, hint)   (also ValueError)
-    │   └── InvalidGainError
+    │   ├── InvalidGainError
+    │   └── UnreachableTarget(frame, target, distance, angle, where, hint)
     ├── ResourceLimitError(what, resource, needed, limit, variable, detail, hint)
     │                                            (also ValueError: a request too large)
     ├── SimulationError                          (also RuntimeError)
@@ -120,6 +121,48 @@ class ParameterError(TsmcPinError, ValueError):
 
 class InvalidGainError(ParameterError):
     """A controller gain is outside its allowed range."""
+
+
+class UnreachableTarget(ParameterError):
+    """Inverse kinematics cannot bring a frame to a task-space target.
+
+    Attributes:
+        frame: Name of the frame.
+        target: The target position in [m] (world frame).
+        distance: Position error in [m] the IK could not close (its best attempt).
+        angle: Orientation error in [rad] it could not close, or None (position only).
+        where: Which target or part of the path (``"target 2"``).
+    """
+
+    def __init__(
+        self,
+        frame: str,
+        target: Any,
+        distance: float,
+        angle: float | None = None,
+        where: str = "target",
+        hint: str | None = None,
+    ) -> None:
+        self.frame = frame
+        self.target = target
+        self.distance = float(distance)
+        self.angle = None if angle is None else float(angle)
+        self.where = where
+        super().__init__(f"{where} of frame {frame!r}", target, "a reachable pose", hint)
+        short = f" and {self.angle:.3g} rad" if self.angle is not None else ""
+        self.args = (
+            f"frame {frame!r} cannot reach {where} at {_short(target)} m: the IK stops "
+            f"{self.distance:.3g} m{short} short of it",
+        )
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            type(self),
+            (self.frame, self.target, self.distance, self.angle, self.where, self.hint),
+        )
 
 
 class ResourceLimitError(TsmcPinError, ValueError):

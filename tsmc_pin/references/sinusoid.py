@@ -1,10 +1,7 @@
-"""Reference trajectories: ``ref(t) -> (x, v, a)`` in tangent coordinates.
+"""Periodic and constant references: the paper's sinusoid, and a set point.
 
-A reference is any callable that takes the time ``t`` in [s] and returns the joint positions
-``x`` (tangent coordinates, [rad] or [m]), velocities and accelerations, each a vector of size
-``nv`` or a scalar applied to every joint (see :mod:`tsmc_pin.controllers.base` for the
-conventions). The classes here also provide :meth:`sample`, the same values at many times at
-once, which the simulator uses to evaluate the whole reference before the loop.
+Both follow the contract of :mod:`tsmc_pin.references.base` and never end
+(``duration = inf``); their parameters are scalars (every joint alike) or one per joint.
 """
 
 from __future__ import annotations
@@ -15,9 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite
-from .errors import ParameterError
-from .models.base import FloatArray
+from .._validation import as_finite
+from ..errors import ParameterError
+from ..models.base import DynamicsModel, FloatArray
+from .base import Reference
+from .limits import JointLimits
+from .registry import ParameterSpec, ReferenceSpec
 
 Value = float | Sequence[float] | FloatArray
 
@@ -36,7 +36,7 @@ def _as_array(name: str, value: Any) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class Sinusoid:
+class Sinusoid(Reference):
     """x(t) = offset + amplitude sin(omega t + phase), per joint, with exact derivatives.
 
     The paper's reference (Section V) is ``Sinusoid(0.2, 2.0, 2.0)``: q_d = 0.2 + 2 sin(2t).
@@ -113,7 +113,7 @@ class Sinusoid:
 
 
 @dataclass(frozen=True)
-class Constant:
+class Constant(Reference):
     """A constant set point x(t) = position, with zero velocity and acceleration.
 
     Args:
@@ -148,3 +148,42 @@ class Constant:
 
 #: The paper's reference trajectory (Section V): q_d = 0.2 + 2 sin(2t) on every joint.
 PAPER_REFERENCE = Sinusoid(offset=0.2, amplitude=2.0, omega=2.0)
+
+
+# The registry's view of these kinds (registered in references/__init__.py).
+
+
+def _build_sinusoid(model: DynamicsModel, values: dict[str, Any]) -> Reference:
+    given = {k: v for k, v in values.items() if v is not None}
+    if not given:
+        from ..defaults import default_reference
+
+        return default_reference(model)
+    return Sinusoid(**given)
+
+
+def _build_constant(model: DynamicsModel, values: dict[str, Any]) -> Reference:
+    position = values["position"]
+    if position is None:
+        position = JointLimits.from_model(model).centre()
+    return Constant(position)
+
+
+SINUSOID_SPEC = ReferenceSpec(
+    "sinusoid",
+    "x = offset + amplitude sin(omega t + phase) per joint; without parameters, the arm's "
+    "default sinusoid inside its joint limits",
+    (
+        ParameterSpec("offset", "per-joint", "centre of the swing", unit="rad or m"),
+        ParameterSpec("amplitude", "per-joint", "amplitude of the swing", unit="rad or m"),
+        ParameterSpec("omega", "per-joint", "angular frequency", unit="rad/s"),
+        ParameterSpec("phase", "per-joint", "phase", unit="rad"),
+    ),
+    _build_sinusoid,
+)
+CONSTANT_SPEC = ReferenceSpec(
+    "constant",
+    "a set point, held (default the middle of each joint's range)",
+    (ParameterSpec("position", "joints", "the set point", unit="rad or m"),),
+    _build_constant,
+)
