@@ -82,9 +82,8 @@ def _open_untrusted(source: Path, what: str, max_bytes: int) -> Any:
     except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
         reason = "permission denied" if isinstance(err, PermissionError) else None
         raise InputError(source, reason or getattr(err, "strerror", None) or str(err)) from None
-    stream = os.fdopen(descriptor, "rb")
     try:
-        info = os.fstat(stream.fileno())
+        info = os.fstat(descriptor)
         if stat.S_ISDIR(info.st_mode):
             raise InputError(source, f"it is a folder, not a regular {what}")
         if not stat.S_ISREG(info.st_mode):
@@ -95,10 +94,10 @@ def _open_untrusted(source: Path, what: str, max_bytes: int) -> Any:
                 f"the file is {info.st_size} bytes, more than the limit of {max_bytes} "
                 f"for a {what}",
             )
+        return os.fdopen(descriptor, "rb")
     except BaseException:
-        stream.close()
+        os.close(descriptor)
         raise
-    return stream
 
 
 def check_untrusted(path: str | Path, *, what: str, max_bytes: int) -> Path:
@@ -159,6 +158,7 @@ class RecordedReference(SplineReference):
     ) -> None:
         from scipy.interpolate import BPoly, CubicSpline, PPoly, make_smoothing_spline
 
+        self.source = source
         t = np.asarray(times, dtype=np.float64)
         x = limits.check_positions(f"{source} positions", positions)
         if t.ndim != 1 or x.ndim != 2 or len(t) != len(x) or not np.all(np.isfinite(t)):
@@ -188,7 +188,6 @@ class RecordedReference(SplineReference):
         t = t - t[0]
         self.times, self.positions = t, x
         self.velocities, self.accelerations = v, a
-        self.source = source
         if v is None:
             columns = [
                 as_ppoly(make_smoothing_spline(t, x[:, j], lam=smoothing))

@@ -85,6 +85,8 @@ class ParameterSpec:
         """What the parameter accepts, as the errors write it."""
         numbers = interval(self.low, self.high, self.low_inclusive, self.high_inclusive)
         ranged = "" if numbers == "any finite number" else f" {numbers}"
+        if numbers[0] in "([":
+            ranged = f" in {numbers}"
         unit = f" [{self.unit}]" if self.unit else ""
         if self.kind == "number":
             return f"a number{ranged}{unit}"
