@@ -59,11 +59,11 @@ def test_every_kind_has_a_summary_and_described_parameters() -> None:
         ({"kind": "point-to-point"}, r"\[reference\] target = 'missing' .* needs it"),
         ({**P2P, "speed": 1}, "key = 'speed' .* keys of the point-to-point reference: target"),
         ({**P2P, "a": 1, "b": 2}, r"key = \['a' 'b'\]"),
-        ({**P2P, "duration": True}, "duration = True .* a number > 0 \\[s\\]"),
-        ({**P2P, "duration": "2"}, "duration = '2' .* a number"),
-        ({**P2P, "duration": -1.0}, "duration = -1.0 .* > 0"),
-        ({**P2P, "duration": [1.0, 2.0]}, "duration"),
-        ({**P2P, "duration": float("nan")}, "duration = nan .* finite"),
+        ({**P2P, "end_time": True}, "end_time = True .* a number > 0 \\[s\\]"),
+        ({**P2P, "end_time": "2"}, "end_time = '2' .* a number"),
+        ({**P2P, "end_time": -1.0}, "end_time = -1.0 .* > 0"),
+        ({**P2P, "end_time": [1.0, 2.0]}, "end_time"),
+        ({**P2P, "end_time": float("nan")}, "end_time = nan .* finite"),
         ({**P2P, "target": list(READY[:3])}, "target .* 7 numbers, one per joint"),
         ({**P2P, "target": [True] * 7}, "target"),
         ({**P2P, "target": ["0.1"] * 7}, "target"),
@@ -86,10 +86,10 @@ def test_every_kind_has_a_summary_and_described_parameters() -> None:
         ({"kind": "waypoints", "points": "here"}, "points"),
         ({"kind": "task-space", "positions": [[0.5, 0.0]]}, "positions .* points of 3 numbers"),
         (
-            {"kind": "task-space", "positions": [[0.5, 0, 0.4]], "seed": 1.0},
-            "seed = 1.0 .* integer",
+            {"kind": "task-space", "positions": [[0.5, 0, 0.4]], "ik_seed": 1.0},
+            "ik_seed = 1.0 .* integer",
         ),
-        ({"kind": "task-space", "positions": [[0.5, 0, 0.4]], "seed": -1}, "seed = -1"),
+        ({"kind": "task-space", "positions": [[0.5, 0, 0.4]], "ik_seed": -1}, "ik_seed = -1"),
         ({"kind": "task-space", "positions": [[0.5, 0, 0.4]], "frame": ""}, "frame"),
         ({"kind": "task-space", "positions": [[0.5, 0, 0.4]], "ik_step": 2.0}, "ik_step"),
         ({"kind": "file", "path": 3}, "path = 3 .* a non-empty string"),
@@ -162,3 +162,11 @@ def test_parameter_specs_convert_values() -> None:
     with pytest.raises(tp.ParameterError, match="at least 2 points of 3 numbers"):
         points.check([[0, 0, 0], [1, 2]], 7)  # ragged
     assert ParameterSpec("n", "integer", "n", low=0, low_inclusive=True).check(np.int64(3), 1) == 3
+
+
+def test_parameter_names_do_not_shadow_the_runs_own_options() -> None:
+    # A scenario's [run] table and `tsmc-pin simulate` already have these; a reference
+    # parameter of the same name could not become a --NAME option beside them.
+    run = {"duration", "dt", "seed", "noise", "q0", "v0", "controller", "urdf", "config", "kind"}
+    for spec in REFERENCES.values():
+        assert not run & set(spec.parameter_names), spec.name

@@ -63,6 +63,8 @@ MAX_ROWS = 1_000_000
 #: Fewest samples: a smoothing spline needs 5, a Hermite spline 2.
 MIN_ROWS_POSITIONS_ONLY = 5
 MIN_ROWS_WITH_VELOCITY = 2
+#: Share of a joint's speed limit above which a recording "ends moving" (warned about).
+END_SPEED = 1e-2
 
 _NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
 _TIME_NAMES = ("t", "time")
@@ -201,7 +203,7 @@ class RecordedReference(SplineReference):
             _warn_if_inconsistent(source, t, x, v)
         super().__init__(spline, float(t[-1]))
         end_speed = np.abs(self._velocity(t[-1]))
-        if np.any(end_speed > 1e-3 * limits.velocity):
+        if np.any(end_speed > END_SPEED * limits.velocity):
             logger.warning(
                 "%s ends moving (|v| up to %.3g at t = %.6g s): the reference holds the last "
                 "position after it, so its velocity jumps to 0 there",

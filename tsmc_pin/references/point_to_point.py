@@ -22,9 +22,14 @@ least that. With :math:`c_v = \max_j |\Delta_j| / \bar v_j` and
   deceleration. It is the fastest profile under velocity and acceleration limits,
   :math:`T = c_v + c_a/c_v` (:math:`2\sqrt{c_a}`, a triangle, when :math:`c_a \ge c_v^2`),
   **but its acceleration jumps** at :math:`0, T_a, T - T_a, T`: :math:`\ddot x_d` is not
-  continuous, which Assumption 2 of the TSMC excludes. The controller then sees a step in its
-  feed-forward at each jump, and the tracking error spikes there (measured in
-  ``docs/references.md``: on the Panda-like arm about 10 times the quintic's largest error).
+  continuous, which Assumption 2 of the TSMC excludes. Measured on the Panda-like arm
+  (``python examples/panda_like_point_to_point.py``, the TSMC with the arm defaults at 1 kHz):
+  the tracking error is about the quintic's (max \|e\| 3.0e-4 against 2.8e-4 rad on the
+  nominal plant, each at its shortest duration, 1.42 and 1.72 s; 2.2e-4 rad when it takes the
+  quintic's 1.72 s), because the law feeds :math:`\ddot q_d` forward; the error bends at each
+  jump instead. What jumps is the
+  torque: by up to 2.6 N m from one 1 ms sample to the next, against 0.024 N m for the quintic,
+  a step a real motor and gearbox feel.
   With a longer duration than the shortest, :math:`T_a` is :math:`T/3` (Robotics Toolbox's
   ``lspb`` default) when the limits allow it, else the nearest value they allow.
 """
@@ -176,7 +181,7 @@ def _build(model: DynamicsModel, values: dict[str, Any]) -> PointToPoint:
     limits = limits_from_values(model, values)
     start = limits.centre() if values["start"] is None else values["start"]
     return PointToPoint(
-        start, values["target"], limits, profile=values["profile"], duration=values["duration"]
+        start, values["target"], limits, profile=values["profile"], duration=values["end_time"]
     )
 
 
@@ -200,9 +205,9 @@ POINT_TO_POINT_SPEC = ReferenceSpec(
             choices=PROFILES,
         ),
         ParameterSpec(
-            "duration",
+            "end_time",
             "number",
-            "length of the move (default the shortest the limits allow)",
+            "when the move ends, its duration (default the shortest the limits allow)",
             low=0.0,
             unit="s",
         ),

@@ -29,19 +29,20 @@ within 1e-6 m of the straight line between the grid points on the Panda-like arm
 start is held (``orientation = "hold"``) or left free (``"free"``: position-only IK, the
 redundancy resolved by the least joint motion).
 
-**Why pink, not Pinocchio's own CLIK.** Measured on this machine on the Panda-like arm, 200
-random reachable poses solved from the middle of the joint ranges: pink (``pin-pink`` 4.4 with
-the ``daqp`` QP solver) converges on 183, damped least squares (CLIK, Pinocchio's
-``computeFrameJacobian``/``log6``, the step tuned to 0.5, joints clamped to their limits)
-on 177 (134 with the full Gauss-Newton step), in 34 ms against 11 ms each. Along a path,
-warm-started every 2 ms, both converge in 2 iterations; pink takes 1.4 ms a sample, CLIK 0.2 ms.
-Pink is chosen for what matters off-line: it treats the joint limits as constraints of its QP
-(CLIK can only clamp, and stalls at a limit), it is the Pinocchio ecosystem's maintained IK
-library (Apache-2.0), and it leaves room for more tasks (posture, several frames, collision
-barriers) without new code. Among the QP backends that install from PyPI here (``daqp``,
-``proxsuite``, ``quadprog``, ``osqp``, ``clarabel``), ``daqp`` (MIT, 4 MB, no dependency) is
-used: ``quadprog`` is GPL, and ``proxqp`` with its default tolerances left 10 of the 200
-solutions slightly outside the joint limits.
+**Why pink, not Pinocchio's own CLIK.** Measured on this machine
+(``python benchmarks/reference_libraries.py``) on the Panda-like arm, 200 random reachable
+poses solved from the middle of the joint ranges: pink (``pin-pink`` 4.4, Apache-2.0, with the
+``daqp`` QP solver), as this module drives it, converges on 185 in 8.4 ms each; damped least
+squares (CLIK on Pinocchio's ``computeFrameJacobian`` and ``log6``, joints clamped to their
+limits) on 127 with the full Gauss-Newton step, 170 with half of it, in 7 ms. Along a path,
+each sample warm-started from the previous one, pink takes 1.2 ms a sample, CLIK 0.2 ms; both
+converge in two iterations. Pink is chosen for what matters off-line: it treats the joint
+limits as constraints of its QP (CLIK can only clamp, and stalls at a limit), it is the
+Pinocchio ecosystem's maintained IK library, and it has room for more tasks (posture, several
+frames, collision barriers) without new code here. Of the QP backends that install from PyPI
+here (``daqp``, ``proxsuite``, ``quadprog``, ``osqp``, ``clarabel``), ``daqp`` (MIT, no
+dependency) is used: ``quadprog`` is GPL, and ``proxqp`` with its default tolerances left 10
+of 200 solutions slightly outside the joint limits in a first comparison.
 
 **Refusals.** A target that the frame cannot reach (from the previous target's solution nor
 from :data:`RESTARTS` seeded random configurations) raises :class:`~tsmc_pin.errors.
@@ -462,7 +463,7 @@ def _build(model: DynamicsModel, values: dict[str, Any]) -> TaskSpaceReference:
         linear_speed=values["linear_speed"],
         angular_speed=values["angular_speed"],
         ik_step=values["ik_step"],
-        seed=values["seed"],
+        seed=values["ik_seed"],
     )
 
 
@@ -527,7 +528,7 @@ TASK_SPACE_SPEC = ReferenceSpec(
             unit="s",
         ),
         ParameterSpec(
-            "seed",
+            "ik_seed",
             "integer",
             "seed of the IK's random restarts",
             default=0,

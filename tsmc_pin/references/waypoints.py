@@ -12,29 +12,28 @@ keeps its direction there (the monotone choice of Fritsch and Carlson), zero whe
 bounded by the speed limit and by the speed from which the joint can stop within the shorter
 segment. The segments' average speeds come from a first, stop-at-every-waypoint pass.
 
-**Why Ruckig, not TOPP-RA.** Both are on PyPI with wheels for Python 3.10 to 3.12 on Linux,
-macOS and Windows. Measured on this machine on the Panda-like arm, 7 joints, 20 random
-waypoints inside half of each joint range, at half the URDF speed (``benchmarks`` has
-nothing to do with it: see ``docs/references.md`` for the script):
+**Why Ruckig, not TOPP-RA.** Both are MIT-licensed, on PyPI with wheels for Python 3.10 to
+3.12. Measured on this machine (``python benchmarks/reference_libraries.py``) on the Panda-like
+arm, 7 joints, 20 random waypoints inside half of each joint range, half the URDF speed:
 
-============================  ==================  =======================================
-                              Ruckig 0.19 (MIT)   TOPP-RA 0.6.10 (MIT)
-============================  ==================  =======================================
-computation                   0.8 ms              155 ms
-duration                      37.7 s              34.1 s (time-optimal along its spline)
-max \|v\| / limit             1.0000              1.0016 (ConstAccel), 1.0037 (Spline)
-max \|a\| / limit             1.0000              1.0074 (ConstAccel), 1.122 (Spline)
-jerk                          <= limit            unbounded: a jumps by 2.3 rad/s² in 1 ms
-waypoints                     exactly through     through (its spline interpolates them)
-dependencies                  none                numpy, scipy, matplotlib
-latest commit (repository)    2026-04             2024-01
-============================  ==================  =======================================
+=========================  ================  ================  ==========================
+                           Ruckig, blend     Ruckig, stop      TOPP-RA ConstAccel / Spline
+=========================  ================  ================  ==========================
+computation                7.2 ms            3.2 ms            179 ms / 133 ms
+duration                   37.8 s            38.5 s            34.1 s / 34.1 s
+max \|v\| / limit          1.0000            1.0000            1.0016 / 1.0037
+max \|a\| / limit          1.0000            1.0000            1.0074 / 1.122
+largest a jump in 1 ms     0.026 rad/s²      0.026 rad/s²      2.32 / 0.076 rad/s²
+=========================  ================  ================  ==========================
 
-TOPP-RA is 10 % faster here, because it is time-optimal along a fixed spline path and has no
-jerk limit; that is also why its acceleration is piecewise constant (bang-bang) with jumps, the
-discontinuous :math:`\ddot q_d` that Assumption 2 excludes, and why it honours the limits only
-at its grid points (0.2 to 12 % over between them). Ruckig honours all three limits exactly,
-everywhere, 200 times faster, with no dependency. One caveat: in the community version of
+Ruckig passes through the waypoints to 1e-15 rad, TOPP-RA's spline through them too. TOPP-RA
+is 10 % faster because it is time-optimal along a fixed spline and has no jerk limit; that is
+also why its acceleration is bang-bang with jumps (ConstAccel), the discontinuous
+:math:`\ddot q_d` that Assumption 2 excludes, and why it keeps the limits at its grid points
+only (0.2 to 12 % over between them). Ruckig keeps all three limits exactly, everywhere, 20 to
+50 times faster, needs no other package (TOPP-RA needs scipy and matplotlib), and is actively
+maintained (commits in 2026, against TOPP-RA's last in 2024 in its repository).
+One caveat: in the community version of
 Ruckig, trajectories through *intermediate waypoints in one call* are computed by a remote
 cloud service (``intermediate_positions``); this module never uses that: it chains
 state-to-state segments, which the community version computes locally.
