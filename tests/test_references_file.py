@@ -207,10 +207,15 @@ def test_samples_outside_the_joint_limits_or_too_few_are_refused(tmp_path) -> No
     outside[3] = outside[3].replace("-2.2", "0.5")  # panda_joint4 is in [-3.07, -0.07]
     path = tmp_path / "outside.csv"
     path.write_text(GOOD_HEADER + "\n" + "\n".join(outside) + "\n")
-    with pytest.raises(tp.ParameterError, match=r"positions of joint panda_joint4 \(point 3\)"):
+    with pytest.raises(
+        tp.InputError,
+        match=r"line 5: panda_joint4 = 0.5 is outside its limits \[-3.0718, -0.0698\]",
+    ):
         csv_reference(path, panda())
     path.write_text(GOOD_HEADER + "\n" + "\n".join(_rows(4)) + "\n")
-    with pytest.raises(tp.ParameterError, match=r"samples = 4 .* at least 5"):
+    with pytest.raises(
+        tp.InputError, match="4 samples; a reference needs at least 5 from positions"
+    ):
         csv_reference(path, panda())
 
 

@@ -68,11 +68,11 @@ def test_a_longer_duration_is_kept_and_a_shorter_one_refused() -> None:
     limits = _limits()
     start, target = np.zeros(3), np.array([1.0, -0.5, 0.25])
     shortest = PointToPoint(start, target, limits, profile="trapezoidal").duration
-    slow = PointToPoint(start, target, limits, profile="trapezoidal", duration=3 * shortest)
+    slow = PointToPoint(start, target, limits, profile="trapezoidal", end_time=3 * shortest)
     assert slow.duration == 3 * shortest
     assert slow.blend == pytest.approx(slow.duration / 3)  # lspb's default when allowed
-    with pytest.raises(tp.ParameterError, match=r"duration = .* expected >= .* s, the shortest"):
-        PointToPoint(start, target, limits, duration=0.5 * shortest)
+    with pytest.raises(tp.ParameterError, match=r"end_time = .* expected >= .* s, the shortest"):
+        PointToPoint(start, target, limits, end_time=0.5 * shortest)
 
 
 def test_the_trapezoid_jumps_in_acceleration_and_the_quintic_does_not() -> None:
@@ -80,7 +80,7 @@ def test_the_trapezoid_jumps_in_acceleration_and_the_quintic_does_not() -> None:
     start, target = np.zeros(3), np.array([1.0, -0.5, 0.25])
     h = 1e-7
     for profile, jumps in (("trapezoidal", True), ("quintic", False)):
-        move = PointToPoint(start, target, limits, profile=profile, duration=4.0)
+        move = PointToPoint(start, target, limits, profile=profile, end_time=4.0)
         t = np.linspace(0, 4.0, 4001)
         _, _, a = move.sample(t)
         _, _, a_next = move.sample(t + h)
@@ -88,7 +88,7 @@ def test_the_trapezoid_jumps_in_acceleration_and_the_quintic_does_not() -> None:
         assert (largest_step > 0.1) == jumps, profile
         np.testing.assert_array_equal(move.sample(np.array([0.0, 4.0]))[1], 0.0)
     # The quintic also starts and stops with zero acceleration.
-    quintic = PointToPoint(start, target, limits, duration=4.0)
+    quintic = PointToPoint(start, target, limits, end_time=4.0)
     np.testing.assert_allclose(quintic.sample(np.array([0.0, 4.0]))[2], 0.0, atol=1e-15)
 
 

@@ -154,3 +154,30 @@ def test_built_from_a_table() -> None:
         },
     )
     assert isinstance(reference, TaskSpaceReference) and reference.free
+
+
+def test_continuous_joints_are_unwrapped_in_tangent_coordinates() -> None:
+    # The UR-like arm: wrist joints continuous (nq = 8, nv = 6); turning the tool by 3 rad
+    # moves the last joint across +-pi, which the tangent coordinates follow without a jump.
+    model = tp.PinocchioModel.from_urdf(
+        tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "ur_like.urdf"
+    )
+    assert (model.nq, model.nv) == (8, 6)
+    start = np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0])
+    p0 = model.frame_position(model.configuration(start), model.end_effector_frame())
+    reference = TaskSpaceReference(
+        model,
+        [p0 + np.array([0.1, 0.1, 0.0]), p0],
+        orientations=[[np.pi, 0.0, 0.0], [np.pi, 0.0, 3.0]],
+        start=start,
+        angular_speed=1.0,
+    )
+    t = np.arange(0.0, reference.duration, 1e-3)
+    x = reference.sample(t)[0]
+    assert np.abs(np.diff(x, axis=0)).max() < 5e-3  # no 2 pi jump
+    q = np.array([model.configuration(row) for row in x])
+    actual, _ = frame_path(model, q, reference.frame)
+    assert np.linalg.norm(actual - reference.tool_path(t)[0], axis=1).max() < 1e-6
+    controller = tp.controllers.controller_spec("tsmc").build(model, arm=True)
+    result = tp.simulate(model, controller, reference, 2.0)
+    assert task_space_error(result, model, reference=reference).summary()["position_max"] < 1e-5

@@ -263,8 +263,9 @@ def _joint_order(
     return [list(names).index(name) for name in model_names]
 
 
-def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[FloatArray, ...]:
-    """Parse a trajectory CSV: ``(t, q, v or None, a or None)`` with q, v, a in model order.
+def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[Any, ...]:
+    """Parse a trajectory CSV: ``(t, q, v or None, a or None, line numbers)``, q, v and a in
+    model order, one line number per sample.
 
     Raises:
         InputError: If the file is refused (see the module docstring), naming the line.
@@ -353,6 +354,7 @@ def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[FloatArray, 
             parts.append(values[:, indices])
         else:
             parts.append(None)
+    parts.append(np.array([number for number, _ in lines[1:]]))
     return tuple(parts)
 
 
@@ -366,19 +368,28 @@ def csv_reference(
     """The reference recorded in a CSV file (format in the module docstring).
 
     Raises:
-        InputError: If the file is refused.
-        ParameterError: If a sample leaves the joint limits, or there are too few samples.
+        InputError: If the file is refused (see the module docstring), a sample leaves the
+            joint limits or there are too few samples, naming the line.
     """
-    t, q, v, a = read_csv(path, model.joint_names)
-    return RecordedReference(
-        t,
-        q,
-        v,
-        a,
-        limits=JointLimits.from_model(model) if limits is None else limits,
-        smoothing=smoothing,
-        source=str(Path(path).expanduser()),
-    )
+    source = Path(path).expanduser()
+    t, q, v, a, numbers = read_csv(source, model.joint_names)
+    limits = JointLimits.from_model(model) if limits is None else limits
+    fewest = MIN_ROWS_POSITIONS_ONLY if v is None else MIN_ROWS_WITH_VELOCITY
+    if len(t) < fewest:
+        raise InputError(
+            source,
+            f"{len(t)} samples; a reference needs at least {fewest}"
+            + (" from positions only (a smoothing spline)" if v is None else ""),
+        )
+    outside = (q < limits.lower) | (q > limits.upper)
+    if np.any(outside):
+        row, joint = (int(i) for i in np.argwhere(outside)[0])
+        raise InputError(
+            source,
+            f"line {numbers[row]}: {limits.names[joint]} = {q[row, joint]:.9g} is outside its "
+            f"limits [{limits.lower[joint]:.6g}, {limits.upper[joint]:.6g}]",
+        )
+    return RecordedReference(t, q, v, a, limits=limits, smoothing=smoothing, source=str(source))
 
 
 def result_reference(
@@ -391,8 +402,9 @@ def result_reference(
     """The motion (``"state"``) or the reference (``"reference"``) of a saved result.
 
     Raises:
-        InputError: If the file is refused or not a result, or its joints are not the model's.
-        ParameterError: If ``signal`` is unknown or a sample leaves the joint limits.
+        InputError: If the file is refused or not a result, its joints are not the model's, or
+            a sample leaves the joint limits.
+        ParameterError: If ``signal`` is unknown.
     """
     from ..result import Result
 
@@ -413,14 +425,17 @@ def result_reference(
         x, v, a = result.x[:, order], result.v[:, order], None
     else:
         x, v, a = result.x_ref[:, order], result.v_ref[:, order], result.a_ref[:, order]
-    return RecordedReference(
-        result.t,
-        x,
-        v,
-        a,
-        limits=JointLimits.from_model(model) if limits is None else limits,
-        source=f"{source} ({signal})",
-    )
+    try:
+        return RecordedReference(
+            result.t,
+            x,
+            v,
+            a,
+            limits=JointLimits.from_model(model) if limits is None else limits,
+            source=f"{signal}",
+        )
+    except ParameterError as err:  # the samples of the file: a bad file, not a bad argument
+        raise InputError(source, str(err)) from None
 
 
 def _build(model: DynamicsModel, values: dict[str, Any]) -> RecordedReference:

@@ -88,11 +88,12 @@ class PointToPoint(FiniteReference):
         target: Final joint positions.
         limits: Position, velocity and acceleration limits (jerk is not used).
         profile: ``"quintic"`` (default, continuous acceleration) or ``"trapezoidal"``.
-        duration: Length of the move in [s]; default the shortest the limits allow.
+        end_time: When the move ends (its duration) in [s]; default the shortest the limits
+            allow.
 
     Raises:
         ParameterError: If a position is outside its limits or of the wrong size, the profile
-            is unknown, or ``duration`` is shorter than the limits allow.
+            is unknown, or ``end_time`` is shorter than the limits allow.
     """
 
     def __init__(
@@ -102,7 +103,7 @@ class PointToPoint(FiniteReference):
         limits: JointLimits,
         *,
         profile: Profile = "quintic",
-        duration: float | None = None,
+        end_time: float | None = None,
     ) -> None:
         if profile not in PROFILES:
             raise ParameterError("profile", profile, " or ".join(repr(p) for p in PROFILES))
@@ -114,17 +115,17 @@ class PointToPoint(FiniteReference):
             raise ParameterError("start/target", (start, target), f"{limits.size} numbers each")
         self.delta = self.x1 - self.x0
         shortest = shortest_duration(profile, limits, self.delta)
-        if duration is None:
+        if end_time is None:
             length = shortest
         else:
-            length = as_positive("duration", duration, unit="s")
+            length = as_positive("end_time", end_time, unit="s")
             if length < shortest * (1.0 - 1e-12):
                 raise ParameterError(
-                    "duration",
+                    "end_time",
                     length,
                     f">= {shortest:.6g} s, the shortest {profile} move the joints' velocity "
                     "and acceleration limits allow",
-                    hint="give a longer duration, or raise the limits (velocity_scale, ...)",
+                    hint="give a later end_time, or raise the limits (velocity_scale, ...)",
                 )
         self._size = limits.size
         self._duration = length
@@ -181,7 +182,7 @@ def _build(model: DynamicsModel, values: dict[str, Any]) -> PointToPoint:
     limits = limits_from_values(model, values)
     start = limits.centre() if values["start"] is None else values["start"]
     return PointToPoint(
-        start, values["target"], limits, profile=values["profile"], duration=values["end_time"]
+        start, values["target"], limits, profile=values["profile"], end_time=values["end_time"]
     )
 
 
