@@ -7,6 +7,7 @@ q, v, a agree (central finite differences at seeded random times), ``sample`` ag
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -120,6 +121,14 @@ def test_sample_agrees_with_the_call_and_is_deterministic(built, rng, tmp_path) 
         again = build_reference(panda(), table).sample(t)
         for a, b in zip(again, many):
             np.testing.assert_array_equal(a, b)
+
+
+def test_pickles_for_the_sweeps_worker_processes(built, rng) -> None:
+    _, _, reference = built
+    copy = pickle.loads(pickle.dumps(reference))
+    t = _times(reference, rng, 50)
+    for a, b in zip(copy.sample(t), reference.sample(t)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_holds_its_ends_and_exposes_its_duration(built) -> None:

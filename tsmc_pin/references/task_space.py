@@ -181,7 +181,6 @@ class TaskSpaceReference(SplineReference):
             raise ParameterError(
                 "model", type(model).__name__, "a PinocchioModel (task space needs its frames)"
             )
-        self.model = model
         self.frame = model.end_effector_frame() if frame is None else str(frame)  # type: ignore[attr-defined]
         if not inner.existFrame(self.frame):
             names = [f.name for f in inner.frames]
@@ -209,9 +208,9 @@ class TaskSpaceReference(SplineReference):
         if x_start.ndim != 1:
             raise ParameterError("start", start, f"{model.nv} joint positions")
 
-        self._solver = _IK(model, self.frame, self.free, seed)
+        solver = _IK(model, self.frame, self.free, seed)  # not kept: the reference pickles
         q = model.configuration(x_start)
-        pose0 = self._solver.pose(q)
+        pose0 = solver.pose(q)
         poses = [(pose0[0], pose0[1])]
         for i, p in enumerate(points):
             poses.append((p, poses[-1][1] if rotations is None else rotations[i]))
@@ -220,7 +219,7 @@ class TaskSpaceReference(SplineReference):
         t0, x = 0.0, x_start
         for i in range(len(points)):
             (p0, R0), (p1, R1) = poses[i], poses[i + 1]
-            self._solver.check_reachable(q, p1, R1, target=i)
+            solver.check_reachable(q, p1, R1, target=i)
             rotation = pin.log3(R0.T @ R1)
             length = max(
                 QUINTIC_PEAK_VELOCITY * float(np.linalg.norm(p1 - p0)) / self.linear_speed,
@@ -237,7 +236,7 @@ class TaskSpaceReference(SplineReference):
             segment = CartesianSegment(t0, length, p0, p1, R0, rotation)
             s = _quintic(np.linspace(0.0, 1.0, count + 1))
             targets_p, targets_R = segment.at(s)
-            xs, q = self._solver.follow(q, x, targets_p, targets_R, target=i, s=s)
+            xs, q = solver.follow(q, x, targets_p, targets_R, target=i, s=s)
             piece, stretch = _segment_spline(xs, t0, length, self.limits, self.frame, i)
             if stretch > 1.0:
                 logger.info(
