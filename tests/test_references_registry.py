@@ -58,7 +58,7 @@ def test_every_kind_has_a_summary_and_described_parameters() -> None:
         ({"kind": "spline"}, "kind = 'spline' .* sinusoid, constant, point-to-point"),
         ({"kind": "point-to-point"}, r"\[reference\] target = 'missing' .* needs it"),
         ({**P2P, "speed": 1}, "key = 'speed' .* keys of the point-to-point reference: target"),
-        ({**P2P, "a": 1, "b": 2}, r"key = \['a' 'b'\]"),
+        ({**P2P, "a": 1, "b": 2}, r"key = \['a',? 'b'\]"),
         ({**P2P, "end_time": True}, "end_time = True .* a number > 0 \\[s\\]"),
         ({**P2P, "end_time": "2"}, "end_time = '2' .* a number"),
         ({**P2P, "end_time": -1.0}, "end_time = -1.0 .* > 0"),
