@@ -3,8 +3,10 @@
 Four figures: joint angles against the reference, the tracking error, the torque, and the
 sliding variable (when the controller has one). Each has one panel per joint (up to
 :data:`MAX_PANELS`; more joints share one panel). matplotlib is imported here only, with the
-Agg backend through :class:`matplotlib.figure.Figure` (no pyplot, no global state), and every
-file is written atomically.
+Agg backend through :class:`matplotlib.figure.Figure` (no pyplot, no global state). The
+figures of a run are one unit (:func:`tsmc_pin.io.atomic_paths`): all are published together,
+or none, and a figure of an older run that this one does not have (``sliding.png``) is removed
+with them. Joint names are drawn as plain text, never as matplotlib math.
 """
 
 from __future__ import annotations
@@ -57,10 +59,11 @@ def plot_result(
     Raises:
         OutputError: If a file cannot be written.
     """
+    from .io import atomic_paths
+
     folder = Path(directory).expanduser()
     name = title or str(result.metadata.get("controller", {}).get("name", "run"))
     t = result.t
-    written = []
     specs: list[tuple[str, str, Sequence[tuple[FloatArray, str, dict[str, Any]]]]] = [
         (
             "tracking",
@@ -75,13 +78,15 @@ def plot_result(
     ]
     if result.s is not None:
         specs.append(("sliding", "sliding variable s", [(result.s, "s", {"color": "tab:purple"})]))
+    written = [folder / f"{prefix}{stem}.png" for stem, _, _ in specs]
+    stale = [path for path in figure_paths(folder, prefix) if path not in written]
     missing: set[str] = set()
-    for stem, ylabel, series in specs:
-        path = folder / f"{prefix}{stem}.png"
-        missing |= _figure(
-            path, t, series, result.joint_names, ylabel, f"{name}: {stem}", dpi, stem in ZOOMED
-        )
-        written.append(path)
+    with atomic_paths(written, remove=stale) as temps:
+        for temp, (stem, ylabel, series) in zip(temps, specs):
+            heading = f"{name}: {stem}"
+            missing |= _figure(
+                temp, t, series, result.joint_names, ylabel, heading, dpi, stem in ZOOMED
+            )
     if missing:
         logger.warning(
             "%d characters of the joint names or the title have no glyph in the font and are "
@@ -90,6 +95,12 @@ def plot_result(
         )
     logger.info("wrote %d figures to %s", len(written), folder)
     return written
+
+
+def figure_paths(directory: str | Path, prefix: str = "") -> list[Path]:
+    """Every file :func:`plot_result` may write into ``directory``, in :data:`FIGURES` order."""
+    folder = Path(directory).expanduser()
+    return [folder / f"{prefix}{stem}.png" for stem in FIGURES]
 
 
 def _figure(
@@ -106,8 +117,6 @@ def _figure(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from .io import atomic_path
-
     nv = len(joint_names)
     panels = nv if nv <= MAX_PANELS else 1
     fig = Figure(figsize=(8.0, 1.9 * panels + 0.8), layout="constrained")
@@ -116,35 +125,28 @@ def _figure(
     for j, joint in enumerate(joint_names):
         ax = axes[j] if panels > 1 else axes[0]
         for values, label, style in series:
-            text = plain(f"{label} ({joint})" if panels == 1 else label)
+            text = f"{label} ({joint})" if panels == 1 else label
             ax.plot(t, values[:, j], linewidth=1.0, label=text, **(style if panels > 1 else {}))
         if panels > 1:
-            ax.set_ylabel(plain(joint))
+            ax.set_ylabel(joint, parse_math=False)
             ax.grid(True, alpha=0.3)
             if zoom:
                 _fit_after_transient(ax, t, series[0][0][:, j])
     if panels == 1:
         axes[0].set_ylabel(ylabel)
         axes[0].grid(True, alpha=0.3)
-        axes[0].legend(fontsize="small", ncol=2)
+        legend = axes[0].legend(fontsize="small", ncol=2)
     else:
-        axes[0].legend(fontsize="small", loc="upper right")
+        legend = axes[0].legend(fontsize="small", loc="upper right")
         fig.supylabel(ylabel)
+    for text in legend.get_texts():
+        text.set_parse_math(False)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(plain(title))
-    with atomic_path(path) as temp, warnings.catch_warnings(record=True) as caught:
+    fig.suptitle(title, parse_math=False)
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fig.savefig(temp, format="png", dpi=dpi)
+        fig.savefig(path, format="png", dpi=dpi)
     return _missing_glyphs(caught)
-
-
-def plain(text: Any) -> str:
-    """``text`` for a matplotlib label, drawn as it is.
-
-    Names come from files (a joint named ``$\\undefinedmacro{x}$``): every ``$`` is escaped so
-    that matplotlib never parses them as mathtext, which would fail when the figure is saved.
-    """
-    return str(text).replace("$", r"\$")
 
 
 def _missing_glyphs(caught: Sequence[warnings.WarningMessage]) -> set[str]:

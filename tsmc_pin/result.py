@@ -168,28 +168,41 @@ class Result:
 
     # Files.
 
+    @staticmethod
+    def files(path: str | Path) -> tuple[Path, Path]:
+        """The two files :meth:`save` writes for ``path``: the ``.npz`` and the ``.json``.
+
+        ``.npz`` is appended to a path that does not end in it (``run`` -> ``run.npz``); the
+        summary is the same name with ``.json`` (``run.json``).
+        """
+        target = Path(path).expanduser()
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
+        return target, target.with_suffix(".json")
+
     def save(self, path: str | Path) -> Path:
         """Write the arrays to ``path`` (``.npz``) and the summary to the ``.json`` beside it.
 
-        Both files are written atomically. Returns the ``.npz`` path.
+        The two files are one unit (:func:`tsmc_pin.io.atomic_paths`): both are published
+        together, or neither is and the previous pair stays. Returns the ``.npz`` path.
 
         Raises:
             OutputError: If a file cannot be written.
         """
-        from .io import atomic_open, to_jsonable, write_json
+        from .io import atomic_paths, json_text, to_jsonable
 
-        target = Path(path).expanduser()
-        if target.suffix != ".npz":
-            target = target.with_name(target.name + ".npz")
+        target, sidecar = self.files(path)
         arrays = {name: getattr(self, name) for name in ARRAYS if getattr(self, name) is not None}
         header = {
             "format_version": FORMAT_VERSION,
             "joint_names": list(self.joint_names),
             "metadata": to_jsonable(self.metadata),
         }
-        with atomic_open(target, "wb") as stream:
-            np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
-        write_json(target.with_suffix(".json"), {**self.summary(), "metadata": self.metadata})
+        summary = json_text({**self.summary(), "metadata": self.metadata})
+        with atomic_paths([target, sidecar]) as (temp, temp_sidecar):
+            with open(temp, "wb") as stream:
+                np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
+            temp_sidecar.write_text(summary, encoding="utf-8")
         logger.info("result saved to %s", target)
         return target
 

@@ -762,6 +762,9 @@ class SweepResult:
 
     def plot_histogram(self, path: str | Path, metric: str = "iae") -> Path:
         """Histogram of ``metric`` over the Monte Carlo runs, nominal and worst case marked."""
+        return _save(self._histogram(metric), path)
+
+    def _histogram(self, metric: str = "iae") -> Any:
         fig = _figure()
         ax = fig.add_subplot(1, 1, 1)
         values = np.array([row[metric] for row in self.rows], dtype=np.float64)
@@ -776,13 +779,11 @@ class SweepResult:
         what = {"iae": "IAE summed over the joints", "max_abs_e": "largest |e| over the run"}
         ax.set_xlabel(f"{what.get(metric, metric)} [{unit}]")
         ax.set_ylabel("runs")
-        from .plots import plain
-
-        title = f"{plain(self.config.name)}: {values.size} runs"
-        ax.set_title(title + (f", {diverged} diverged" if diverged else ""))
+        title = f"{self.config.name}: {values.size} runs"
+        ax.set_title(title + (f", {diverged} diverged" if diverged else ""), parse_math=False)
         if finite.size or self.nominal:
             ax.legend()
-        return _save(fig, path)
+        return fig
 
     def plot_heatmap(self, path: str | Path, metric: str = "iae", stat: str = "worst") -> Path:
         """Heat map of ``<metric>_<stat>`` over a two-gain grid (a line over a one-gain grid).
@@ -790,6 +791,9 @@ class SweepResult:
         Raises:
             ParameterError: If the grid has no gain or more than two.
         """
+        return _save(self._heatmap(metric, stat), path)
+
+    def _heatmap(self, metric: str = "iae", stat: str = "worst") -> Any:
         keys = list(self.config.grid)
         if not 1 <= len(keys) <= 2:
             raise ParameterError("grid", keys, "one or two gains for a heat map")
@@ -826,16 +830,22 @@ class SweepResult:
                 color = "k" if np.isfinite(value) and value > middle else "w"  # viridis: light
                 ax.text(j, i, text, ha="center", va="center", color=color, fontsize=8)
             fig.colorbar(image, ax=ax, label=column)
-        from .plots import plain
-
-        ax.set_title(f"{plain(self.config.name)}: {column} over {self.config.samples} samples")
-        return _save(fig, path)
+        ax.set_title(
+            f"{self.config.name}: {column} over {self.config.samples} samples", parse_math=False
+        )
+        return fig
 
     # Files.
 
     def save(self, directory: str | Path, *, plots: bool = True) -> list[Path]:
-        """Write ``runs.csv``, ``nominal.csv``, ``sweep.json`` (configuration and summary),
-        the plots and, if kept, ``trajectories.npz`` into ``directory``; all atomically.
+        """Write ``runs.csv``, ``nominal.csv``, ``sweep.json`` (configuration and summary), if
+        kept ``trajectories.npz``, and the plots into ``directory``.
+
+        The folder holds one sweep. The data files are one unit (:func:`tsmc_pin.io.atomic_paths`):
+        published together or not at all, and the files of :data:`FILES` that this sweep does
+        not write (an older sweep's ``trajectories.npz`` or figures) are removed with them.
+        The figures are drawn afterwards from the saved sweep and published together: a figure
+        that cannot be drawn never costs the data, and an old figure never stays beside new data.
 
         Returns:
             The files written.
@@ -843,28 +853,49 @@ class SweepResult:
         Raises:
             OutputError: If a file cannot be written.
         """
-        from .io import atomic_open, save_npz, write_json
+        from .io import atomic_paths, json_text
 
         folder = Path(directory).expanduser()
-        written = []
+        report = json_text(self.report())
+        writers: dict[str, Callable[[Path], None]] = {}
         for name, rows in (("runs.csv", self.rows), ("nominal.csv", self.nominal)):
             if rows:
-                with atomic_open(folder / name, "w", encoding="utf-8", newline="") as stream:
-                    _write_csv(stream, rows)
-                written.append(folder / name)
-        written.append(write_json(folder / "sweep.json", self.report()))
+                writers[name] = lambda temp, rows=rows: _write_csv(temp, rows)
+        writers["sweep.json"] = lambda temp: temp.write_text(report, encoding="utf-8")
         if self.trajectories:
             arrays = {
                 f"run{run}_{name}": value
                 for run, arrays_ in sorted(self.trajectories.items())
                 for name, value in arrays_.items()
             }
-            written.append(save_npz(folder / "trajectories.npz", **arrays))
+            writers["trajectories.npz"] = lambda temp: _write_npz(temp, arrays)
+        written = [folder / name for name in writers]
+        stale = [folder / name for name in FILES if name not in writers]
+        with atomic_paths(written, remove=stale) as temps:
+            for temp, write in zip(temps, writers.values()):
+                write(temp)
         if plots and self.rows:
-            written.append(self.plot_histogram(folder / "iae_histogram.png"))
+            figures = {"iae_histogram.png": self._histogram}
             if 1 <= len(self.config.grid) <= 2:
-                written.append(self.plot_heatmap(folder / "gain_heatmap.png"))
+                figures["gain_heatmap.png"] = self._heatmap
+            paths = [folder / name for name in figures]
+            with atomic_paths(paths) as temps:
+                for temp, draw_figure in zip(temps, figures.values()):
+                    draw_figure().savefig(temp, format="png", dpi=FIGURE_DPI)
+            written += paths
         return written
+
+
+#: Every file :meth:`SweepResult.save` may write into its folder: the data, then the figures.
+DATA_FILES = ("runs.csv", "nominal.csv", "sweep.json", "trajectories.npz")
+FIGURE_FILES = ("iae_histogram.png", "gain_heatmap.png")
+FILES = DATA_FILES + FIGURE_FILES
+FIGURE_DPI = 120
+
+
+def _write_npz(path: Path, arrays: Mapping[str, Any]) -> None:
+    with open(path, "wb") as stream:
+        np.savez_compressed(stream, **arrays)
 
 
 def _environment() -> dict[str, Any]:
@@ -887,14 +918,15 @@ def _environment() -> dict[str, Any]:
     }
 
 
-def _write_csv(stream: Any, rows: list[dict[str, Any]]) -> None:
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     import csv
 
     columns = list(dict.fromkeys(key for row in rows for key in row))
-    writer = csv.DictWriter(stream, fieldnames=columns)
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+    with open(path, "w", encoding="utf-8", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
@@ -948,7 +980,7 @@ def _figure() -> Any:
 def _save(fig: Any, path: str | Path) -> Path:
     from .io import save_figure
 
-    return save_figure(fig, Path(path).expanduser(), dpi=120)
+    return save_figure(fig, Path(path).expanduser(), dpi=FIGURE_DPI)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from .errors import ModelError, OutputError, ParameterError, UrdfError
+from .errors import ModelError, ParameterError, UrdfError
 from .viz_server import LOOPBACK, MeshcatServer, ViewerError, import_meshcat
 
 if TYPE_CHECKING:
@@ -982,14 +982,15 @@ class LiveViewer:
 
 
 def check_output_path(path: str | Path, suffixes: Sequence[str] = (".html", ".htm")) -> Path:
-    """Refuse an HTML output path that is a folder or lacks an HTML suffix.
+    """Refuse an HTML output path that cannot be written or lacks an HTML suffix.
+
+    The rules are those of every output (:func:`tsmc_pin.io.check_output_file`): a folder, a
+    FIFO, a device, a read-only file, a dangling link... are refused.
 
     Raises:
-        OutputError: If ``path`` is a folder or does not end in ``.html``.
+        OutputError: If ``path`` cannot be written or does not end in ``.html``.
     """
-    target = Path(path).expanduser()
-    if target.is_dir():
-        raise OutputError(target, "it is a folder")
-    if target.suffix.lower() not in suffixes:
-        raise OutputError(target, "the file name must end in .html")
-    return target
+    from .io import check_output_file
+
+    check_output_file(path, suffixes=suffixes)
+    return Path(path).expanduser()
