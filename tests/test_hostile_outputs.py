@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
+import subprocess
 import sys
 from pathlib import Path
 
@@ -18,7 +20,10 @@ import pytest
 
 import tsmc_pin as tp
 from tsmc_pin import io as tio
-from tsmc_pin.errors import OutputError
+from tsmc_pin._text import printable
+from tsmc_pin.cli import main
+from tsmc_pin.errors import OutputError, ParameterError
+from tsmc_pin.outputs import Output, check_file_name, check_outputs
 from tsmc_pin.sweep import NOMINAL, SweepConfig, SweepResult
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,6 +34,394 @@ OTHER_UID = 54321  # a user that owns nothing on the machine
 
 def _files(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir())
+
+
+def _one_error(err: str, pattern: str) -> str:
+    lines = [line for line in err.strip().splitlines() if not line.startswith("hint:")]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("tsmc-pin: error: "), err
+    assert re.search(pattern, lines[0]), lines[0]
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def _run(argv: list[str], cwd: Path, **kwargs: object) -> subprocess.CompletedProcess[bytes]:
+    return subprocess.run([*TSMC_PIN, *argv], cwd=cwd, capture_output=True, timeout=300, **kwargs)  # type: ignore[call-overload]
+
+
+def _toml(folder: Path, name_line: str = 'name = "small"', samples: int = 2) -> Path:
+    path = folder / "sweep.toml"
+    path.write_text(
+        f"[sweep]\n{name_line}\nsamples = {samples}\n[simulation]\nduration = 0.05\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# 10.4 Names from files: in paths, and on the terminal.
+
+
+@pytest.mark.parametrize(
+    ("raw", "shown"),
+    [
+        ("\x1b[2J\x1b]0;pwned\x07", "\\x1b[2J\\x1b]0;pwned\\x07"),  # clear screen, set title
+        ("a\rb", "a\\x0db"),  # a carriage return overwrites what was printed
+        ("a\nfake line", "a\\x0afake line"),
+        ("tab\there", "tab\\x09here"),
+        ("\x9b31mred", "\\x9b31mred"),  # the one-byte CSI of C1
+        ("\x7f", "\\x7f"),
+        ("\u202edesrever", "\\u202edesrever"),  # a bidi override reorders the line
+        ("zero\u200bwidth", "zero\\u200bwidth"),
+        ("nul\x00", "nul\\x00"),
+        ("not utf-8 \udcff", "not utf-8 \\udcff"),  # a surrogate-escaped file name
+        ("\U000e0041tag", "\\U000e0041tag"),
+        ("joint β 1 日本 ±10 % C:\\x", "joint β 1 日本 ±10 % C:\\x"),  # kept as it is
+    ],
+)
+def test_printable_escapes_what_a_terminal_acts_on(raw: str, shown: str) -> None:
+    assert printable(raw) == shown
+    assert printable(shown) == shown  # idempotent: escaping twice changes nothing
+    assert printable(shown).isprintable()
+
+
+def test_printable_keeps_newlines_only_when_asked() -> None:
+    assert printable("a\nb\x1b", keep_newlines=True) == "a\nb\\x1b"
+    assert printable(3.5) == "3.5"
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "x/../../escaped_here",
+        "../up",
+        "/etc/cron.d/x",
+        "a\\b",
+        ".",
+        "..",
+        "",
+        "   ",
+        "\x1b[31mred",
+        "a\x00b",
+        "\u202ename",
+        "tab\tname",
+        "new\nline",
+        "n" * 101,
+    ],
+)
+def test_a_sweep_name_that_is_not_one_plain_file_name_is_refused(name: str) -> None:
+    with pytest.raises(ParameterError, match="a label usable as a file name") as err:
+        SweepConfig(name=name)
+    assert err.value.name == "name" and err.value.value == name
+    assert str(err.value).isprintable()  # the message itself carries no control character
+
+
+@pytest.mark.parametrize("value", [5, True, None, ["a"]])
+def test_a_sweep_name_must_be_text(value: object) -> None:
+    with pytest.raises(ParameterError, match="expected a text"):
+        SweepConfig(name=value)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "name", ["paper-monte-carlo", "Monte Carlo ±10 % (β = 3)", "日本語", "a..b"]
+)
+def test_plain_names_are_kept_as_they_are(name: str) -> None:
+    assert SweepConfig(name=name).name == name
+    assert check_file_name("name", "n" * 100) == "n" * 100
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        'name = "x/../../escaped_here"',
+        'name = "\\u001b[2J\\u001b]0;pwned\\u0007"',
+        'name = "a\\u0000b"',
+        'name = ".."',
+    ],
+)
+def test_cli_refuses_a_bad_sweep_name_before_any_run_and_writes_nothing(
+    line: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    config = _toml(work, line)
+    monkeypatch.chdir(work)
+    assert main(["sweep", "--config", str(config), "--workers", "1", "--no-progress"]) == 2
+    out, err = capsys.readouterr()
+    assert "runs of" not in out  # refused before the first run
+    _one_error(err, r"name = .* is not allowed: expected a label usable as a file name")
+    assert "\x1b" not in err and "\x00" not in err and "\x07" not in err
+    assert _files(tmp_path) == ["a"] and _files(tmp_path / "a") == ["b"]
+    assert _files(work) == ["sweep.toml"]
+
+
+def _evil_urdf(folder: Path) -> Path:
+    """The 2-DOF example arm with a joint named with a CSI, a carriage return and a bidi
+    override (XML allows all three as character references)."""
+    source = (ROOT / "urdf" / "examples" / "planar_2dof.urdf").read_text()
+    evil = source.replace('name="joint1"', 'name="j&#x9b;2J&#13;&#x202e;x"')
+    path = folder / "evil.urdf"
+    path.write_text(evil)
+    return path
+
+
+RAW = (b"\xc2\x9b", b"\r", "\u202e".encode())
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["inspect"],
+        ["simulate", "--duration", "0.05"],
+        ["verify", "--samples", "3"],
+    ],
+)
+def test_names_from_a_urdf_reach_the_terminal_escaped(argv: list[str], tmp_path: Path) -> None:
+    urdf = _evil_urdf(tmp_path)
+    done = _run([*argv, "--urdf", str(urdf)], tmp_path)
+    both = done.stdout + done.stderr
+    assert done.returncode == 0, done.stderr.decode()[-1000:]
+    assert not [raw for raw in RAW if raw in both]
+    if argv[0] != "verify":  # verify's tables have no joint names
+        assert b"j\\x9b2J\\x0d\\u202ex" in done.stdout
+
+
+def test_error_messages_built_from_file_data_are_escaped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A result whose joint names do not match the arm: the message lists them.
+    arm = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+    run = tp.simulate(arm, tp.TSMC(arm), tp.PAPER_REFERENCE, 0.01)
+    names = ("\x1b[2Jj1", "j2\r", "\u202ej3")
+    hostile = tp.Result(**{n: getattr(run, n) for n in tp.result.ARRAYS}, joint_names=names)
+    saved = hostile.save(tmp_path / "run.npz")
+    assert main(["view", "--result", str(saved), "--html", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    line = _one_error(err, r"holds a run of the joints")
+    assert "\\x1b[2Jj1, j2\\x0d, \\u202ej3" in line
+    assert not any(char in err for char in ("\x1b", "\r", "\u202e"))
+
+
+def test_errors_keep_the_raw_data_and_show_it_escaped() -> None:
+    err = tp.UrdfError("arm\x1b.urdf", "joint 'a\rb' is odd")
+    assert err.path == "arm\x1b.urdf" and err.reason == "joint 'a\rb' is odd"
+    assert str(err) == "arm\\x1b.urdf: joint 'a\\x0db' is odd"
+    assert str(OutputError("o\x9b.json", "x")) == "cannot write o\\x9b.json: x"
+    assert str(tp.ModelError("\u202e")) == "\\u202e"
+    assert str(ParameterError("[\x1b]", 1, "x")) == "[\\x1b] = 1 is not allowed: expected x"
+
+
+def test_tables_and_log_lines_of_the_cli_are_escaped() -> None:
+    import logging
+
+    from tsmc_pin.cli import _PrintableFormatter
+    from tsmc_pin.cli._common import format_table
+
+    table = format_table(["joint\x1b", "x"], [["a\rb", 1.0], ["\u202ec", None]])
+    assert "\x1b" not in table and "\r" not in table and "\u202e" not in table
+    assert "joint\\x1b" in table and "a\\x0db" in table
+    record = logging.LogRecord(
+        "tsmc_pin.urdf", logging.WARNING, "f", 1, "link %s", ("\x1bx\n",), None
+    )
+    line = _PrintableFormatter(logging.Formatter("%(levelname)s %(message)s")).format(record)
+    assert line == "WARNING link \\x1bx\\x0a"
+
+
+# ---------------------------------------------------------------------------------------------
+# 10.5 Every output is checked before the work.
+
+
+@pytest.fixture
+def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make each command's first real step fail loudly: a refusal must come before it."""
+    import importlib
+
+    view, inspect_module, scenarios, simulation, sweep, verify_module = (
+        importlib.import_module(f"tsmc_pin.{name}")
+        for name in ("cli.view", "inspect", "scenarios", "simulation", "sweep", "verify")
+    )
+
+    def work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the work started before the outputs were checked")
+
+    monkeypatch.setattr(simulation, "simulate", work)
+    monkeypatch.setattr(scenarios.PaperScenario, "run", work)
+    monkeypatch.setattr(verify_module, "verify", work)
+    monkeypatch.setattr(inspect_module, "inspect_urdf", work)
+    monkeypatch.setattr(sweep, "run_sweep", work)
+    monkeypatch.setattr(view, "default_run", work)
+    monkeypatch.setattr(tp.Result, "load", work)
+
+
+def _cases(tmp: Path) -> dict[str, Path]:
+    """Paths of every kind, made fresh in ``tmp``."""
+    (tmp / "folder").mkdir()
+    (tmp / "afile").write_text("x")
+    (tmp / "readonly.json").write_text("{}")
+    (tmp / "readonly.json").chmod(0o444)
+    os.mkfifo(tmp / "fifo.json")
+    (tmp / "dangling.json").symlink_to(tmp / "nowhere" / "x.json")
+    return {
+        "folder": tmp / "folder",
+        "under a file": tmp / "afile" / "x.json",
+        "afile": tmp / "afile",
+        "readonly": tmp / "readonly.json",
+        "fifo": tmp / "fifo.json",
+        "dangling": tmp / "dangling.json",
+        "html under a file": tmp / "afile" / "x.html",
+    }
+
+
+COMMANDS = {
+    "simulate": ["simulate", "--duration", "300"],
+    "replicate": ["replicate"],
+    "verify": ["verify", "--samples", "5"],
+    "inspect": ["inspect", "--urdf", str(tp.PAPER_URDF)],
+    "view": ["view"],
+}
+#: (command, option, case, message)
+BAD_OUTPUTS = [
+    ("simulate", "--json", "folder", "it is a folder"),
+    ("simulate", "--json", "under a file", "afile is not a folder"),
+    ("simulate", "--json", "readonly", r"it is read-only \(mode 0444\)"),
+    ("simulate", "--json", "fifo", r"it is a FIFO \(named pipe\), not a regular file"),
+    ("simulate", "--json", "dangling", "it is a symbolic link to .*, which does not exist"),
+    ("simulate", "--save", "folder", "it is a folder"),  # folder.npz is fine, folder is not
+    ("simulate", "--save", "fifo", "it is a FIFO"),
+    ("simulate", "--plots", "afile", "it is a file, not a folder"),
+    ("simulate", "--plots", "under a file", "is not a folder"),
+    ("simulate", "--html", "folder", "it is a folder"),
+    ("simulate", "--html", "afile", r"the file name must end in \.html or \.htm"),
+    ("replicate", "--json", "folder", "it is a folder"),
+    ("replicate", "--save", "under a file", "is not a folder"),
+    ("replicate", "--plots", "afile", "it is a file, not a folder"),
+    ("replicate", "--html", "readonly", r"must end in \.html"),
+    ("verify", "--json", "folder", "it is a folder"),
+    ("verify", "--json", "readonly", "it is read-only"),
+    ("verify", "--json", "fifo", "it is a FIFO"),
+    ("inspect", "--json", "folder", "it is a folder"),
+    ("inspect", "--json", "dangling", "which does not exist"),
+    ("view", "--html", "folder", "it is a folder"),
+    ("view", "--html", "html under a file", "afile is not a folder"),
+]
+
+
+@pytest.mark.parametrize(("command", "option", "case", "message"), BAD_OUTPUTS)
+def test_every_output_of_every_command_is_checked_before_the_work(
+    command: str,
+    option: str,
+    case: str,
+    message: str,
+    tmp_path: Path,
+    no_work: None,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    path = _cases(tmp_path)[case]
+    before = {p.name: os.lstat(p) for p in tmp_path.iterdir()}
+    assert main([*COMMANDS[command], option, str(path)]) == 2
+    line = _one_error(capsys.readouterr().err, message)
+    assert line.endswith(f"({option})")
+    after = {p.name: os.lstat(p) for p in tmp_path.iterdir()}
+    assert after.keys() == before.keys()  # nothing created, no temporary file
+    for name, info in before.items():  # nothing replaced, no mode changed
+        assert (after[name].st_ino, after[name].st_mode) == (info.st_ino, info.st_mode), name
+
+
+def test_the_issues_two_cases_fail_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # `sweep --output afile` used to compute 101 runs first; `simulate --duration 300 --json
+    # /tmp` to simulate 9 s first. The real work functions are in place here.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("keep")
+    config = ROOT / "examples" / "paper_monte_carlo.toml"
+    argv = ["sweep", "--config", str(config), "--samples", "100", "--output", "afile"]
+    assert main([*argv, "--no-progress"]) == 2
+    out, err = capsys.readouterr()
+    assert "runs of" not in out
+    _one_error(err, r"cannot write afile: it is a file, not a folder \(--output\)")
+    assert (tmp_path / "afile").read_text() == "keep"
+    assert main(["simulate", "--duration", "300", "--json", str(tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    assert "Simulating" not in out
+    _one_error(err, r"it is a folder \(--json\)")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--json", "{t}/run.json", "--save", "{t}/run.npz"], r"run\.json: --json writes it too"),
+        (["--json", "{t}/run.json", "--save", "{t}/run"], r"--json writes it too \(--save\)"),
+        (["--json", "{t}/d.json", "--plots", "{t}/d.json"], r"--json writes it too \(--plots\)"),
+        (["--json", "{t}/x.txt"], r"the file name must end in \.json \(--json\)"),
+        (["--html", "{t}/x.png"], r"must end in \.html or \.htm \(--html\)"),
+        (["--save", "-"], r"only JSON goes to standard output \('-'\).*\(--save\)"),
+        (["--html", "-"], r"only JSON goes to standard output"),
+        (["--plots", "-"], r"only JSON goes to standard output"),
+        (["--save", "/dev/stdout"], r"this output can only go to a file \(--save\)"),
+    ],
+)
+def test_outputs_that_collide_or_have_the_wrong_kind_are_refused(
+    argv: list[str],
+    message: str,
+    tmp_path: Path,
+    no_work: None,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = [a.replace("{t}", str(tmp_path)) for a in argv]
+    assert main(["simulate", "--duration", "300", *args]) == 2
+    _one_error(capsys.readouterr().err, message)
+    assert _files(tmp_path) == []
+
+
+def test_an_output_may_not_overwrite_an_input(
+    tmp_path: Path, no_work: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario = tmp_path / "scenario.json"  # a TOML scenario, oddly named
+    urdf = ROOT / "urdf" / "examples" / "planar_2dof.urdf"
+    scenario.write_text(f'[model]\nurdf = "{urdf}"\n[simulation]\nduration = 300.0\n')
+    text = scenario.read_text()
+    assert main(["simulate", "--config", str(scenario), "--json", str(scenario)]) == 2
+    _one_error(capsys.readouterr().err, r"it is the input file of --config \(--json\)")
+    # The sweep's folder: a configuration inside it under the name of one of its files.
+    out = tmp_path / "out"
+    out.mkdir()
+    config = out / "sweep.json"
+    config.write_text("[sweep]\nsamples = 1\n")
+    assert main(["sweep", "--config", str(config), "--output", str(out)]) == 2
+    _one_error(capsys.readouterr().err, r"it is the input file of --config \(--output\)")
+    # And through a symbolic link to the input.
+    link = tmp_path / "link.json"
+    link.symlink_to(scenario)
+    assert main(["simulate", "--config", str(scenario), "--json", str(link)]) == 2
+    _one_error(capsys.readouterr().err, "it is the input file of --config")
+    assert scenario.read_text() == text and config.read_text() == "[sweep]\nsamples = 1\n"
+
+
+def test_the_preflight_check_writes_nothing(tmp_path: Path) -> None:
+    outputs = [
+        Output.file("--json", tmp_path / "new" / "deep" / "r.json", suffixes=(".json",)),
+        Output.directory("--plots", tmp_path / "figs", ["a.png", "b.png"]),
+        Output.unit("--save", tmp_path / "run", tp.Result.files(tmp_path / "run")),
+        Output.file("--html", None),
+    ]
+    where = check_outputs(outputs)
+    assert where == {
+        "--json": tmp_path / "new" / "deep" / "r.json",
+        "--plots": tmp_path / "figs",
+        "--save": tmp_path / "run",
+    }
+    assert _files(tmp_path) == []
+
+
+def test_a_read_only_or_missing_folder_is_refused_before_the_work(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    if IS_ROOT:  # root writes anywhere, except on a read-only file system
+        pytest.skip("folder permissions do not bind root")
+    locked.chmod(0o555)  # pragma: no cover - runs as a normal user only
+    with pytest.raises(OutputError, match="not writable"):
+        check_outputs([Output.file("--json", locked / "r.json")])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -42,6 +435,49 @@ def test_a_fifo_is_refused_and_stays_a_fifo(tmp_path: Path) -> None:
         tio.write_json(fifo, {"x": 1})  # without the check, opening it would block forever
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
     assert _files(tmp_path) == ["out.json"]
+
+
+def _device(path: Path) -> Path:
+    """A copy of /dev/null made with mknod (root only, and not in every container)."""
+    if not IS_ROOT:
+        pytest.skip("mknod needs root")
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except PermissionError:  # pragma: no cover - a container without CAP_MKNOD
+        pytest.skip("mknod is not allowed here")
+    return path
+
+
+def test_a_device_node_is_refused_and_stays_a_device(tmp_path: Path) -> None:
+    device = _device(tmp_path / "null.json")
+    npz_device = _device(tmp_path / "null.npz")
+    kind = "it is a character device, not a regular file"
+    with pytest.raises(OutputError, match=kind):
+        tio.write_json(device, {})
+    with pytest.raises(OutputError, match=kind):
+        tio.save_npz(npz_device, a=np.zeros(3))
+    with pytest.raises(OutputError, match=kind):
+        _tiny_result().save(npz_device)
+    assert stat.S_ISCHR(os.lstat(device).st_mode) and stat.S_ISCHR(os.lstat(npz_device).st_mode)
+    assert _files(tmp_path) == ["null.json", "null.npz"]
+    done = _run(["verify", "--samples", "3", "--json", str(device)], tmp_path)
+    assert done.returncode == 2
+    assert b"it is a character device, not a regular file (--json)" in done.stderr
+    assert stat.S_ISCHR(os.lstat(device).st_mode)
+
+
+def test_the_real_dev_null_is_refused_without_being_touched() -> None:
+    before = os.lstat("/dev/null")
+    with pytest.raises(OutputError, match="character device"):
+        tio.check_output_file("/dev/null")  # the check only looks; it never writes
+    with pytest.raises(OutputError, match="character device"):
+        check_outputs([Output.file("--json", "/dev/null", stream=True)])
+    after = os.lstat("/dev/null")
+    assert (after.st_ino, after.st_mode, after.st_rdev) == (
+        before.st_ino,
+        before.st_mode,
+        before.st_rdev,
+    )
 
 
 def test_a_read_only_file_is_refused_even_for_root(tmp_path: Path) -> None:
@@ -126,6 +562,71 @@ def test_a_link_planted_by_another_user_in_a_sticky_folder_is_not_followed(
     own.symlink_to(victim)
     tio.write_json(own, {"x": 1})
     assert json.loads(victim.read_text()) == {"x": 1}
+
+
+def test_a_nul_byte_in_a_path_is_an_output_error(tmp_path: Path) -> None:
+    with pytest.raises(OutputError, match="the path contains a NUL byte"):
+        tio.write_json(tmp_path / "a\x00b.json", {})
+    with pytest.raises(OutputError, match="NUL byte"):
+        check_outputs([Output.directory("--output", tmp_path / "x\x00y", ["runs.csv"])])
+
+
+def _json_and_report(done: subprocess.CompletedProcess[bytes], where: str) -> None:
+    """The JSON alone on one stream, the table on the other."""
+    json_stream, text_stream = (
+        (done.stdout, done.stderr) if where == "stdout" else (done.stderr, done.stdout)
+    )
+    assert done.returncode == 0, done.stderr.decode()[-1000:]
+    report = json.loads(json_stream.decode())
+    assert report["passed"] is True and report["checks"]
+    assert b"passed: all" in text_stream and b"report written to" in text_stream
+
+
+@pytest.mark.parametrize(
+    ("target", "where"),
+    [
+        ("-", "stdout"),
+        ("/dev/stdout", "stdout"),
+        ("/proc/self/fd/1", "stdout"),
+        ("/dev/stderr", "stderr"),
+    ],
+)
+def test_json_goes_to_a_standard_stream_as_a_stream(
+    target: str, where: str, tmp_path: Path
+) -> None:
+    done = _run(["verify", "--samples", "3", "--json", target], tmp_path)
+    _json_and_report(done, where)
+    assert _files(tmp_path) == []
+    assert Path("/dev/stdout").is_symlink()  # nothing replaced /dev/stdout
+
+
+def test_a_link_to_proc_self_fd_1_is_written_as_a_stream_and_stays_a_link(tmp_path: Path) -> None:
+    link = tmp_path / "out.json"
+    link.symlink_to("/proc/self/fd/1")
+    done = _run(["verify", "--samples", "3", "--json", str(link)], tmp_path)
+    _json_and_report(done, "stdout")
+    assert link.is_symlink() and os.readlink(link) == "/proc/self/fd/1"
+    # With standard output sent to a file, the JSON lands in that file, written as a stream.
+    captured = tmp_path / "captured.txt"
+    with open(captured, "wb") as stream:
+        done = subprocess.run(
+            [*TSMC_PIN, "inspect", "--urdf", str(tp.PAPER_URDF), "--json", str(link)],
+            cwd=tmp_path,
+            stdout=stream,
+            stderr=subprocess.PIPE,
+            timeout=300,
+        )
+    assert done.returncode == 0
+    assert json.loads(captured.read_text())["robot"]
+    assert link.is_symlink()
+
+
+def test_json_to_standard_output_from_simulate(tmp_path: Path) -> None:
+    done = _run(["simulate", "--duration", "0.05", "--json", "-", "--save", "r.npz"], tmp_path)
+    assert done.returncode == 0, done.stderr.decode()[-1000:]
+    assert json.loads(done.stdout)["iae"]
+    assert b"Simulating" in done.stderr and b"run saved to" in done.stderr
+    assert _files(tmp_path) == ["r.json", "r.npz"]
 
 
 # ---------------------------------------------------------------------------------------------

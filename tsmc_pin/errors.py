@@ -3,7 +3,10 @@
 Every error the toolkit raises on purpose derives from :class:`TsmcPinError` and carries the
 offending data as attributes, so callers can react to it and the CLI can print one clear line.
 Errors about a bad value also derive from :class:`ValueError`, so ``except ValueError`` works.
-Every error pickles with its attributes (a sweep's worker processes send them back).
+Every error pickles with its attributes (a sweep's worker processes send them back). The
+attributes hold the data as it was; the messages show it through
+:func:`tsmc_pin._text.printable`, so a name from a file cannot put escape sequences on a
+terminal.
 
 The hierarchy::
 
@@ -30,6 +33,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ._text import printable
+
 
 class TsmcPinError(Exception):
     """Base class of every error tsmc_pin raises on purpose.
@@ -53,7 +58,7 @@ class UrdfError(TsmcPinError, ValueError):
         self.path = str(path)
         self.reason = reason
         self.hint = hint
-        super().__init__(f"{self.path}: {reason}")
+        super().__init__(f"{printable(self.path)}: {printable(reason)}")
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))
@@ -93,7 +98,7 @@ class ModelError(TsmcPinError, ValueError):
     def __init__(self, reason: str, hint: str | None = None) -> None:
         self.reason = reason
         self.hint = hint
-        super().__init__(reason)
+        super().__init__(printable(reason))
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.reason, self.hint))
@@ -113,7 +118,7 @@ class ParameterError(TsmcPinError, ValueError):
         self.value = value
         self.allowed = allowed
         self.hint = hint
-        super().__init__(f"{name} = {_short(value)} is not allowed: expected {allowed}")
+        super().__init__(printable(f"{name} = {_short(value)} is not allowed: expected {allowed}"))
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.name, self.value, self.allowed, self.hint))
@@ -271,10 +276,10 @@ class OutputError(TsmcPinError, OSError):
         self.path = str(path)
         self.reason = reason
         self.hint = hint
-        super().__init__(f"cannot write {self.path}: {reason}")
+        super().__init__(str(self))
 
     def __str__(self) -> str:  # OSError's own __str__ would show its errno fields
-        return f"cannot write {self.path}: {self.reason}"
+        return f"cannot write {printable(self.path)}: {printable(self.reason)}"
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))
@@ -293,10 +298,10 @@ class InputError(TsmcPinError, OSError):
         self.path = str(path)
         self.reason = reason
         self.hint = hint
-        super().__init__(f"cannot read {self.path}: {reason}")
+        super().__init__(str(self))
 
     def __str__(self) -> str:  # OSError's own __str__ would show its errno fields
-        return f"cannot read {self.path}: {self.reason}"
+        return f"cannot read {printable(self.path)}: {printable(self.reason)}"
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))

@@ -167,7 +167,8 @@ class SweepConfig:
     """What a sweep simulates and how it perturbs the plant (all fields have paper defaults).
 
     Attributes:
-        name: A label for the outputs.
+        name: A label for the outputs; it names the default output folder, so it must be a
+            plain file name (see :func:`tsmc_pin.outputs.check_file_name`).
         urdf: URDF of the arm, or None for the paper's 3-DOF arm.
         package_dirs: Folders holding the packages of ``package://`` URIs.
         controller: ``"tsmc"``, ``"tsmc-discontinuous"`` or ``"ctc"``.
@@ -234,7 +235,10 @@ class SweepConfig:
     keep_trajectories: bool = False
 
     def __post_init__(self) -> None:
+        from .outputs import check_file_name
+
         set_ = object.__setattr__
+        check_file_name("name", self.name)  # it names the default output folder
         if self.controller not in CONTROLLER_GAINS:
             raise ParameterError("controller", self.controller, " or ".join(CONTROLLER_GAINS))
         if self.controller_model not in CONTROLLER_MODELS:

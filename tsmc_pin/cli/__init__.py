@@ -9,7 +9,9 @@ errors into exit codes:
   :class:`~tsmc_pin.errors.TsmcPinError`, or a bad command line), 130 interrupted.
 
 Bad input gets one line on stderr, ``tsmc-pin: error: ...``, and a ``hint:`` line where one
-helps; a traceback only with ``--debug``.
+helps; a traceback only with ``--debug``. Text from files (names, paths, messages built from
+them, log lines) is printed through :func:`tsmc_pin._text.printable`: no escape sequence
+from a file reaches the terminal.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from .. import __version__
+from .._text import printable
 from ..errors import TsmcPinError
 from ._stderr import CurrentStderr, native_stderr_to_log, warnings_to_log
 
@@ -74,11 +77,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C while the subcommands are imported
         print("tsmc-pin: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    configured = bool(logging.getLogger().handlers)  # by an embedding program, or pytest
     logging.basicConfig(
         level=logging.DEBUG if args.debug else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
         stream=CurrentStderr(),
     )
+    if not configured:
+        for handler in logging.getLogger().handlers:
+            handler.setFormatter(_PrintableFormatter(handler.formatter))
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
@@ -88,6 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the subcommand; turn errors into one line and an exit status."""
+    stdout = sys.stdout  # `--json -` sends the report to stderr (see _common.check_outputs)
     try:
         return int(args.func(args))
     except TsmcPinError as err:
@@ -111,11 +119,26 @@ def _dispatch(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
+    finally:
+        sys.stdout = stdout
 
 
 def _one_line(text: str) -> str:
-    """``text`` with its line breaks folded, so an error is always one line."""
-    return " ".join(text.split())
+    """``text`` with its line breaks folded and control characters escaped: one safe line."""
+    return printable(" ".join(str(text).split()))
+
+
+class _PrintableFormatter(logging.Formatter):
+    """Log lines with control characters escaped (a warning may quote a name from a file)."""
+
+    def __init__(self, inner: logging.Formatter | None) -> None:
+        super().__init__()
+        self.inner = inner or logging.Formatter()
+
+    def format(self, record: logging.LogRecord) -> str:
+        safe = logging.makeLogRecord(record.__dict__)
+        safe.msg, safe.args = printable(record.getMessage()), None
+        return printable(self.inner.format(safe), keep_newlines=True)  # a traceback keeps its lines
 
 
 def run() -> NoReturn:  # pragma: no cover - thin wrapper used by python -m

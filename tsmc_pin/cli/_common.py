@@ -1,12 +1,16 @@
-"""Helpers shared by the subcommands: argument types and plain-text tables."""
+"""Helpers shared by the subcommands: argument types, plain-text tables and the pre-flight
+check of the outputs."""
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from .._text import printable
 
 
 def positive_int(text: str) -> int:
@@ -65,7 +69,9 @@ def format_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     """A plain-text table with aligned columns; numbers right-aligned."""
     cells = [[_cell(value) for value in row] for row in rows]
     widths = [
-        max(len(str(header)), *(len(row[i]) for row in cells)) if cells else len(str(header))
+        max(len(printable(header)), *(len(row[i]) for row in cells))
+        if cells
+        else len(printable(header))
         for i, header in enumerate(headers)
     ]
     numeric = [
@@ -80,7 +86,7 @@ def format_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
         ]
         return "  ".join(parts).rstrip()
 
-    out = [line([str(h) for h in headers]), line(["-" * w for w in widths])]
+    out = [line([printable(h) for h in headers]), line(["-" * w for w in widths])]
     out.extend(line(row) for row in cells)
     return "\n".join(out)
 
@@ -94,7 +100,7 @@ def _cell(value: Any) -> str:
         if value == 0 or 1e-3 <= abs(value) < 1e5:
             return f"{value:.6g}"
         return f"{value:.3e}"
-    return str(value)
+    return printable(value)  # names from a file: no escape sequences reach the terminal
 
 
 def lock_assignment(text: str) -> tuple[str, float]:
@@ -122,3 +128,30 @@ def add_lock_argument(parser: argparse.ArgumentParser) -> None:
         help="lock a joint at a position in [rad] or [m] (repeatable); a mimic joint follows "
         "the joint it mimics",
     )
+
+
+# Outputs: checked before the work.
+
+
+def check_outputs(
+    outputs: Sequence[Any], inputs: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """The pre-flight check of a command's outputs (:func:`tsmc_pin.outputs.check_outputs`).
+
+    When an output goes to standard output (``--json -``), the command's report goes to
+    standard error from here on, so that standard output holds the JSON alone (``main``
+    restores ``sys.stdout`` when the command returns).
+
+    Returns:
+        Option -> the path to write or the file descriptor of a standard stream.
+
+    Raises:
+        OutputError: The first output that cannot be written.
+    """
+    from ..outputs import check_outputs as check
+
+    where = check(outputs, inputs)
+    if 1 in where.values():
+        sys.stdout.flush()
+        sys.stdout = sys.stderr
+    return where

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._common import add_lock_argument, add_urdf_arguments, format_table
+from .._text import printable
+from ._common import add_lock_argument, add_urdf_arguments, check_outputs, format_table
 
 
 def register(subparsers: Any) -> None:
@@ -23,7 +24,12 @@ def register(subparsers: Any) -> None:
     add_urdf_arguments(parser, required=True)
     add_lock_argument(parser)
     parser.add_argument(
-        "--json", type=str, default=None, metavar="FILE", help="also write the report as JSON"
+        "--json",
+        type=str,
+        default=None,
+        metavar="FILE.json",
+        help="also write the report as JSON ('-': to standard output, the tables then go to "
+        "standard error)",
     )
     parser.set_defaults(func=run)
 
@@ -31,12 +37,17 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..inspection import inspect_urdf
     from ..io import write_json
+    from ..outputs import Output, describe
 
+    outputs = check_outputs(
+        [Output.file("--json", args.json, suffixes=(".json",), stream=True)],
+        inputs={"--urdf": args.urdf},
+    )
     report = inspect_urdf(args.urdf, args.package_dir, dict(args.lock) or None)
     counts = report.counts
     kinds = ", ".join(f"{counts[k]} {k}" for k in ("revolute", "continuous", "prismatic", "fixed"))
     mimic = f"; {counts['mimic']} mimic" if counts["mimic"] else ""
-    print(f"URDF {report.urdf}: robot {report.robot!r}, root link {report.root_link!r}")
+    print(f"URDF {printable(report.urdf)}: robot {report.robot!r}, root link {report.root_link!r}")
     print(f"\nJoints ({len(report.joints)}: {kinds}{mimic}):")
     print(
         format_table(
@@ -98,26 +109,26 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(["link", "element", "file", "status", "why"], rows))
         hints = sorted({m.hint for m in problems if m.hint})
         for hint in hints:
-            print(f"  hint: {hint}")
+            print(f"  hint: {printable(hint)}")
         print(
             "  (the dynamics do not need these files; the viewer draws a placeholder for a "
             "visual mesh it cannot draw and drops a file a mesh names)"
         )
     print()
     if report.loadable:
-        locks = ", ".join(f"{k}={v:g}" for k, v in report.locked_joints.items())
+        locks = ", ".join(f"{printable(k)}={v:g}" for k, v in report.locked_joints.items())
         print(
             f"tsmc-pin can simulate it: nq = {report.loaded_nq}, nv = {report.loaded_nv}"
             + (f" with {locks} locked" if locks else "")
             + f"; end-effector frame {report.end_effector!r}"
         )
     else:
-        print(f"tsmc-pin cannot simulate it as asked: {report.problem}")
+        print(f"tsmc-pin cannot simulate it as asked: {printable(report.problem)}")
         if report.hint:
-            print(f"  hint: {report.hint}")
+            print(f"  hint: {printable(report.hint)}")
     if args.json:
-        write_json(args.json, report.to_dict())
-        print(f"\nreport written to {args.json}")
+        write_json(outputs["--json"], report.to_dict())
+        print(f"\nreport written to {describe(outputs['--json'])}")
     return 0 if report.ok else 1
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .._text import printable
 from ._common import finite_float, format_table, nonnegative_int
 from .view import add_html_argument, write_html
 
@@ -79,7 +80,13 @@ def register(subparsers: Any) -> None:
         metavar="S",
         help="seed of the measurement noise (default: 0)",
     )
-    parser.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON")
+    parser.add_argument(
+        "--json",
+        default=None,
+        metavar="FILE.json",
+        help="write the report as JSON ('-': to standard output, the report then goes to "
+        "standard error)",
+    )
     parser.add_argument(
         "--plots",
         default=None,
@@ -130,8 +137,13 @@ def build_scenario(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from ..experiments.paper import PAPER_IAE, iae_ratio
     from ..io import write_json
+    from ..descriptions.resources import PAPER_URDF
+    from ..experiments.paper import PAPER_IAE, iae_ratio
+    from ..outputs import describe
+    from .simulate import check_run_outputs
 
     scenario = build_scenario(args)
+    outputs = check_run_outputs(args, PAPER_URDF)
     assumptions = scenario.assumptions()
     started = time.perf_counter()
     result = scenario.run(progress=1.0)
@@ -181,16 +193,16 @@ def run(args: argparse.Namespace) -> int:
         report["sensitivity"] = _sensitivity(scenario)
     if args.save:
         path = result.save(args.save)
-        print(f"\nrun saved to {path}")
+        print(f"\nrun saved to {printable(path)}")
     if args.plots:
         from ..plots import plot_result
 
         paths = plot_result(result, args.plots, title="TSMC (16), paper scenario")
-        print(f"\nfigures written: {', '.join(str(p) for p in paths)}")
+        print(f"\nfigures written: {', '.join(printable(p) for p in paths)}")
     write_html(args.html, result, scenario.plant())
     if args.json:
-        write_json(args.json, report)
-        print(f"\nreport written to {args.json}")
+        write_json(outputs["--json"], report)
+        print(f"\nreport written to {describe(outputs['--json'])}")
     return 0
 
 

@@ -7,14 +7,16 @@ import sys
 import time
 from typing import Any
 
+from .._text import printable
 from ._common import (
     add_lock_argument,
     add_urdf_arguments,
+    check_outputs,
     finite_float,
     format_table,
     nonnegative_int,
 )
-from .view import add_html_argument, check_html_visuals, write_html
+from .view import HTML_SUFFIXES, add_html_argument, check_html_visuals, write_html
 
 #: Gains each controller takes, as command-line names.
 CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
@@ -159,7 +161,13 @@ def register(subparsers: Any) -> None:
             metavar="G",
             help=GAIN_HELP[name],
         )
-    parser.add_argument("--json", default=None, metavar="FILE", help="write the metrics as JSON")
+    parser.add_argument(
+        "--json",
+        default=None,
+        metavar="FILE.json",
+        help="write the metrics as JSON ('-': to standard output, the report then goes to "
+        "standard error)",
+    )
     parser.add_argument(
         "--plots", default=None, metavar="DIR", help="write the figures (PNG) into DIR"
     )
@@ -361,9 +369,29 @@ def _urdf_defaults(model: Any, controller: str) -> tuple[Any, float, dict[str, A
     return defaults.default_reference(model), float(defaults.DEFAULT_DURATION), gains
 
 
+def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
+    """The pre-flight check of ``--json``, ``--save``, ``--plots`` and ``--html`` (simulate and
+    replicate): every file they would write, before the run."""
+    from ..outputs import Output
+    from ..plots import figure_paths
+    from ..result import Result
+
+    figures = [path.name for path in figure_paths(".")]
+    return check_outputs(
+        [
+            Output.file("--json", args.json, suffixes=(".json",), stream=True),
+            Output.unit("--save", args.save, Result.files(args.save) if args.save else ()),
+            Output.directory("--plots", args.plots, figures),
+            Output.file("--html", args.html, suffixes=HTML_SUFFIXES),
+        ],
+        inputs={"--config": getattr(args, "config", None), "the URDF": urdf},
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import RunInterrupted, SimulationDiverged
     from ..io import write_json
+    from ..outputs import describe
     from ..simulation import simulate
 
     setup = build_run(args)
@@ -374,7 +402,8 @@ def run(args: argparse.Namespace) -> int:
         from ..viz import check_replay
 
         check_replay(plant, kwargs["duration"])
-    where = args.config or args.urdf or "the paper arm"
+    outputs = check_run_outputs(args, getattr(plant, "urdf_path", None))
+    where = printable(args.config or args.urdf or "the paper arm")
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "
         f"{plant.nv} DOF, {kwargs['duration']:g} s at dt = {kwargs['dt']:g} s, "
@@ -386,14 +415,14 @@ def run(args: argparse.Namespace) -> int:
     except SimulationDiverged as err:
         print(
             f"the run diverged at t = {err.t:.6g} s"
-            + (f" (joint {err.joint})" if err.joint else "")
-            + f": {err.reason}",
+            + (f" (joint {printable(err.joint)})" if err.joint else "")
+            + f": {printable(err.reason)}",
             file=sys.stderr,
         )
         if args.save and err.result is not None:
             path = err.result.save(args.save)
             print(
-                f"partial result up to t = {err.result.t[-1]:.6g} s saved to {path}",
+                f"partial result up to t = {err.result.t[-1]:.6g} s saved to {printable(path)}",
                 file=sys.stderr,
             )
         if args.html and err.result is not None and len(err.result.t) > 1:
@@ -403,7 +432,8 @@ def run(args: argparse.Namespace) -> int:
         if args.save and stop.result is not None:
             path = stop.result.save(args.save)
             print(
-                f"tsmc-pin: interrupted at t = {stop.t:.6g} s; partial result saved to {path}",
+                f"tsmc-pin: interrupted at t = {stop.t:.6g} s; partial result saved to "
+                f"{printable(path)}",
                 file=sys.stderr,
             )
             return 130
@@ -437,16 +467,16 @@ def run(args: argparse.Namespace) -> int:
             + ", ".join(f"{x:.3f}" for x in result.metadata["clipped_fraction"])
         )
     if args.save:
-        print(f"run saved to {result.save(args.save)}")
+        print(f"run saved to {printable(result.save(args.save))}")
     if args.plots:
         from ..plots import plot_result
 
         paths = plot_result(result, args.plots)
-        print(f"figures written: {', '.join(str(p) for p in paths)}")
+        print(f"figures written: {', '.join(printable(p) for p in paths)}")
     write_html(args.html, result, plant)
     if args.json:
         write_json(
-            args.json,
+            outputs["--json"],
             {
                 **summary,
                 "controller": controller.describe(),
@@ -458,5 +488,5 @@ def run(args: argparse.Namespace) -> int:
                 "metadata": result.metadata,
             },
         )
-        print(f"metrics written to {args.json}")
+        print(f"metrics written to {describe(outputs['--json'])}")
     return 0

@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import format_table, nonnegative_int, positive_int
+from .._text import printable
+from ._common import check_outputs, format_table, nonnegative_int, positive_int
 
 
 def register(subparsers: Any) -> None:
@@ -77,7 +78,8 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import ParameterError
-    from ..sweep import SweepConfig, SweepInterrupted, check_size, run_sweep
+    from ..outputs import Output
+    from ..sweep import FILES, SweepConfig, SweepInterrupted, check_size, run_sweep
 
     config = SweepConfig.from_toml(args.config)
     changes: dict[str, Any] = {}
@@ -104,9 +106,13 @@ def run(args: argparse.Namespace) -> int:
     output = args.output if args.output is not None else Path(f"sweep-{config.name}")
     if args.scheduler is None:
         check_size(config, args.workers)  # before anything is printed or started
+    check_outputs(
+        [Output.directory("--output", output, FILES)],
+        inputs={"--config": args.config, "[model] urdf": config.urdf},
+    )
     tasks = config.run_count
     where = (
-        f"Dask scheduler {args.scheduler}"
+        f"Dask scheduler {printable(args.scheduler)}"
         if args.scheduler
         else (f"{args.workers} worker(s)" if args.workers else "all local cores")
     )
@@ -122,13 +128,13 @@ def run(args: argparse.Namespace) -> int:
         written = stop.result.save(output, plots=not args.no_plots)
         print(
             f"tsmc-pin: interrupted: {stop.result.runs} of {tasks} runs finished, saved to "
-            f"{written[0].parent}",
+            f"{printable(written[0].parent)}",
             file=sys.stderr,
         )
         return 130
     _print_summary(result)
     written = result.save(output, plots=not args.no_plots)
-    print(f"\nwritten to {output}: " + ", ".join(p.name for p in written))
+    print(f"\nwritten to {printable(output)}: " + ", ".join(p.name for p in written))
     return 0
 
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from .._text import printable
 from ._common import (
     add_lock_argument,
     add_urdf_arguments,
+    check_outputs,
     format_table,
     nonnegative_int,
     positive_int,
@@ -43,7 +45,12 @@ def register(subparsers: Any) -> None:
         help="seed of the random states (default: 0)",
     )
     parser.add_argument(
-        "--json", type=str, default=None, metavar="FILE", help="also write the report as JSON"
+        "--json",
+        type=str,
+        default=None,
+        metavar="FILE.json",
+        help="also write the report as JSON ('-': to standard output, the table then goes to "
+        "standard error)",
     )
     parser.set_defaults(func=run)
 
@@ -51,7 +58,12 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..experiments.verification import verify
     from ..io import write_json
+    from ..outputs import Output, describe
 
+    outputs = check_outputs(
+        [Output.file("--json", args.json, suffixes=(".json",), stream=True)],
+        inputs={"--urdf": args.urdf},
+    )
     report = verify(
         args.urdf,
         package_dirs=args.package_dir,
@@ -59,7 +71,10 @@ def run(args: argparse.Namespace) -> int:
         samples=args.samples,
         seed=args.seed,
     )
-    print(f"Verification of {report.urdf}: {report.samples} random states, seed {report.seed}")
+    print(
+        f"Verification of {printable(report.urdf)}: {report.samples} random states, "
+        f"seed {report.seed}"
+    )
     print()
     print(
         format_table(
@@ -77,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         )
     for name, detail in details:
         if "mu1" not in detail:
-            print(f"  {name}: {detail}")
+            print(f"  {printable(name)}: {printable(detail)}")
     if report.entries:
         print("\nClosed form (corrected) vs Pinocchio, entry by entry:")
         print(
@@ -101,9 +116,9 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     if args.json:
-        write_json(args.json, report.to_dict())
-        print(f"\nreport written to {args.json}")
-    failed = [c.name for c in report.checks if not c.passed]
+        write_json(outputs["--json"], report.to_dict())
+        print(f"\nreport written to {describe(outputs['--json'])}")
+    failed = [printable(c.name) for c in report.checks if not c.passed]
     print()
     if failed:
         print(f"FAILED: {len(failed)} of {len(report.checks)} checks: " + "; ".join(failed))

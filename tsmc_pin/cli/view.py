@@ -9,7 +9,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._common import add_lock_argument, add_urdf_arguments, finite_float
+from .._text import printable
+from ._common import add_lock_argument, add_urdf_arguments, check_outputs, finite_float
+
+#: Suffixes an ``--html`` file may have.
+HTML_SUFFIXES = (".html", ".htm")
 
 
 def register(subparsers: Any) -> None:
@@ -141,7 +145,12 @@ def _check_result(result: Any, model: Any, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .. import viz
+    from ..outputs import Output
 
+    check_outputs(
+        [Output.file("--html", args.html, suffixes=HTML_SUFFIXES)],
+        inputs={"--urdf": args.urdf, "--result": args.result},
+    )
     target = viz.check_output_path(args.html) if args.html is not None else None
     model = load_model(args)
     viz.check_visuals(model)  # a broken or oversized mesh is refused before the run
@@ -151,11 +160,11 @@ def run(args: argparse.Namespace) -> int:
         result = Result.load(args.result)
         _check_result(result, model, args.result)
         viz.check_replay(model, result.duration, fps=args.fps, speed=args.speed)
-        where = str(args.result)
+        where = printable(args.result)
     else:
         viz.check_replay(model, default_duration(args), fps=args.fps, speed=args.speed)
         where = "the default run"
-        print(f"Simulating {where} on {args.urdf or 'the paper arm'}...", flush=True)
+        print(f"Simulating {where} on {printable(args.urdf or 'the paper arm')}...", flush=True)
         result = default_run(args, model)
     trajectory = viz.Trajectory.from_result(result, model)
     options = {"fps": args.fps, "speed": args.speed}
@@ -166,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(
             f"replay of {where} ({export.duration:g} s, {export.frames} frames) written to "
-            f"{export.path} ({export.size / 1e6:.2f} MB)"
+            f"{printable(export.path)} ({export.size / 1e6:.2f} MB)"
         )
         if args.open:
             import webbrowser
@@ -244,6 +253,6 @@ def write_html(path: Path | None, result: Any, model: Any) -> None:
 
     export = viz.export_result_html(result, model, viz.check_output_path(path))
     print(
-        f"replay ({export.duration:g} s, {export.frames} frames) written to {export.path} "
-        f"({export.size / 1e6:.2f} MB)"
+        f"replay ({export.duration:g} s, {export.frames} frames) written to "
+        f"{printable(export.path)} ({export.size / 1e6:.2f} MB)"
     )
