@@ -30,9 +30,12 @@ address (``tcp://HOST:PORT``) or :class:`distributed.Client` sends the runs to a
 (the workers need ``tsmc_pin`` installed). Only a row of summary numbers travels back per run,
 unless :attr:`SweepConfig.keep_trajectories` asks for the arrays too.
 
-**Interruption.** Ctrl-C stops the sweep: finished runs are kept and
-:class:`SweepInterrupted` (a :class:`KeyboardInterrupt`) carries the partial
-:class:`SweepResult`; ``tsmc-pin sweep`` saves it and exits with status 130.
+**Interruption.** Ctrl-C (``tsmc-pin sweep`` treats SIGTERM alike) stops the sweep: the runs not
+started are cancelled, the worker processes are killed (a run in progress is lost) and reaped,
+and :class:`SweepInterrupted` (a :class:`KeyboardInterrupt`) carries the finished runs as a
+partial :class:`SweepResult`; ``tsmc-pin sweep`` saves it and exits with status 130 (143 for
+SIGTERM). Workers ignore SIGINT and SIGTERM (the parent decides) and exit by themselves when
+the parent is gone, even if it was killed with SIGKILL.
 
 **Pluggable runs.** :func:`run_sweep` calls ``runner(config, task) -> RunOutput`` for every
 task; the default :func:`run_simulation` simulates. Any picklable module-level function with
@@ -41,6 +44,7 @@ that signature can take its place (for instance a cheaper surrogate).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import logging
@@ -1011,11 +1015,30 @@ def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int,
     return task.run, runner(config, task)
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's business (it cancels and keeps results)."""
+def _worker_init(parent: int) -> None:
+    """Worker initializer: stopping is the parent's business, and no worker outlives it.
+
+    SIGINT (Ctrl-C reaches the whole process group) and SIGTERM (systemd and SLURM signal every
+    process of a job) are ignored: the parent stops the sweep, keeps the finished runs and
+    kills the workers. A thread ends the worker as soon as its parent is gone (killed with
+    SIGKILL, say), where it would otherwise wait for work forever.
+    """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    watch = threading.Thread(target=_exit_with, args=(parent,), name="tsmc-pin-parent", daemon=True)
+    watch.start()
+
+
+#: How often a worker checks that its parent is alive, in [s].
+PARENT_CHECK_PERIOD = 0.5
+
+
+def _exit_with(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_PERIOD)
+    os._exit(1)
 
 
 def default_workers() -> int:
@@ -1171,8 +1194,11 @@ def run_sweep(
     except KeyboardInterrupt:
         result.interrupted = True
         close = getattr(stream, "close", None)
-        if close is not None:
-            close()  # runs the generators' cleanup: cancel what has not started
+        try:
+            if close is not None:
+                close()  # runs the generators' cleanup: cancel the rest, stop the workers
+        except KeyboardInterrupt:  # a second Ctrl-C while the workers stop: the same request
+            pass
         raise SweepInterrupted(_finish(result, started, bar)) from None
     return _finish(result, started, bar)
 
@@ -1202,19 +1228,59 @@ def _run_pool(
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from .io import deferred_interrupts
+
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_ignore_sigint,
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
     )
-    futures = [pool.submit(_execute, runner, config, task) for task in tasks]
+    finished = False
     try:
+        futures = [pool.submit(_execute, runner, config, task) for task in tasks]
         for future in as_completed(futures):
             yield future.result()
+        finished = True
     finally:
-        for future in futures:
-            future.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+        with deferred_interrupts():
+            if finished:
+                pool.shutdown(wait=True)
+            else:
+                _stop_pool(pool)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel the runs not started, kill the workers (they ignore SIGTERM) and reap them.
+
+    A run in progress is lost either way; waiting for it could take as long as the run. The
+    runs are cancelled by the pool itself (``shutdown(cancel_futures=True)``): a future
+    cancelled from outside stays among the pool's pending work, and when the killed workers
+    break the pool, Python 3.11 fails on it (``InvalidStateError`` in the pool's thread).
+    """
+    # What is needed below, taken before shutdown() drops the pool's references to it.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    kill = getattr(pool, "kill_workers", None)  # Python 3.14
+    if kill is not None:
+        kill()
+    for process in processes:
+        with contextlib.suppress(Exception):  # already gone
+            process.kill()
+    for process in processes:
+        process.join(timeout=10)
+    # A worker killed while it was sending a result (a kept trajectory is large) leaves half a
+    # message in the result pipe, and the pool's manager thread would wait for the rest
+    # forever (and the interpreter with it, at exit). With the workers gone, ours is the last
+    # write end of that pipe: closing it turns the wait into an end of file, which the pool
+    # handles as a broken pool.
+    if writer is not None:
+        with contextlib.suppress(OSError):
+            writer.close()
+    if manager is not None:
+        manager.join(timeout=30)
 
 
 def _run_dask(

@@ -6,7 +6,8 @@ the parsed arguments and returns the exit status. This module only dispatches an
 errors into exit codes:
 
 * 0 success, 1 a check failed or an unexpected internal error, 2 bad input (a
-  :class:`~tsmc_pin.errors.TsmcPinError`, or a bad command line), 130 interrupted.
+  :class:`~tsmc_pin.errors.TsmcPinError`, or a bad command line), 130 interrupted (Ctrl-C),
+  143 terminated (SIGTERM, handled like Ctrl-C).
 
 Bad input gets one line on stderr, ``tsmc-pin: error: ...``, and a ``hint:`` line where one
 helps; a traceback only with ``--debug``. Text from files (names, paths, messages built from
@@ -26,6 +27,7 @@ from typing import NoReturn
 from .. import __version__
 from .._text import printable
 from ..errors import TsmcPinError
+from ._common import interrupted_status, stop_signals, stopped_by
 from ._stderr import CurrentStderr, native_stderr_to_log, warnings_to_log
 
 #: Subcommand modules, in the order ``--help`` lists them.
@@ -97,7 +99,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     """Run the subcommand; turn errors into one line and an exit status."""
     stdout = sys.stdout  # `--json -` sends the report to stderr (see _common.check_outputs)
     try:
-        return int(args.func(args))
+        with stop_signals():
+            return int(args.func(args))
     except TsmcPinError as err:
         if args.debug:
             raise
@@ -106,8 +109,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(f"hint: {_one_line(err.hint)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("tsmc-pin: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"tsmc-pin: {stopped_by()}", file=sys.stderr)
+        return interrupted_status()
     except BrokenPipeError:  # e.g. `tsmc-pin verify | head`
         return EXIT_OK
     except Exception as err:

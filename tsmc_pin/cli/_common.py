@@ -1,12 +1,16 @@
-"""Helpers shared by the subcommands: argument types, plain-text tables and the pre-flight
-check of the outputs."""
+"""Helpers shared by the subcommands: argument types, plain-text tables, the pre-flight check
+of the outputs, and stop signals."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import signal
 import sys
-from collections.abc import Mapping, Sequence
+import threading
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -155,3 +159,60 @@ def check_outputs(
         sys.stdout.flush()
         sys.stdout = sys.stderr
     return where
+
+
+def file_states(paths: Sequence[Path]) -> list[tuple[int, ...] | None]:
+    """Identity of each file (device, inode, size, mtime), to tell afterwards which changed."""
+    states: list[tuple[int, ...] | None] = []
+    for path in paths:
+        try:
+            info = os.stat(path)
+        except OSError:
+            states.append(None)
+        else:
+            states.append((info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns))
+    return states
+
+
+# Stop signals: SIGTERM is treated like Ctrl-C.
+
+_received: list[int] = []
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[None]:
+    """During the block, SIGINT and SIGTERM raise KeyboardInterrupt in the main thread.
+
+    So ``kill``, ``docker stop``, systemd and SLURM stop a command the way Ctrl-C does: what
+    was done is saved, workers are stopped, and the exit status says which signal it was
+    (:func:`interrupted_status`). A signal that was ignored when the command started (``nohup``)
+    stays ignored.
+    """
+    _received.clear()
+
+    def stop(signum: int, frame: Any) -> None:
+        _received.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for number in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(number) is not signal.SIG_IGN:
+                previous[number] = signal.signal(number, stop)
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def interrupted_status() -> int:
+    """The exit status of an interrupted command: 128 + the first stop signal (130, 143)."""
+    return 128 + int(_received[0] if _received else signal.SIGINT)
+
+
+def stopped_by() -> str:
+    """``"interrupted"`` (Ctrl-C) or ``"terminated (SIGTERM)"``, for the messages."""
+    if _received and _received[0] == signal.SIGTERM:
+        return "terminated (SIGTERM)"
+    return "interrupted"

@@ -12,9 +12,12 @@ from ._common import (
     add_lock_argument,
     add_urdf_arguments,
     check_outputs,
+    file_states,
     finite_float,
     format_table,
+    interrupted_status,
     nonnegative_int,
+    stopped_by,
 )
 from .view import HTML_SUFFIXES, add_html_argument, check_html_visuals, write_html
 
@@ -388,6 +391,30 @@ def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
     )
 
 
+def save_partial(result: Any, path: str, t: float | None) -> int:
+    """Save the partial result of an interrupted run; a second interrupt says what is lost."""
+    from ..result import Result
+
+    files = list(Result.files(path))
+    before = file_states(files)
+    try:
+        saved = result.save(path)
+    except KeyboardInterrupt:
+        if file_states(files) == before:
+            what = f"while saving: the partial result is lost ({printable(files[0])} is as it was)"
+        else:
+            what = f"after saving: the partial result was saved to {printable(files[0])}"
+        print(f"tsmc-pin: interrupted again {what}", file=sys.stderr)
+        return interrupted_status()
+    print(
+        f"tsmc-pin: {stopped_by()}"
+        + ("" if t is None else f" at t = {t:.6g} s")
+        + f"; partial result saved to {printable(saved)}",
+        file=sys.stderr,
+    )
+    return interrupted_status()
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import RunInterrupted, SimulationDiverged
     from ..io import write_json
@@ -428,15 +455,9 @@ def run(args: argparse.Namespace) -> int:
         if args.html and err.result is not None and len(err.result.t) > 1:
             write_html(args.html, err.result, plant)
         raise
-    except RunInterrupted as stop:  # Ctrl-C: save what was done, then exit 130
+    except RunInterrupted as stop:  # Ctrl-C or SIGTERM: save what was done, exit 130 or 143
         if args.save and stop.result is not None:
-            path = stop.result.save(args.save)
-            print(
-                f"tsmc-pin: interrupted at t = {stop.t:.6g} s; partial result saved to "
-                f"{printable(path)}",
-                file=sys.stderr,
-            )
-            return 130
+            return save_partial(stop.result, args.save, stop.t)
         raise
     elapsed = time.perf_counter() - started
     summary = result.summary()

@@ -8,7 +8,15 @@ from pathlib import Path
 from typing import Any
 
 from .._text import printable
-from ._common import check_outputs, format_table, nonnegative_int, positive_int
+from ._common import (
+    check_outputs,
+    file_states,
+    format_table,
+    interrupted_status,
+    nonnegative_int,
+    positive_int,
+    stopped_by,
+)
 
 
 def register(subparsers: Any) -> None:
@@ -20,7 +28,8 @@ def register(subparsers: Any) -> None:
         "masses, measurement noise and disturbances. Prints the worst case and percentiles of "
         "the IAE and max |e|, and writes runs.csv, nominal.csv, sweep.json and plots. Runs on "
         "all local cores by default, or on a Dask cluster with --scheduler; the same seed gives "
-        "the same table either way. Ctrl-C keeps (and saves) the finished runs and exits 130.",
+        "the same table either way. Ctrl-C keeps (and saves) the finished runs and exits 130; "
+        "SIGTERM does the same and exits 143.",
     )
     parser.add_argument("--config", type=Path, required=True, metavar="FILE", help="TOML file")
     parser.add_argument(
@@ -125,17 +134,38 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
         )
     except SweepInterrupted as stop:
-        written = stop.result.save(output, plots=not args.no_plots)
-        print(
-            f"tsmc-pin: interrupted: {stop.result.runs} of {tasks} runs finished, saved to "
-            f"{printable(written[0].parent)}",
-            file=sys.stderr,
-        )
-        return 130
+        return _save_interrupted(stop.result, output, tasks, plots=not args.no_plots)
     _print_summary(result)
     written = result.save(output, plots=not args.no_plots)
     print(f"\nwritten to {printable(output)}: " + ", ".join(p.name for p in written))
     return 0
+
+
+def _save_interrupted(result: Any, output: Path, tasks: int, *, plots: bool) -> int:
+    """Save the finished runs of an interrupted sweep; a second interrupt says what is lost."""
+    from ..sweep import DATA_FILES, FIGURE_FILES
+
+    how, folder, runs = stopped_by(), printable(output), result.runs
+    print(f"tsmc-pin: {how}: saving the {runs} finished runs to {folder}", file=sys.stderr)
+    data, figures = [output / n for n in DATA_FILES], [output / n for n in FIGURE_FILES]
+    before = file_states(data + figures)
+    try:
+        result.save(output, plots=plots)
+    except KeyboardInterrupt:
+        changed = [old != new for old, new in zip(before, file_states(data + figures))]
+        if not any(changed[: len(data)]):  # the data files are published together, or not
+            what = f"while saving: the {runs} finished runs are lost ({folder} is as it was)"
+        elif plots and result.rows and not changed[len(data)]:
+            what = (
+                f"while saving: the {runs} finished runs were saved to {folder}, "
+                "the figures are lost"
+            )
+        else:
+            what = f"after saving: the {runs} finished runs were saved to {folder}"
+        print(f"tsmc-pin: interrupted again {what}", file=sys.stderr)
+        return interrupted_status()
+    print(f"tsmc-pin: {how}: {runs} of {tasks} runs finished, saved to {folder}", file=sys.stderr)
+    return interrupted_status()
 
 
 def _print_summary(result: Any) -> None:
