@@ -499,7 +499,8 @@ def test_a_mathtext_joint_name_is_drawn_as_text_and_json_is_written(tmp_path: Pa
 
 
 def test_a_sweep_name_with_mathtext_plots(tmp_path: Path) -> None:
-    config = SweepConfig(name=r"$\undefinedmacro$", samples=2, duration=0.02)
+    # A name is a file name too (no backslash): a double superscript is as bad for mathtext.
+    config = SweepConfig(name="$x^^2$", samples=2, duration=0.02)
     result = tp.run_sweep(config, workers=1)
     written = result.save(tmp_path / "out")
     assert "iae_histogram.png" in {p.name for p in written}

@@ -221,7 +221,7 @@ def test_tables_and_log_lines_of_the_cli_are_escaped() -> None:
     assert "\x1b" not in table and "\r" not in table and "\u202e" not in table
     assert "joint\\x1b" in table and "a\\x0db" in table
     record = logging.LogRecord(
-        "tsmc_pin.urdf", logging.WARNING, "f", 1, "link %s", ("\x1bx\n",), None
+        "tsmc_pin.descriptions", logging.WARNING, "f", 1, "link %s", ("\x1bx\n",), None
     )
     line = _PrintableFormatter(logging.Formatter("%(levelname)s %(message)s")).format(record)
     assert line == "WARNING link \\x1bx\\x0a"
@@ -238,7 +238,14 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
 
     view, inspect_module, scenarios, simulation, sweep, verify_module = (
         importlib.import_module(f"tsmc_pin.{name}")
-        for name in ("cli.view", "inspect", "scenarios", "simulation", "sweep", "verify")
+        for name in (
+            "cli.view",
+            "inspection",
+            "experiments.paper",
+            "simulation",
+            "sweep",
+            "experiments.verification",
+        )
     )
 
     def work(*args: object, **kwargs: object) -> None:

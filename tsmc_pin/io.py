@@ -229,15 +229,35 @@ def _check_link_is_ours(link: Path, info: os.stat_result) -> None:
 
 
 def _standard_stream(info: os.stat_result) -> int | None:
-    """1 or 2 if ``info`` is the file behind this process's standard output or error."""
+    """1 or 2 if ``info`` is the file behind this process's standard output or error.
+
+    For standard error, both descriptor 2 and what ``sys.stderr`` writes to count: while the
+    command line captures what native code writes to descriptor 2, ``/dev/stderr`` names the
+    capture and ``sys.stderr`` the terminal, and either means standard error.
+    """
     for fd in STREAMS:
-        try:
-            own = os.fstat(fd)
-        except OSError:
-            continue
-        if (own.st_dev, own.st_ino) == (info.st_dev, info.st_ino):
-            return fd
+        for candidate in (fd, _python_stream_fd(fd)):
+            if candidate is None:
+                continue
+            try:
+                own = os.fstat(candidate)
+            except OSError:
+                continue
+            if (own.st_dev, own.st_ino) == (info.st_dev, info.st_ino):
+                return fd
     return None
+
+
+def _python_stream_fd(fd: int) -> int | None:
+    """For descriptor 2, the descriptor ``sys.stderr`` writes to (the terminal while native
+    stderr is captured), if it has one; None otherwise (``sys.stdout`` may stand for stderr
+    while a report goes there, so descriptor 1 is taken as it is)."""
+    if fd != 2:
+        return None
+    try:
+        return int(sys.stderr.fileno())
+    except (AttributeError, OSError, ValueError):
+        return None
 
 
 @contextlib.contextmanager
@@ -481,10 +501,12 @@ def write_stream(fd: int, data: bytes) -> None:
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
+    target = _python_stream_fd(fd) if fd in STREAMS else None
+    target = fd if target is None else target  # where Python's own stream writes (see above)
     view = memoryview(data)
     try:
         while view:
-            view = view[os.write(fd, view) :]
+            view = view[os.write(target, view) :]
     except BrokenPipeError:
         raise
     except OSError as err:

@@ -135,10 +135,9 @@ def build_scenario(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..experiments.paper import PAPER_IAE, iae_ratio
-    from ..io import write_json
     from ..descriptions.resources import PAPER_URDF
     from ..experiments.paper import PAPER_IAE, iae_ratio
+    from ..io import write_json
     from ..outputs import describe
     from .simulate import check_run_outputs
 
