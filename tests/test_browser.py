@@ -18,8 +18,8 @@ from _chromium import Chromium, Page, find_chromium
 
 import tsmc_pin as tp
 from tsmc_pin import viz
-from tsmc_pin.viz_html import SceneRecorder, scene_html
-from tsmc_pin.viz_server import import_meshcat
+from tsmc_pin.viz.page import SceneRecorder, scene_html
+from tsmc_pin.viz.server import import_meshcat
 
 meshcat = import_meshcat()
 

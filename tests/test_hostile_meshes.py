@@ -157,7 +157,7 @@ def _scene(urdf: Path, package_dirs: list[Path] | None = None) -> object:
     """The commands the viewer sends (live or recorded) for the arm of ``urdf``."""
     import meshcat
 
-    from tsmc_pin.viz_html import SceneRecorder
+    from tsmc_pin.viz.page import SceneRecorder
 
     model = tp.PinocchioModel.from_urdf(urdf, package_dirs)
     recorder = SceneRecorder()

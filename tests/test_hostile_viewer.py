@@ -18,7 +18,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tsmc_pin.viz_server import MeshcatServer, connect, import_meshcat, is_loopback_host
+from tsmc_pin.viz.server import MeshcatServer, connect, import_meshcat, is_loopback_host
 
 SECRET = "scene_object_that_must_not_leak"
 

@@ -19,8 +19,8 @@ import umsgpack
 
 import tsmc_pin as tp
 from tsmc_pin import viz
-from tsmc_pin.viz_html import SceneRecorder, scene_html
-from tsmc_pin.viz_server import MeshcatServer, ViewerError, connect, import_meshcat
+from tsmc_pin.viz.page import SceneRecorder, scene_html
+from tsmc_pin.viz.server import MeshcatServer, ViewerError, connect, import_meshcat
 
 meshcat = import_meshcat()
 
@@ -425,7 +425,7 @@ def test_live_viewer_listens_on_loopback_only_and_stops(paper_pinocchio) -> None
 @linux_only
 def test_server_dies_with_its_parent() -> None:
     code = (
-        "from tsmc_pin.viz_server import MeshcatServer\n"
+        "from tsmc_pin.viz.server import MeshcatServer\n"
         "import os\n"
         "server = MeshcatServer()\n"
         "print(server.pid, flush=True)\n"

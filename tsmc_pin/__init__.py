@@ -63,8 +63,15 @@ from .references import (
 from .result import Result
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
-from .viz import ArmScene, LiveViewer, ViewerStyle, export_html, export_result_html
-from .viz_server import MeshcatServer, ViewerError
+from .viz import (
+    ArmScene,
+    LiveViewer,
+    MeshcatServer,
+    ViewerError,
+    ViewerStyle,
+    export_html,
+    export_result_html,
+)
 
 __version__ = "0.1.0"
 

@@ -22,7 +22,8 @@ The hierarchy::
     ├── SimulationError                          (also RuntimeError)
     │   └── SimulationDiverged(t, state, reason, joint, result)
     ├── OutputError(path, reason, hint)          (also OSError)
-    └── InputError(path, reason, hint)           (also OSError: a result file that is not one)
+    ├── InputError(path, reason, hint)           (also OSError: a result file that is not one)
+    └── ViewerError(reason, hint)                (also RuntimeError: Meshcat not reachable)
 
     RunInterrupted(t, result)                    (a KeyboardInterrupt: Ctrl-C with the part done)
 """
@@ -305,6 +306,19 @@ class InputError(TsmcPinError, OSError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint))
+
+
+class ViewerError(TsmcPinError, RuntimeError):
+    """The Meshcat viewer could not be started, reached or driven.
+
+    Attributes:
+        reason: What went wrong.
+    """
+
+    def __init__(self, reason: str, hint: str | None = None) -> None:
+        self.reason = reason
+        self.hint = hint
+        super().__init__(reason)
 
 
 class RunInterrupted(KeyboardInterrupt):

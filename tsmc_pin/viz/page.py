@@ -27,7 +27,7 @@ logger = logging.getLogger(__name__)
 
 def _viewer_script() -> str:
     """Meshcat's bundled viewer (three.js, msgpack, dat.gui) as JavaScript text."""
-    from .viz_server import import_meshcat
+    from .server import import_meshcat
 
     path = Path(import_meshcat().__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
     text = path.read_text(encoding="utf-8")

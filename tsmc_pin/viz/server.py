@@ -12,7 +12,7 @@ and websocket upgrade must also name the server by a loopback host and its own p
 (``Host: 127.0.0.1:PORT``, ``localhost:PORT`` or ``[::1]:PORT``, see :func:`is_loopback_host`);
 anything else is answered ``421 Misdirected Request`` with no scene data.
 
-Run as ``python -m tsmc_pin.viz_server`` it prints ``zmq_url=...`` and ``web_url=...`` and
+Run as ``python -m tsmc_pin.viz.server`` it prints ``zmq_url=...`` and ``web_url=...`` and
 serves until SIGINT or SIGTERM, or until the process that started it is gone (so that a killed
 parent leaves no server behind). :class:`MeshcatServer` starts and stops it.
 """
@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from types import TracebackType
 from typing import Any
 
-from .errors import TsmcPinError
+from ..errors import ViewerError
 
 logger = logging.getLogger(__name__)
 
@@ -43,19 +43,6 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 #: Seconds to wait for the server to print its URLs, and for it to stop.
 START_TIMEOUT = 30.0
 STOP_TIMEOUT = 5.0
-
-
-class ViewerError(TsmcPinError, RuntimeError):
-    """The Meshcat viewer could not be started, reached or driven.
-
-    Attributes:
-        reason: What went wrong.
-    """
-
-    def __init__(self, reason: str, hint: str | None = None) -> None:
-        self.reason = reason
-        self.hint = hint
-        super().__init__(reason)
 
 
 class MeshcatServer:
@@ -331,9 +318,9 @@ def _serve(zmq_url: str | None, parent_pid: int | None) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m tsmc_pin.viz_server``."""
+    """Entry point of ``python -m tsmc_pin.viz.server``."""
     parser = argparse.ArgumentParser(
-        prog="python -m tsmc_pin.viz_server",
+        prog="python -m tsmc_pin.viz.server",
         description=f"A Meshcat server listening on {LOOPBACK} only.",
     )
     parser.add_argument("--zmq-url", default=None, help=f"ZeroMQ address on {LOOPBACK}")

@@ -1,0 +1,173 @@
+"""One self-contained HTML file of a replay: :func:`export_html`, :func:`export_result_html`."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .page import SceneRecorder, scene_html
+from .scene import ArmScene
+from .server import import_meshcat
+from .style import ViewerStyle
+from .trajectory import Trajectory
+from .visuals import as_pinocchio
+
+if TYPE_CHECKING:
+    from ..models.base import DynamicsModel
+
+logger = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class HtmlExport:
+    """What :func:`export_html` wrote.
+
+    Attributes:
+        path: The HTML file.
+        size: Its size in [bytes].
+        frames: Animation frames recorded.
+        duration: Display duration of the animation, in [s].
+        camera_target: Orbit target, world [m].
+        camera_position: Camera position, world [m].
+    """
+
+    path: Path
+    size: int
+    frames: int
+    duration: float
+    camera_target: FloatArray = field(repr=False)
+    camera_position: FloatArray = field(repr=False)
+
+
+def record_scene(
+    model: DynamicsModel,
+    trajectory: Trajectory,
+    *,
+    fps: float = 30.0,
+    speed: float = 1.0,
+    loop: bool = True,
+    style: ViewerStyle | None = None,
+) -> tuple[Any, ArmScene, Trajectory]:
+    """Record the scene of a trajectory offline.
+
+    Returns:
+        The :class:`~tsmc_pin.viz.page.SceneRecorder`, the scene, and the recorded frames.
+    """
+
+    meshcat = import_meshcat()
+    recorder = SceneRecorder()
+    scene = ArmScene(
+        model,
+        meshcat.Visualizer(window=recorder),
+        reference=trajectory.q_ref is not None,
+        style=style,
+    )
+    frames = scene.show_trajectory(trajectory, fps=fps, speed=speed, loop=loop)
+    return recorder, scene, frames
+
+
+def export_html(
+    model: DynamicsModel,
+    t: FloatArray,
+    q: FloatArray,
+    path: str | Path,
+    *,
+    q_ref: FloatArray | None = None,
+    fps: float = 30.0,
+    speed: float = 1.0,
+    loop: bool = True,
+    title: str | None = None,
+    style: ViewerStyle | None = None,
+    controls: bool = True,
+) -> HtmlExport:
+    """Write a recorded replay as one self-contained HTML file.
+
+    The file embeds Meshcat's viewer and the scene; it opens from disk in a browser with no
+    server and no network, already playing, with the camera on the arm.
+
+    Args:
+        model: The arm.
+        t: Times in [s], shape ``(N,)``.
+        q: Configurations, shape ``(N, nq)``.
+        path: The file to write (atomically).
+        q_ref: Reference configurations, shape ``(N, nq)``, drawn as a translucent ghost.
+        fps: Frames per second of the animation (the display rate), in [1/s].
+        speed: Playback speed factor.
+        loop: Repeat forever (otherwise play once).
+        title: Page title (default: the URDF's file name).
+        style: Colours and camera placement.
+        controls: Show Meshcat's control panel opened on the animation (play, pause, reset,
+            time slider, speed).
+
+    Raises:
+        ParameterError: If the arrays have wrong shapes or values.
+        OutputError: If the file cannot be written.
+    """
+    from ..io import atomic_open
+
+    trajectory = Trajectory(t, q, q_ref)
+    recorder, scene, frames = record_scene(
+        model, trajectory, fps=fps, speed=speed, loop=loop, style=style
+    )
+    name = _model_name(model)
+    speed_text = "" if speed == 1 else f", speed x{speed:g}"
+    caption = f"{name}: {trajectory.duration:g} s{speed_text}. Solid: actual"
+    if trajectory.q_ref is not None:
+        caption += ", translucent: reference; red: actual tip path, blue: desired"
+    else:
+        caption += "; red: tip path"
+    text = scene_html(
+        recorder.commands, title=title or f"tsmc_pin: {name}", caption=caption, controls=controls
+    )
+    target = Path(path).expanduser()
+    with atomic_open(target, "w", encoding="utf-8") as stream:
+        stream.write(text)
+    size = target.stat().st_size
+    assert scene.camera is not None
+    logger.info("wrote %s (%.0f kB, %d frames)", target, size / 1e3, len(frames.t))
+    return HtmlExport(
+        target, size, len(frames.t), float(frames.t[-1]), scene.camera[0], scene.camera[1]
+    )
+
+
+def export_result_html(
+    result: Any, model: DynamicsModel, path: str | Path, **kwargs: Any
+) -> HtmlExport:
+    """Write the replay of a simulation :class:`~tsmc_pin.Result` as one HTML file.
+
+    The reference (``result.x_ref``, tangent coordinates) becomes the ghost arm. Keyword
+    arguments go to :func:`export_html`.
+    """
+    trajectory = Trajectory.from_result(result, model)
+    return export_html(model, trajectory.t, trajectory.q, path, q_ref=trajectory.q_ref, **kwargs)
+
+
+def _model_name(model: DynamicsModel) -> str:
+    urdf = getattr(as_pinocchio(model), "urdf_path", None)
+    return Path(urdf).stem if urdf else type(model).__name__
+
+
+# Live viewing.
+
+
+def check_output_path(path: str | Path, suffixes: Sequence[str] = (".html", ".htm")) -> Path:
+    """Refuse an HTML output path that cannot be written or lacks an HTML suffix.
+
+    The rules are those of every output (:func:`tsmc_pin.io.check_output_file`): a folder, a
+    FIFO, a device, a read-only file, a dangling link... are refused.
+
+    Raises:
+        OutputError: If ``path`` cannot be written or does not end in ``.html``.
+    """
+    from ..io import check_output_file
+
+    check_output_file(path, suffixes=suffixes)
+    return Path(path).expanduser()

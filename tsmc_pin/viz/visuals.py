@@ -1,0 +1,157 @@
+"""The visual geometry of an arm for the viewer, from its checked description files
+(:mod:`tsmc_pin.descriptions.visuals`): Pinocchio's visual model, locked joints removed."""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..errors import ModelError, UrdfError
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+    from ..descriptions.mesh_files import MeshLimits
+    from ..descriptions.visuals import VisualFiles
+    from ..models.base import DynamicsModel
+    from ..models.pinocchio_model import PinocchioModel
+
+logger = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def as_pinocchio(model: DynamicsModel) -> PinocchioModel:
+    """The Pinocchio model to draw ``model`` with (the paper arm's URDF for a PaperModel)."""
+    from ..models.paper_model import PaperModel
+    from ..models.pinocchio_model import PinocchioModel
+
+    if isinstance(model, PinocchioModel):
+        return model
+    if isinstance(model, PaperModel):
+        from ..descriptions.resources import PAPER_URDF
+
+        return PinocchioModel.from_urdf(PAPER_URDF)
+    raise ModelError(
+        f"cannot draw a {type(model).__name__}: the viewer needs a PinocchioModel with a URDF"
+    )
+
+
+def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> VisualFiles:
+    """Check the visual meshes of ``model``'s URDF as the viewer will, without drawing.
+
+    What the viewer refuses is refused here, before any other work: a command that will
+    write a page calls it first. Missing meshes and the files meshes name that are dropped
+    are logged as warnings (:func:`tsmc_pin.descriptions.visuals.visual_files`).
+
+    Raises:
+        ModelError: If the model has no URDF to read the geometry from.
+        UrdfError: If the URDF is refused.
+        MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
+    """
+    from ..descriptions.visuals import visual_files
+
+    pmodel, urdf_path, root = _urdf_of(model)
+    return visual_files(urdf_path, root, pmodel.package_dirs, limits)
+
+
+def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
+    """The Pinocchio model to draw ``model`` with, its URDF and the checked ``<robot>``."""
+    from ..descriptions import check_urdf_tree, parse_urdf_xml, read_urdf_text
+
+    pmodel = as_pinocchio(model)
+    if pmodel.urdf_path is None:
+        raise ModelError(
+            "the model was not loaded from a URDF: there is no geometry to draw",
+            hint="load it with PinocchioModel.from_urdf",
+        )
+    urdf_path, text = read_urdf_text(pmodel.urdf_path)
+    root = parse_urdf_xml(urdf_path, text)
+    check_urdf_tree(urdf_path, root, frozenset(pmodel.locked_joints))
+    return pmodel, urdf_path, root
+
+
+def visual_model(
+    model: DynamicsModel, limits: MeshLimits | None = None
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The kinematic model and visual geometry to draw ``model`` with.
+
+    The visual meshes are checked (:func:`check_visuals`), and Pinocchio is handed a URDF
+    that names only their checked copies, by absolute path, with a placeholder box for
+    each mesh that cannot be drawn (:func:`tsmc_pin.descriptions.visuals.viewer_urdf`): neither its
+    lookup nor meshcat's reads any other file. Locked joints are removed from both with
+    :func:`pinocchio.buildReducedModel`, at the positions they were locked at.
+
+    Raises:
+        ModelError: If the model has no URDF to read the geometry from.
+        UrdfError: If the URDF is refused, or Pinocchio cannot load the geometry.
+        MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
+    """
+    import pinocchio as pin
+
+    from ..descriptions.visuals import viewer_urdf, visual_files
+
+    pmodel, urdf_path, root = _urdf_of(model)
+    visuals = visual_files(urdf_path, root, pmodel.package_dirs, limits)
+    text = viewer_urdf(root, visuals)
+    try:
+        full = pin.buildModelFromXML(text)
+        geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.VISUAL, None, [])
+    except (RuntimeError, ValueError, OSError) as err:
+        _name_the_mesh_assimp_refuses(urdf_path, visuals)
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise UrdfError(urdf_path, f"cannot load the visual geometry: {reason}") from None
+    if pmodel.locked_joints:
+        reference = pin.neutral(full)
+        to_lock = []
+        for name, value in pmodel.locked_joints.items():
+            joint_id = full.getJointId(name)
+            joint = full.joints[joint_id]
+            if joint.nq == 2 and joint.nv == 1:
+                reference[joint.idx_q : joint.idx_q + 2] = (math.cos(value), math.sin(value))
+            else:
+                reference[joint.idx_q] = value
+            to_lock.append(joint_id)
+        full, (geometry,) = pin.buildReducedModel(full, [geometry], to_lock, reference)
+    if tuple(full.names) != tuple(pmodel.model.names) or full.nq != pmodel.nq:
+        raise ModelError(  # pragma: no cover - both come from the same URDF
+            "the URDF's geometry does not match the model's joints",
+            hint="was the model modified after loading?",
+        )
+    return full, geometry
+
+
+def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None:
+    """After Pinocchio failed on the checked copies: load each with coal (assimp) alone and
+    refuse the first that fails, naming its link and file, with assimp's whole message."""
+    import coal
+
+    from ..descriptions.mesh_files import store
+    from ..errors import MeshError
+
+    for uri, mesh in visuals.meshes.items():
+        try:
+            coal.MeshLoader().load(str(store(mesh)))
+        except Exception as err:  # coal raises bare RuntimeErrors (and others) from assimp
+            raise MeshError(
+                urdf_path,
+                f"{visuals.owners.get(uri, 'a link')}: mesh {uri!r}: assimp cannot read it: "
+                f"{_assimp_reason(str(err)) or type(err).__name__}",
+                mesh=mesh.path,
+            ) from None
+
+
+def _assimp_reason(text: str) -> str:
+    """assimp's own reason, out of coal's message (file, function and line of coal's source,
+    the copy's name, a hint about mesh folders that does not apply)."""
+    found = re.search(r"message:\s*(.*)", text, re.DOTALL)
+    body = found.group(1) if found else text
+    body = re.sub(r"Could not load resource \S+", "", body)
+    body = re.sub(r"Hint: the mesh directory may be wrong\.?", "", body)
+    return " ".join(body.split())
