@@ -3,9 +3,11 @@
 import numpy as np
 
 import tsmc_pin as tp
-from tsmc_pin import defaults
 from tsmc_pin.controllers import TSMC
 from tsmc_pin.inspection import inspect_urdf
+from tsmc_pin.references import arm as ref_arm
+from tsmc_pin.references import checks as ref_checks
+from tsmc_pin.scenario import defaults
 from tsmc_pin.simulation import simulate
 
 URDF = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like_hand.urdf"
@@ -30,11 +32,11 @@ def main() -> None:
     )
 
     # 3. The defaults: a reference inside the joint limits that the motors can follow.
-    reference = defaults.default_reference(model)
+    reference = ref_arm.default_reference(model)
     duration = defaults.DEFAULT_DURATION
-    defaults.check_reference_limits(model, reference, duration)
+    ref_checks.check_reference_limits(model, reference, duration)
     limits = defaults.torque_limits_from_urdf(model)
-    demand = defaults.check_reference_torques(model, reference, duration, torque_limits=limits)
+    demand = ref_checks.check_reference_torques(model, reference, duration, torque_limits=limits)
     print(f"reference needs at most {100 * demand.ratio.max():.0f} % of a joint's effort")
     gains = defaults.default_gains(model)
 

@@ -19,8 +19,11 @@ from typing import Any
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin import bounds, defaults, viz
+from tsmc_pin import bounds, viz
 from tsmc_pin.cli import main
+from tsmc_pin.references import arm as ref_arm
+from tsmc_pin.references import checks as ref_checks
+from tsmc_pin.scenario import defaults
 from tsmc_pin.simulation import MAX_STEPS, check_run_size
 from tsmc_pin.sweep import SweepConfig, check, check_size
 from tsmc_pin.testing.arms import serial_chain_urdf
@@ -145,7 +148,7 @@ def test_a_refusal_names_the_limit_and_how_to_lift_it(monkeypatch: pytest.Monkey
 def test_the_simulation_estimate_covers_the_measured_peak(urdf: Path | None, kwargs: dict) -> None:
     model = tp.PinocchioModel.from_urdf(urdf or tp.PAPER_URDF)
     controller = tp.TSMC(model, **defaults.default_gains(model))
-    reference = defaults.default_reference(model)
+    reference = ref_arm.default_reference(model)
     tp.simulate(model, controller, reference, 0.01, **kwargs)  # compile and cache first
     result, peak = _peak(lambda: tp.simulate(model, controller, reference, 1.5, **kwargs))
     estimate = bounds.simulation(len(result.t) - 1, model.nq, model.nv).memory
@@ -232,10 +235,10 @@ def test_reference_checks_sample_a_bounded_number_of_times(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     model = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
-    times = defaults._times(1e7, 1e-2)
-    assert len(times) == defaults.MAX_CHECK_SAMPLES + 1 and times[-1] == 1e7
+    times = ref_checks._times(1e7, 1e-2)
+    assert len(times) == ref_checks.MAX_CHECK_SAMPLES + 1 and times[-1] == 1e7
     violations, peak = _peak(
-        lambda: defaults.reference_limit_violations(model, tp.Sinusoid(0.0, 10.0, 1.0), 1e7)
+        lambda: ref_checks.reference_limit_violations(model, tp.Sinusoid(0.0, 10.0, 1.0), 1e7)
     )
     assert peak < SMALL and len(violations) == 3
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin import defaults
-from tsmc_pin.config import ScenarioConfig, load_scenario
 from tsmc_pin.references import Sinusoid
+from tsmc_pin.references import checks as ref_checks
+from tsmc_pin.scenario import ScenarioConfig, defaults, load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 HAND = "demo_arm_description/urdf/panda_like_hand.urdf"
@@ -82,7 +82,7 @@ amplitude = 0.4
         load_scenario(_write(tmp_path, text)).build()
     clipped = load_scenario(_write(tmp_path, text + 'limits = "clip"\n')).build()
     model = clipped["plant"]
-    assert defaults.reference_limit_violations(model, clipped["reference"], 5.0) == []
+    assert ref_checks.reference_limit_violations(model, clipped["reference"], 5.0) == []
 
 
 def test_torque_limits_that_cannot_be_met_are_explained(tmp_path: Path) -> None:

@@ -25,9 +25,9 @@ from hypothesis import strategies as st
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
-from tsmc_pin.config import ScenarioConfig, load_scenario
 from tsmc_pin.io import MAX_TOML_BYTES, read_input, read_toml
 from tsmc_pin.result import INFLATION_FLOOR, Result
+from tsmc_pin.scenario import ScenarioConfig, load_scenario
 from tsmc_pin.sweep import SweepConfig, check_size
 
 REPO = Path(__file__).resolve().parents[1]
@@ -422,7 +422,7 @@ def test_the_api_refuses_booleans_and_strings_too(paper_pinocchio: tp.PinocchioM
         ("[simulation]\nduration = 1e300\n", r"at most 20000000 steps"),
         ("[simulation]\nq0 = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
         ("[simulation]\ntorque_limits = 0\n", r"torque_limits = 0 is not allowed: expected > 0"),
-        ("[uncertainty]\nnoise = 1e300\n", r"noise = 1e\+300 is not allowed: expected in \[0, 1\]"),
+        ("[uncertainty]\nnoise = 1e300\n", r"noise = 1e\+300 is not allowed: expected \[0, 1\]"),
     ],
     ids=["ragged", "mixed", "table", "dirs", "1e300", "deep", "zero-limit", "noise"],
 )

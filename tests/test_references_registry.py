@@ -122,7 +122,7 @@ def test_leaving_the_joint_limits_is_refused_or_clipped_with_a_warning(caplog) -
     table = {"kind": "sinusoid", "offset": list(READY), "amplitude": 1.0}
     with pytest.raises(tp.ParameterError, match="reference of joint panda_joint4"):
         build_reference(model, table)
-    with caplog.at_level(logging.WARNING, logger="tsmc_pin.defaults"):
+    with caplog.at_level(logging.WARNING, logger="tsmc_pin.references"):
         clipped = build_reference(model, {**table, "limits": "clip"}, duration=6.0)
     assert "clipped" in caplog.text
     lower, upper = model.position_limits

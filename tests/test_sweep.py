@@ -350,7 +350,7 @@ def test_cli_bad_config_is_exit_2(tmp_path, capsys):
 
 def test_reference_defaults_per_arm():
     import tsmc_pin as tp
-    from tsmc_pin.defaults import default_reference
+    from tsmc_pin.references.arm import default_reference
     from tsmc_pin.sweep import build_reference
 
     paper = build_reference(SweepConfig(), None)

@@ -9,6 +9,8 @@ import pytest
 from lxml import etree
 
 import tsmc_pin as tp
+from tsmc_pin.references import arm as ref_arm
+from tsmc_pin.references import checks as ref_checks
 from tsmc_pin.testing import arms
 
 EXAMPLES = tp.urdf_dir() / "examples"
@@ -207,14 +209,14 @@ def test_end_effector_frame_is_found_by_name(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("name", "path", "locked"), [a[:3] for a in ARMS], ids=ARM_IDS)
 def test_default_simulation_tracks(name: str, path: Path, locked: dict | None) -> None:
-    from tsmc_pin import defaults
     from tsmc_pin.controllers import TSMC
+    from tsmc_pin.scenario import defaults
     from tsmc_pin.simulation import simulate
 
     model = tp.PinocchioModel.from_urdf(path, locked_joints=locked)
-    reference = defaults.default_reference(model)
-    assert defaults.reference_limit_violations(model, reference, defaults.DEFAULT_DURATION) == []
-    defaults.check_reference_torques(model, reference, defaults.DEFAULT_DURATION)
+    reference = ref_arm.default_reference(model)
+    assert ref_checks.reference_limit_violations(model, reference, defaults.DEFAULT_DURATION) == []
+    ref_checks.check_reference_torques(model, reference, defaults.DEFAULT_DURATION)
     controller = TSMC(model, **defaults.default_gains(model))
     result = simulate(model, controller, reference, defaults.DEFAULT_DURATION)
     assert result.complete
@@ -322,8 +324,8 @@ def _robot_data_share() -> Path | None:
 def test_manufacturer_urdfs_load_verify_and_track(
     relative: str, locked: dict | None, sizes: tuple[int, int]
 ) -> None:
-    from tsmc_pin import defaults
     from tsmc_pin.controllers import TSMC
+    from tsmc_pin.scenario import defaults
     from tsmc_pin.simulation import simulate
 
     share = _robot_data_share()
@@ -334,6 +336,6 @@ def test_manufacturer_urdfs_load_verify_and_track(
     assert (model.nq, model.nv) == sizes
     report = tp.verify(path, package_dirs=[share], locked_joints=locked, samples=50)
     assert report.passed
-    reference = defaults.default_reference(model)
+    reference = ref_arm.default_reference(model)
     result = simulate(model, TSMC(model, **defaults.default_gains(model)), reference, 3.0)
     assert result.max_abs_error_final().max() < 1e-3

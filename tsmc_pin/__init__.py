@@ -14,17 +14,7 @@ Typical use::
 
 from __future__ import annotations
 
-from .config import ScenarioConfig, load_scenario
 from .controllers import TSMC, ComputedTorque, Controller, DiscontinuousTSMC, reaching_law_residual
-from .defaults import (
-    DEFAULT_GAINS,
-    check_reference_limits,
-    check_reference_torques,
-    default_gains,
-    default_reference,
-    mass_scales,
-    torque_limits_from_urdf,
-)
 from .descriptions.resources import PAPER_URDF, urdf_dir
 from .descriptions.visuals import mesh_references
 from .errors import (
@@ -58,9 +48,22 @@ from .references import (
     TaskSpaceReference,
     Waypoints,
     build_reference,
+    check_reference_limits,
+    check_reference_torques,
+    default_reference,
     task_space_error,
 )
 from .result import Result
+from .scenario import (
+    DEFAULT_GAINS,
+    Run,
+    Scenario,
+    ScenarioConfig,
+    default_gains,
+    load_scenario,
+    mass_scales,
+    torque_limits_from_urdf,
+)
 from .simulation import simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
 from .viz import (
@@ -106,7 +109,9 @@ __all__ = [
     "Reference",
     "ResourceLimitError",
     "Result",
+    "Run",
     "RunInterrupted",
+    "Scenario",
     "ScenarioConfig",
     "SimulationDiverged",
     "SimulationError",

@@ -580,7 +580,7 @@ def build_reference(config: SweepConfig, model: Any) -> Any:
     if config.urdf is None:
         base = Sinusoid(0.2, 2.0, 2.0)  # the paper's q_d = 0.2 + 2 sin(2 t)
     else:
-        from .defaults import default_reference
+        from .references import default_reference
 
         base = default_reference(model)
     given = {

@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from .._text import printable
+from ..controllers import all_gains, controller_spec, controllers_with_gain
+from ..errors import ParameterError
 
 
 def positive_int(text: str) -> int:
@@ -67,6 +69,52 @@ def add_urdf_arguments(parser: argparse.ArgumentParser, *, required: bool = Fals
         metavar="DIR",
         help="folder that contains the packages of package:// URIs (repeatable)",
     )
+
+
+def vector(values: Sequence[float] | None) -> Any:
+    """A ``nargs="+"`` option's numbers: None, one number, or a list (one per joint)."""
+    if values is None:
+        return None
+    return values[0] if len(values) == 1 else list(values)
+
+
+def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--NAME G [G ...]`` for every gain of every registered controller (the registry of
+    :mod:`tsmc_pin.controllers` writes their help)."""
+    group = parser.add_argument_group("gains (scalar or one per joint)")
+    for gain in all_gains():
+        users = ", ".join(controllers_with_gain(gain.name))
+        allowed = gain.allowed if gain.allowed[0] not in "([" else f"in {gain.allowed}"
+        group.add_argument(
+            f"--{gain.name}",
+            type=finite_float,
+            nargs="+",
+            default=None,
+            metavar="G",
+            help=f"{gain.meaning} {gain.symbol} {allowed} ({users}; default {gain.default:g})",
+        )
+
+
+def gains_from_args(args: argparse.Namespace, controller: str) -> dict[str, Any]:
+    """The gains given on the command line, for ``controller``.
+
+    Raises:
+        ParameterError: For a gain option the controller does not take, naming its own.
+    """
+    allowed = controller_spec(controller).gain_names
+    gains: dict[str, Any] = {}
+    for gain in all_gains():
+        value = getattr(args, gain.name, None)
+        if value is None:
+            continue
+        if gain.name not in allowed:
+            raise ParameterError(
+                f"--{gain.name}",
+                vector(value),
+                f"gains of --controller {controller}: " + ", ".join(f"--{g}" for g in allowed),
+            )
+        gains[gain.name] = vector(value)
+    return gains
 
 
 def format_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:

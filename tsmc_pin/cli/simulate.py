@@ -7,37 +7,28 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
 from .._text import printable
+from .._validation import check_range
+from ..controllers import CONTROLLERS, all_gains
+from ..errors import ParameterError
+from ..scenario import Run, Scenario, load_scenario, renamed
 from ._common import (
+    add_gain_arguments,
     add_lock_argument,
     add_urdf_arguments,
     check_outputs,
     file_states,
     finite_float,
     format_table,
+    gains_from_args,
     interrupted_status,
     nonnegative_int,
     stopped_by,
+    vector,
 )
 from .view import HTML_SUFFIXES, add_html_argument, check_html_visuals, write_html
-
-#: Gains each controller takes, as command-line names.
-CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
-    "tsmc": ("beta", "gamma", "k1", "k2", "rho"),
-    "tsmc-discontinuous": ("beta", "gamma", "k"),
-    "ctc": ("kp", "kd"),
-}
-ALL_GAINS = ("beta", "gamma", "k1", "k2", "rho", "k", "kp", "kd")
-GAIN_HELP = {
-    "beta": "surface gain β > 0 (tsmc, tsmc-discontinuous; default 3)",
-    "gamma": "surface exponent γ in (1, 2) (tsmc, tsmc-discontinuous; default 1.5)",
-    "k1": "linear reaching gain k1 > 0 (tsmc; default 35)",
-    "k2": "power reaching gain k2 > 0 (tsmc; default 35)",
-    "rho": "power reaching exponent ρ in (0, 1) (tsmc; default 0.9)",
-    "k": "switching gain k > 0 (tsmc-discontinuous; default 35)",
-    "kp": "proportional gain Kp > 0 (ctc; default 100)",
-    "kd": "derivative gain Kd > 0 (ctc; default 20)",
-}
 
 
 def register(subparsers: Any) -> None:
@@ -63,7 +54,7 @@ def register(subparsers: Any) -> None:
     add_lock_argument(parser)
     parser.add_argument(
         "--controller",
-        choices=tuple(CONTROLLER_GAINS),
+        choices=tuple(CONTROLLERS),
         default="tsmc",
         help="tsmc (eq. 16), tsmc-discontinuous (eq. 14) or ctc (computed "
         "torque PD); default: tsmc",
@@ -154,16 +145,7 @@ def register(subparsers: Any) -> None:
         metavar="N_M",
         help="clip |τ| to these limits (one, per joint, or 'urdf' for the URDF's effort limits)",
     )
-    gains = parser.add_argument_group("gains (scalar or one per joint)")
-    for name in ALL_GAINS:
-        gains.add_argument(
-            f"--{name}",
-            type=finite_float,
-            nargs="+",
-            default=None,
-            metavar="G",
-            help=GAIN_HELP[name],
-        )
+    add_gain_arguments(parser)
     parser.add_argument(
         "--json",
         default=None,
@@ -185,55 +167,27 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def _vector(values: list[float] | None) -> Any:
-    if values is None:
-        return None
-    return values[0] if len(values) == 1 else list(values)
+#: How the messages name the scenario's fields that are options of their own here (the
+#: others keep the names the library gives them, as the API's messages do).
+OPTION_NAMES: dict[str, str] = {"controller_model": "--model"}
 
 
-def _gains(args: argparse.Namespace, defaults: dict[str, Any]) -> dict[str, Any]:
-    from ..errors import ParameterError
-
-    allowed = CONTROLLER_GAINS[args.controller]
-    for name in ALL_GAINS:
-        if getattr(args, name) is not None and name not in allowed:
-            raise ParameterError(
-                f"--{name}",
-                _vector(getattr(args, name)),
-                f"gains of --controller {args.controller}: " + ", ".join(f"--{g}" for g in allowed),
-            )
-    gains = {k: v for k, v in defaults.items() if k in allowed}
-    for name in allowed:
-        if getattr(args, name) is not None:
-            gains[name] = _vector(getattr(args, name))
-    return gains
+def _mass_scale(spec: list[str] | None) -> Any:
+    return None if spec is None else ",".join(spec)
 
 
-def _mass_scale(model: Any, spec: list[str] | None, default: float, seed: int) -> Any:
-    if spec is None:
-        return default
-    from ..defaults import mass_scales
-
-    return mass_scales(model, ",".join(spec), seed=seed)
-
-
-def _torque_limits(model: Any, spec: list[str] | None) -> Any:
-    from ..errors import ParameterError
-
+def _torque_limits(spec: list[str] | None, nv: int | None = None) -> Any:
     if spec is None:
         return None
     if spec == ["urdf"]:
-        from ..defaults import torque_limits_from_urdf
-
-        return torque_limits_from_urdf(model)
-    from .._validation import check_range
-
+        return "urdf"
     try:
         values = [float(x) for x in spec]
     except ValueError:
         raise ParameterError("--torque-limit", spec, "numbers > 0 or 'urdf'") from None
-    check_range("--torque-limit", _vector(values), model.nv, low=0.0)  # 0: an arm that cannot move
-    return values[0] if len(values) == 1 else values
+    limits = vector(values)
+    check_range("--torque-limit", limits, np.size(limits), low=0.0)  # 0: an arm that cannot move
+    return limits
 
 
 #: Options that describe the run, with their defaults: --config replaces them all.
@@ -254,122 +208,70 @@ RUN_OPTION_DEFAULTS: dict[str, Any] = {
     "q0": None,
     "v0": None,
     "torque_limit": None,
-    **{name: None for name in ALL_GAINS},
+    **{gain.name: None for gain in all_gains()},
 }
 
 
-def _from_config(args: argparse.Namespace) -> dict[str, Any]:
-    """The run of a ``--config`` TOML scenario; refuses run options given beside it."""
-    from ..config import load_scenario
-    from ..errors import ParameterError
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The run the options describe (or the ``--config`` file's, with no run option beside it).
 
-    extra = [
-        f"--{name.replace('_', '-')}"
-        for name, default in RUN_OPTION_DEFAULTS.items()
-        if getattr(args, name) != default
-    ]
-    if extra:
-        raise ParameterError(
-            "--config",
-            args.config,
-            f"no run options beside it (got {', '.join(extra)}): put them in the file",
-        )
-    return load_scenario(args.config).build()
+    Without ``--urdf`` it is the paper's arm and scenario (preset ``"paper"``); with it, any
+    arm's defaults (preset ``"arm"``).
 
-
-def _warn_torque_demand(nominal: Any, reference: Any, duration: float, limits: Any) -> None:
-    """Say up front when perfect tracking needs more torque than the limits allow."""
-    from ..defaults import check_reference_torques
-    from ..errors import ParameterError
-
-    try:
-        check_reference_torques(nominal, reference, duration, torque_limits=limits)
-    except ParameterError as err:
-        print(f"warning: the torque limits will clip: {err}", file=sys.stderr)
-
-
-def build_run(args: argparse.Namespace) -> dict[str, Any]:
-    """Plant, controller, reference and simulate() keyword arguments from the command line."""
-    from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
-    from ..descriptions.resources import PAPER_URDF
-    from ..errors import ParameterError
-    from ..models import PaperModel, PinocchioModel
-    from ..simulation import check_run_size
-
+    Raises:
+        ParameterError: For a run option beside ``--config``, a gain the controller does not
+            take, or a refused value (named by its option).
+    """
     if args.config:
-        return _from_config(args)
-    locks = dict(args.lock)
-    if args.urdf is None:
-        from ..experiments.paper import COMPARISON_GAINS
-        from ..references import PAPER_REFERENCE
-
-        nominal = PinocchioModel.from_urdf(PAPER_URDF)
-        if locks:
-            nominal = nominal.locked(locks)
-        model_choice = args.model or ("pinocchio" if locks else "closed-form")
-        if model_choice == "closed-form" and locks:
-            raise ParameterError("--model", "closed-form", "pinocchio when joints are locked")
-        cmodel = PaperModel("corrected") if model_choice == "closed-form" else nominal
-        reference = PAPER_REFERENCE
-        defaults = {"duration": 10.0, "mass": 1.1, "noise": 1e-4, "q0": 0.0, "v0": 0.0}
-        gain_defaults = dict(COMPARISON_GAINS[args.controller])
-    else:
-        if args.model == "closed-form":
+        extra = [
+            f"--{name.replace('_', '-')}"
+            for name, default in RUN_OPTION_DEFAULTS.items()
+            if getattr(args, name) != default
+        ]
+        if extra:
             raise ParameterError(
-                "--model",
-                "closed-form",
-                "pinocchio with --urdf (the closed form is the paper arm's)",
+                "--config",
+                args.config,
+                f"no run options beside it (got {', '.join(extra)}): put them in the file",
             )
-        nominal = PinocchioModel.from_urdf(args.urdf, args.package_dir or None, locks or None)
-        cmodel = nominal
-        model_choice = "pinocchio"
-        reference, duration, gain_defaults = _urdf_defaults(nominal, args.controller)
-        defaults = {"duration": duration, "mass": 1.0, "noise": 0.0, "q0": None, "v0": None}
-    scale = _mass_scale(nominal, args.mass_scale, defaults["mass"], args.seed)
-    plant = nominal.with_mass_scale(scale)
-    gains = _gains(args, gain_defaults)
-    if args.controller == "tsmc":
-        controller = TSMC(cmodel, law=args.law, **gains)
-    elif args.controller == "tsmc-discontinuous":
-        controller = DiscontinuousTSMC(cmodel, law=args.law, **gains)
-    else:
-        controller = ComputedTorque(cmodel, **gains)
-    q0 = _vector(args.q0)
-    v0 = _vector(args.v0)
-    duration = args.duration if args.duration is not None else defaults["duration"]
-    check_run_size(plant.nq, plant.nv, duration, args.dt, continuous=args.control == "continuous")
-    torque_limits = _torque_limits(plant, args.torque_limit)
-    if torque_limits is not None:
-        _warn_torque_demand(nominal, reference, duration, torque_limits)
-    return {
-        "plant": plant,
-        "controller": controller,
-        "reference": reference,
-        "model": model_choice,
-        "mass_scale": scale,
-        "kwargs": {
-            "duration": duration,
-            "dt": args.dt,
-            "q0": q0 if q0 is not None else defaults["q0"],
-            "v0": v0 if v0 is not None else defaults["v0"],
-            "noise": args.noise if args.noise is not None else defaults["noise"],
-            "seed": args.seed,
-            "integrator": args.integrator,
-            "control": args.control,
-            "torque_limits": torque_limits,
-        },
-    }
+        return load_scenario(args.config)
+    try:
+        return Scenario(
+            urdf=args.urdf,
+            package_dirs=tuple(args.package_dir),
+            locked_joints=dict(args.lock),
+            controller=args.controller,
+            law=args.law,
+            gains=gains_from_args(args, args.controller),
+            controller_model=args.model,
+            duration=args.duration,
+            dt=args.dt,
+            integrator=args.integrator,
+            control=args.control,
+            torque_limits=_torque_limits(args.torque_limit),
+            torque_check="warn",
+            q0=vector(args.q0),
+            v0=vector(args.v0),
+            mass_scale=_mass_scale(args.mass_scale),
+            noise=args.noise,
+            seed=args.seed,
+            preset="paper" if args.urdf is None else "arm",
+        )
+    except ParameterError as err:
+        raise renamed(err, OPTION_NAMES) from None
 
 
-def _urdf_defaults(model: Any, controller: str) -> tuple[Any, float, dict[str, Any]]:
-    """Reference, duration and gains for a URDF arm, from :mod:`tsmc_pin.defaults`."""
-    from .. import defaults
-    from ..experiments.paper import COMPARISON_GAINS
-
-    gains = dict(COMPARISON_GAINS[controller])
-    if controller == "tsmc":
-        gains = dict(defaults.default_gains(model))
-    return defaults.default_reference(model), float(defaults.DEFAULT_DURATION), gains
+def build_run(args: argparse.Namespace) -> Run:
+    """The :class:`~tsmc_pin.scenario.Run` of the command line (see :func:`scenario_from_args`);
+    what the torque limits will clip is printed as a warning."""
+    scenario = scenario_from_args(args)
+    try:
+        built = scenario.build()
+    except ParameterError as err:
+        raise renamed(err, {} if args.config else OPTION_NAMES) from None
+    for warning in built.warnings:
+        print(f"warning: {printable(warning)}", file=sys.stderr)
+    return built
 
 
 def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
@@ -419,12 +321,11 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import RunInterrupted, SimulationDiverged
     from ..io import write_json
     from ..outputs import describe
-    from ..simulation import simulate
 
     setup = build_run(args)
-    plant, controller = setup["plant"], setup["controller"]
+    plant, controller = setup.plant, setup.controller
     check_html_visuals(args.html, plant)
-    kwargs = setup["kwargs"]
+    kwargs = setup.kwargs
     if args.html is not None:  # the replay's size, before the run
         from ..viz import check_replay
 
@@ -434,11 +335,11 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "
         f"{plant.nv} DOF, {kwargs['duration']:g} s at dt = {kwargs['dt']:g} s, "
-        f"controller model {setup['model']}"
+        f"controller model {setup.controller_model}"
     )
     started = time.perf_counter()
     try:
-        result = simulate(plant, controller, setup["reference"], progress=1.0, **kwargs)
+        result = setup.simulate(progress=1.0)
     except SimulationDiverged as err:
         print(
             f"the run diverged at t = {err.t:.6g} s"
@@ -501,8 +402,8 @@ def run(args: argparse.Namespace) -> int:
             {
                 **summary,
                 "controller": controller.describe(),
-                "model": setup["model"],
-                "mass_scale": setup["mass_scale"],
+                "model": setup.controller_model,
+                "mass_scale": setup.mass_scale,
                 "settings": {k: v for k, v in kwargs.items() if k != "torque_limits"},
                 "torque_limits": kwargs["torque_limits"],
                 "wall_time": elapsed,

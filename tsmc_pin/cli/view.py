@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .._text import printable
+from ..scenario import Scenario
 from ._common import add_lock_argument, add_urdf_arguments, check_outputs, finite_float
 
 #: Suffixes an ``--html`` file may have.
@@ -86,44 +87,31 @@ def zmq_address(text: str) -> str:
     )
 
 
+def default_scenario(args: argparse.Namespace) -> Scenario:
+    """The run ``view`` shows without ``--result``: the paper's scenario on the paper arm (no
+    ``--urdf``, no ``--lock``), else the defaults of any arm on ``--urdf``."""
+    paper = args.urdf is None and not args.lock
+    return Scenario(
+        urdf=args.urdf,
+        package_dirs=tuple(args.package_dir),
+        locked_joints=dict(args.lock),
+        preset="paper" if paper else "arm",
+    )
+
+
 def load_model(args: argparse.Namespace) -> Any:
     """The arm to draw: ``--urdf`` (with ``--package-dir`` and ``--lock``) or the paper arm."""
-    from ..descriptions.resources import PAPER_URDF
-    from ..models import PinocchioModel
-
-    urdf = args.urdf if args.urdf is not None else PAPER_URDF
-    return PinocchioModel.from_urdf(urdf, args.package_dir or None, dict(args.lock) or None)
+    return default_scenario(args).load_model()
 
 
 def default_duration(args: argparse.Namespace) -> float:
     """Simulated time of :func:`default_run`, in [s]."""
-    if args.urdf is None and not args.lock:
-        from ..experiments.paper import paper_scenario
-
-        return float(paper_scenario().duration)
-    from .. import defaults
-
-    return float(defaults.DEFAULT_DURATION)
+    return default_scenario(args).resolved_duration()
 
 
 def default_run(args: argparse.Namespace, model: Any) -> Any:
-    """Simulate the default run: the paper's scenario, or the default reference on a URDF."""
-    if args.urdf is None and not args.lock:
-        from ..experiments.paper import paper_scenario
-
-        return paper_scenario().run(progress=1.0)
-    from .. import defaults
-    from ..controllers import TSMC
-    from ..simulation import simulate
-
-    controller = TSMC(model, **defaults.default_gains(model))
-    return simulate(
-        model,
-        controller,
-        defaults.default_reference(model),
-        float(defaults.DEFAULT_DURATION),
-        progress=1.0,
-    )
+    """Simulate the default run (see :func:`default_scenario`) on the loaded ``model``."""
+    return default_scenario(args).build(model).simulate(progress=1.0)
 
 
 def _check_result(result: Any, model: Any, path: Path) -> None:

@@ -12,9 +12,11 @@ To add a kind: write its module (the class and its :class:`ReferenceSpec`) and r
 spec below.
 """
 
+from .arm import CONSTANT_SPEC, SINUSOID_SPEC, default_reference
 from .base import FiniteReference, Reference, Saturated
+from .checks import check_reference_limits, check_reference_torques
 from .from_file import FILE_SPEC, RecordedReference, csv_reference, result_reference
-from .limits import JointLimits
+from .limits import JointLimits, joint_kinds, velocity_limits
 from .point_to_point import POINT_TO_POINT_SPEC, PointToPoint
 from .registry import (
     REFERENCES,
@@ -24,7 +26,7 @@ from .registry import (
     reference_spec,
     register,
 )
-from .sinusoid import CONSTANT_SPEC, PAPER_REFERENCE, SINUSOID_SPEC, Constant, Sinusoid
+from .sinusoid import PAPER_REFERENCE, Constant, Sinusoid
 from .spline import SplineReference
 from .task_space import TASK_SPACE_SPEC, TaskSpaceReference, task_space_error
 from .waypoints import WAYPOINTS_SPEC, Waypoints
@@ -53,9 +55,14 @@ __all__ = [
     "TaskSpaceReference",
     "Waypoints",
     "build_reference",
+    "check_reference_limits",
+    "check_reference_torques",
     "csv_reference",
+    "default_reference",
+    "joint_kinds",
     "reference_spec",
     "register",
     "result_reference",
     "task_space_error",
+    "velocity_limits",
 ]

@@ -130,7 +130,7 @@ class FiniteReference(Reference):
 class Saturated(FiniteReference):
     """A reference held inside ``[lower, upper]``: clipped positions, zero rates while clipped.
 
-    What :func:`tsmc_pin.defaults.check_reference_limits` returns in ``"clip"`` mode, with
+    What :func:`~tsmc_pin.references.checks.check_reference_limits` returns in ``"clip"`` mode, with
     :meth:`sample` and :attr:`duration` kept. Clipping makes the velocity jump to zero where
     the position reaches the limit: a clipped reference no longer meets Assumption 2 there,
     which is why ``"refuse"`` is the default.

@@ -2,13 +2,13 @@
 
 A URDF gives each joint a position range and a speed limit (``<limit velocity>``), never an
 acceleration or a jerk limit. :meth:`JointLimits.from_model` therefore takes the speed from the
-model (:func:`tsmc_pin.defaults.velocity_limits`), falls back to :data:`FALLBACK_VELOCITY`
+model (:func:`velocity_limits`), falls back to :data:`FALLBACK_VELOCITY`
 where the description has none, and derives the acceleration and jerk limits from it: a joint
 reaches its top speed in :data:`ACCELERATION_TIME` and its top acceleration in
 :data:`JERK_TIME`. Any of the three can be given instead, per joint or for all. The scales
 (``velocity_scale``, ..., MoveIt's "scaling factors") then take a share of each limit; the
 default, :data:`DEFAULT_SCALE`, is the share the default sinusoid uses
-(:data:`tsmc_pin.defaults.VELOCITY_FRACTION`), which leaves the controller room to correct an
+(:data:`tsmc_pin.references.arm.VELOCITY_FRACTION`), which leaves the controller room to correct an
 error without saturating the arm.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -109,8 +109,6 @@ class JointLimits:
         Raises:
             ParameterError: If a limit is not finite and positive, or a scale is not in (0, 1].
         """
-        from ..defaults import joint_kinds, velocity_limits
-
         n = model.nv
         scales = {
             name: float(check_range(name, value, 1, low=0.0, high=1.0, high_inclusive=True)[0])
@@ -235,3 +233,41 @@ def limits_from_values(model: DynamicsModel, values: dict[str, Any]) -> JointLim
         acceleration_scale=values.get("acceleration_scale", DEFAULT_SCALE),
         jerk_scale=values.get("jerk_scale", DEFAULT_SCALE),
     )
+
+
+JointKind = Literal["revolute", "continuous", "prismatic"]
+
+
+def joint_kinds(model: DynamicsModel) -> tuple[JointKind, ...]:
+    """The kind of each degree of freedom: ``"revolute"``, ``"continuous"`` or ``"prismatic"``.
+
+    A revolute joint without finite limits counts as continuous. Models that do not name
+    their joint types (the paper's closed form) have revolute joints.
+    """
+    lower, upper = model.position_limits
+    types = getattr(model, "joint_types", None)
+    kinds: list[JointKind] = []
+    if types is not None and len(types) == model.nv:
+        for shortname, lo, hi in zip(types, lower, upper):
+            if shortname.startswith("JointModelP"):
+                kinds.append("prismatic")
+            elif shortname.startswith("JointModelRUB") or not (np.isfinite(lo) and np.isfinite(hi)):
+                kinds.append("continuous")
+            else:
+                kinds.append("revolute")
+        return tuple(kinds)
+    return tuple(
+        "revolute" if np.isfinite(lo) and np.isfinite(hi) else "continuous"
+        for lo, hi in zip(lower, upper)
+    )
+
+
+def velocity_limits(model: DynamicsModel) -> FloatArray:
+    """Joint speed limits from the URDF in [rad/s] or [m/s] (inf where unknown)."""
+    inner = getattr(model, "model", None)
+    limits = getattr(inner, "velocityLimit", None)
+    if limits is None or len(limits) != model.nv:
+        return np.full(model.nv, np.inf)
+    speeds = np.array(limits, dtype=np.float64)
+    speeds[(speeds <= 0) | (speeds >= 1e300)] = np.inf
+    return speeds

@@ -8,7 +8,7 @@ the kinds with :func:`register`; :func:`build_reference` builds one from a table
 ``kind`` key. Every build checks the mapping first (unknown keys, types -- a boolean is not a
 number, a string is not a number --, sizes, ranges), each refusal one
 :class:`~tsmc_pin.errors.ParameterError` line, and then keeps the reference inside the joint
-limits with :func:`tsmc_pin.defaults.check_reference_limits` (the common parameter
+limits with :func:`~tsmc_pin.references.checks.check_reference_limits` (the common parameter
 ``limits``: ``"refuse"``, or ``"clip"`` with a warning).
 """
 
@@ -27,6 +27,7 @@ from .._validation import interval
 from ..errors import ParameterError
 from ..models.base import DynamicsModel
 from .base import FiniteReference, Reference
+from .checks import check_reference_limits
 
 ParameterKind = Literal[
     "number",  # a float (an int is taken, a boolean or a string is not)
@@ -41,7 +42,7 @@ ParameterKind = Literal[
 ]
 
 #: Length of a run in [s] over which a reference that never ends is checked, when the
-#: run's duration is not given (:data:`tsmc_pin.defaults.DEFAULT_DURATION`).
+#: run's duration is not given (:data:`tsmc_pin.scenario.defaults.DEFAULT_DURATION`).
 CHECK_DURATION = 5.0
 
 
@@ -316,8 +317,6 @@ class ReferenceSpec:
             UnreachableTarget: For a task-space target the frame cannot reach.
             InputError: For a reference file that is refused.
         """
-        from ..defaults import check_reference_limits
-
         values = self.check(params, model.nv, where=where, base_dir=base_dir)
         mode = values.pop("limits")
         reference = self.builder(model, values)

@@ -14,10 +14,8 @@ import numpy as np
 
 from .._validation import as_finite
 from ..errors import ParameterError
-from ..models.base import DynamicsModel, FloatArray
+from ..models.base import FloatArray
 from .base import Reference
-from .limits import JointLimits
-from .registry import ParameterSpec, ReferenceSpec
 
 Value = float | Sequence[float] | FloatArray
 
@@ -148,42 +146,3 @@ class Constant(Reference):
 
 #: The paper's reference trajectory (Section V): q_d = 0.2 + 2 sin(2t) on every joint.
 PAPER_REFERENCE = Sinusoid(offset=0.2, amplitude=2.0, omega=2.0)
-
-
-# The registry's view of these kinds (registered in references/__init__.py).
-
-
-def _build_sinusoid(model: DynamicsModel, values: dict[str, Any]) -> Reference:
-    given = {k: v for k, v in values.items() if v is not None}
-    if not given:
-        from ..defaults import default_reference
-
-        return default_reference(model)
-    return Sinusoid(**given)
-
-
-def _build_constant(model: DynamicsModel, values: dict[str, Any]) -> Reference:
-    position = values["position"]
-    if position is None:
-        position = JointLimits.from_model(model).centre()
-    return Constant(position)
-
-
-SINUSOID_SPEC = ReferenceSpec(
-    "sinusoid",
-    "x = offset + amplitude sin(omega t + phase) per joint; without parameters, the arm's "
-    "default sinusoid inside its joint limits",
-    (
-        ParameterSpec("offset", "per-joint", "centre of the swing", unit="rad or m"),
-        ParameterSpec("amplitude", "per-joint", "amplitude of the swing", unit="rad or m"),
-        ParameterSpec("omega", "per-joint", "angular frequency", unit="rad/s"),
-        ParameterSpec("phase", "per-joint", "phase", unit="rad"),
-    ),
-    _build_sinusoid,
-)
-CONSTANT_SPEC = ReferenceSpec(
-    "constant",
-    "a set point, held (default the middle of each joint's range)",
-    (ParameterSpec("position", "joints", "the set point", unit="rad or m"),),
-    _build_constant,
-)

@@ -58,6 +58,7 @@ from .options import (
     IntegratorName,
     SimulationOptions,
     check_run_size,
+    check_step,
 )
 from .plant import ModelPlant, Plant, as_plant
 from .recorder import Recorder
@@ -73,6 +74,7 @@ __all__ = [
     "SimulationOptions",
     "Stepper",
     "check_run_size",
+    "check_step",
     "run",
     "simulate",
 ]

@@ -38,6 +38,7 @@ __all__ = [
     "MAX_STEPS",
     "SimulationOptions",
     "check_run_size",
+    "check_step",
 ]
 
 
@@ -147,6 +148,19 @@ def check_run_size(nq: int, nv: int, duration: Any, dt: Any, *, continuous: bool
     _, _, steps = _steps(duration, dt)
     bounds.check(bounds.simulation(steps, nq, nv, continuous=continuous))
     return steps
+
+
+def check_step(duration: Any, dt: Any) -> None:
+    """Check a step ``dt`` and (unless None) a ``duration`` as a run would.
+
+    Raises:
+        ParameterError: As :func:`check_run_size`.
+    """
+    if duration is None:
+        if not as_finite("dt", dt) > 0:
+            raise ParameterError("dt", dt, "> 0 s")
+        return
+    _steps(duration, dt)
 
 
 def _steps(duration: Any, dt: Any) -> tuple[float, float, int]:

@@ -1,0 +1,211 @@
+"""A simulation scenario in one TOML file: the arm, locks, reference, gains, uncertainty, run.
+
+A user's experiment on their own arm is one file they can commit::
+
+    [model]
+    urdf = "demo_arm_description/urdf/panda_like_hand.urdf"   # relative to this file
+    package_dirs = []                  # folders holding the packages of package:// meshes
+    locked_joints = { panda_finger_joint1 = 0.02 }            # mimic joints follow
+
+    [controller]
+    name = "tsmc"                      # tsmc, tsmc-discontinuous or ctc
+    law = "derived"
+    k1 = 300.0                         # any gain left out takes its default
+
+    [reference]                        # leave the table out for the default reference
+    offset = [0.0, 0.0, 0.0, -1.5, 0.0, 1.8, 0.0]
+    amplitude = 0.3
+    omega = 1.0
+    phase = 0.0
+    limits = "refuse"                  # or "clip": shrink to the joint limits, with a warning
+
+    [simulation]
+    duration = 5.0
+    dt = 0.001
+    integrator = "rk4"
+    control = "zoh"                    # or "continuous" (re-evaluated at every RK4 stage)
+    torque_limits = "urdf"             # or a number, or one per joint; leave out for none
+    # q0 = [...]; v0 = [...]           # default: the reference's start
+
+    [uncertainty]
+    mass_scale = "10%"                 # one factor, one per link, {link = factor}, or "p%"
+    noise = 1e-4
+    seed = 0
+
+The tables and keys follow those of ``tsmc-pin sweep --config`` where they mean the same. A
+file is untrusted input: it is read by :func:`tsmc_pin.io.read_toml` (a regular file, size
+capped) and checked against a JSON Schema (:mod:`tsmc_pin.schema`: booleans and strings are not
+numbers, unknown tables and keys are refused) before it becomes a
+:class:`~tsmc_pin.scenario.Scenario` (preset ``"arm"``: values left out take the defaults of
+any arm, also on the paper's arm when ``urdf`` is left out).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import InitVar, dataclass
+from pathlib import Path
+from typing import Any
+
+from .. import schema
+from ..controllers import all_gains
+from ..errors import ParameterError
+from ..io import read_toml
+from .spec import Run, Scenario, renamed
+
+#: Keys of each table, as ``key -> (Scenario field, type)`` (see :mod:`tsmc_pin.schema`).
+TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
+    "model": {
+        "urdf": ("urdf", schema.PATH),
+        "package_dirs": ("package_dirs", schema.PATHS),
+        "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
+    },
+    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
+    "reference": {
+        "offset": ("offset", schema.NUMBERS),
+        "amplitude": ("amplitude", schema.NUMBERS),
+        "omega": ("omega", schema.NUMBERS),
+        "phase": ("phase", schema.NUMBERS),
+        "limits": ("reference_limits", schema.STRING),
+    },
+    "simulation": {
+        "duration": ("duration", schema.NUMBER),
+        "dt": ("dt", schema.NUMBER),
+        "integrator": ("integrator", schema.STRING),
+        "control": ("control", schema.STRING),
+        "torque_limits": (
+            "torque_limits",
+            schema.one_of(
+                "'urdf', a number or one number per joint", schema.STRING, schema.NUMBERS
+            ),
+        ),
+        "q0": ("q0", schema.NUMBERS),
+        "v0": ("v0", schema.NUMBERS),
+        "check_torques": ("check_torques", schema.BOOLEAN),
+    },
+    "uncertainty": {
+        "mass_scale": (
+            "mass_scale",
+            schema.one_of(
+                "a factor, one per link, a table of link = factor, or a percentage like '10%'",
+                schema.NUMBERS,
+                schema.NAMED_NUMBERS,
+                schema.STRING,
+            ),
+        ),
+        "noise": ("noise", schema.NUMBER),
+        "seed": ("seed", schema.INTEGER),
+    },
+}
+_REFERENCE_KEYS = ("offset", "amplitude", "omega", "phase")
+#: How the messages name each field: its table and key.
+FIELD_NAMES: dict[str, str] = {
+    field: f"[{table}] {key}" for table, keys in TABLES.items() for key, (field, _) in keys.items()
+} | {
+    "controller": "[controller] name",
+    "gain": "[controller] gain",
+    "reference key": "[reference] key",
+    "reference": "[reference]",
+    "locked joint": "[model] locked_joints",
+}
+
+
+def _schema() -> dict[str, Any]:
+    """The JSON Schema of a scenario file (:mod:`tsmc_pin.schema`)."""
+    tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in TABLES.items()}
+    tables["controller"].update({gain.name: schema.NUMBERS for gain in all_gains()})
+    return schema.table_schema(tables)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig(Scenario):
+    """A :class:`~tsmc_pin.scenario.Scenario` as a scenario file gives it (see the module
+    docstring): values left out take the defaults of any arm.
+
+    ``check_torques`` (the file's key) sets :attr:`torque_check`: True refuses a reference
+    that needs more torque than the limits, False does not check.
+    """
+
+    check_torques: InitVar[bool | None] = None
+
+    def __post_init__(self, check_torques: bool | None) -> None:
+        if check_torques is not None:
+            if not isinstance(check_torques, bool):
+                raise ParameterError("[simulation] check_torques", check_torques, "true or false")
+            object.__setattr__(self, "torque_check", "refuse" if check_torques else "off")
+        try:
+            super().__post_init__()
+        except ParameterError as err:
+            raise renamed(err, FIELD_NAMES) from None
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], base_dir: str | Path | None = None
+    ) -> ScenarioConfig:
+        """Build a scenario from the tables of a parsed TOML document.
+
+        Args:
+            data: The document.
+            base_dir: Folder that relative ``urdf`` and ``package_dirs`` are relative to.
+
+        Raises:
+            ParameterError: If a table or key is unknown, a value has the wrong type (see
+                :mod:`tsmc_pin.schema`) or is refused.
+        """
+        schema.validate(data, _schema())
+        kwargs: dict[str, Any] = {}
+        gains: dict[str, Any] = {}
+        reference: dict[str, Any] = {}
+        for table, content in data.items():
+            for key, value in content.items():
+                if table == "controller" and key not in TABLES["controller"]:
+                    gains[key] = value
+                elif table == "reference" and key in _REFERENCE_KEYS:
+                    reference[key] = value
+                else:
+                    kwargs[TABLES[table][key][0]] = value
+        base = Path(base_dir) if base_dir is not None else None
+        if kwargs.get("urdf") is not None:
+            kwargs["urdf"] = _relative_to(base, kwargs["urdf"])
+        if "package_dirs" in kwargs:
+            dirs = kwargs["package_dirs"]
+            dirs = [dirs] if isinstance(dirs, str) else dirs
+            kwargs["package_dirs"] = tuple(_relative_to(base, d) for d in dirs)
+        if gains:
+            kwargs["gains"] = gains
+        if reference:
+            kwargs["reference"] = reference
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> ScenarioConfig:
+        """Read a scenario from a TOML file; relative paths are relative to its folder.
+
+        Raises:
+            InputError: If the file is missing, not a regular file, too large or not TOML
+                (see :func:`tsmc_pin.io.read_toml`).
+            ParameterError: If :meth:`from_dict` refuses it.
+        """
+        source = Path(path).expanduser()
+        return cls.from_dict(read_toml(source), base_dir=source.parent)
+
+    def build(self, model: Any = None) -> Run:
+        try:
+            return super().build(model)
+        except ParameterError as err:
+            raise renamed(err, FIELD_NAMES) from None
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Read a scenario TOML file (see :class:`ScenarioConfig` and the module docstring)."""
+    return ScenarioConfig.from_toml(path)
+
+
+def _relative_to(base: Path | None, value: str) -> str:
+    path = Path(value).expanduser()
+    if base is None or path.is_absolute():
+        return str(path)
+    return str(base / path)
+
+
+__all__: Sequence[str] = ("ScenarioConfig", "load_scenario")
