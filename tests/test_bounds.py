@@ -288,7 +288,7 @@ def test_a_1000_by_1000_grid_is_refused_without_listing_it() -> None:
 def test_a_large_grid_is_checked_per_value(monkeypatch: pytest.MonkeyPatch) -> None:
     """When the limits allow it, the pre-check builds a controller per value, not per point."""
     built: list[dict[str, Any]] = []
-    import tsmc_pin.sweep as sweep_module
+    import tsmc_pin.sweep.execution as sweep_module
 
     real = sweep_module.build_controller
     monkeypatch.setattr(

@@ -839,10 +839,10 @@ def test_a_figure_that_fails_costs_neither_the_data_nor_leaves_an_old_figure(
     _sweep(SweepConfig(name="old"), 3).save(out)
     assert "iae_histogram.png" in _files(out)
 
-    def broken(self: SweepResult, *args: object) -> None:
+    def broken(result: SweepResult, *args: object) -> None:
         raise RuntimeError("renderer crashed")
 
-    monkeypatch.setattr(SweepResult, "_histogram", broken)
+    monkeypatch.setattr(tp.plots, "sweep_histogram", broken)
     with pytest.raises(RuntimeError, match="renderer crashed"):
         _sweep(SweepConfig(name="new"), 5).save(out)
     assert _files(out) == ["nominal.csv", "runs.csv", "sweep.json"]

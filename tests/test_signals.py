@@ -302,6 +302,7 @@ def test_a_second_interrupt_while_a_sweep_saves_is_one_line(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.result as sweep_result
 
     def interrupted(config: SweepConfig, **kwargs: object) -> None:
         raise sweep.SweepInterrupted(_partial_sweep(config, 4))
@@ -311,9 +312,9 @@ def test_a_second_interrupt_while_a_sweep_saves_is_one_line(
 
     monkeypatch.setattr(sweep, "run_sweep", interrupted)
     if where == "data":
-        monkeypatch.setattr(sweep, "_write_csv", second_ctrl_c)
+        monkeypatch.setattr(sweep_result, "_write_csv", second_ctrl_c)
     else:
-        monkeypatch.setattr(SweepResult, "_histogram", second_ctrl_c)
+        monkeypatch.setattr(tp.plots, "sweep_histogram", second_ctrl_c)
     config = tmp_path / "c.toml"
     config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
     out = tmp_path / "out"

@@ -294,9 +294,9 @@ def test_interrupt_keeps_finished_runs():
 
 
 def test_cli_interrupt_saves_and_exits_130(tmp_path, monkeypatch, capsys):
-    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.execution as execution
 
-    monkeypatch.setattr(sweep, "run_simulation", interrupting)
+    monkeypatch.setattr(execution, "run_simulation", interrupting)
     config = tmp_path / "c.toml"
     config.write_text("[sweep]\nname = 'stop'\nsamples = 10\n")
     status = main(
@@ -351,7 +351,7 @@ def test_cli_bad_config_is_exit_2(tmp_path, capsys):
 def test_reference_defaults_per_arm():
     import tsmc_pin as tp
     from tsmc_pin.references.arm import default_reference
-    from tsmc_pin.sweep import build_reference
+    from tsmc_pin.sweep.runs import build_reference
 
     paper = build_reference(SweepConfig(), None)
     assert (paper.offset, paper.amplitude, paper.omega, paper.phase) == (0.2, 2.0, 2.0, 0.0)
@@ -371,10 +371,10 @@ def test_reference_defaults_per_arm():
 def test_unreachable_scheduler_is_a_parameter_error(monkeypatch):
     import socket
 
-    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.execution as execution
 
     pytest.importorskip("distributed")
-    monkeypatch.setattr(sweep, "DASK_CONNECT_TIMEOUT", "1s")
+    monkeypatch.setattr(execution, "DASK_CONNECT_TIMEOUT", "1s")
     with socket.socket() as probe:  # a port nobody listens on
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]

@@ -12,15 +12,20 @@ with them. Joint names are drawn as plain text, never as matplotlib math.
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .errors import ParameterError
 from .models.base import FloatArray
 from .result import Result
+
+if TYPE_CHECKING:
+    from .sweep import SweepResult
 
 logger = logging.getLogger(__name__)
 
@@ -179,3 +184,97 @@ def _fit_after_transient(ax: Any, t: FloatArray, values: FloatArray) -> None:
         fontsize="small",
         color="0.35",
     )
+
+
+# Sweeps.
+
+#: Resolution of the sweep figures, in dots per inch.
+SWEEP_DPI = 120
+
+
+def _sweep_figure() -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def sweep_histogram(result: SweepResult, metric: str = "iae") -> Any:
+    """The histogram of ``metric`` over a sweep's Monte Carlo runs, the nominal plant and the
+    worst case marked (a matplotlib Figure)."""
+    fig = _sweep_figure()
+    ax = fig.add_subplot(1, 1, 1)
+    values = np.array([row[metric] for row in result.rows], dtype=np.float64)
+    finite = values[np.isfinite(values)]
+    if finite.size:
+        ax.hist(finite, bins=min(50, max(10, finite.size // 20)), color="#3572b0", alpha=0.85)
+        ax.axvline(float(np.max(finite)), color="#c0392b", ls="--", label="worst case")
+    for row in result.nominal[:1]:
+        ax.axvline(row[metric], color="#222222", label="nominal plant")
+    diverged = int(values.size - finite.size)
+    unit = "rad s" if metric.startswith("iae") else "rad"
+    what = {"iae": "IAE summed over the joints", "max_abs_e": "largest |e| over the run"}
+    ax.set_xlabel(f"{what.get(metric, metric)} [{unit}]")
+    ax.set_ylabel("runs")
+    title = f"{result.config.name}: {values.size} runs"
+    ax.set_title(title + (f", {diverged} diverged" if diverged else ""), parse_math=False)
+    if finite.size or result.nominal:
+        ax.legend()
+    return fig
+
+
+def sweep_heatmap(result: SweepResult, metric: str = "iae", stat: str = "worst") -> Any:
+    """``<metric>_<stat>`` over a sweep's gain grid: a heat map over two gains, a line over one.
+
+    Raises:
+        ParameterError: If the grid has no gain or more than two.
+    """
+    keys = list(result.config.grid)
+    if not 1 <= len(keys) <= 2:
+        raise ParameterError("grid", keys, "one or two gains for a heat map")
+    summary = {entry["point"]: entry for entry in result.summary()}
+    column = f"{metric}_{stat}"
+    fig = _sweep_figure()
+    ax = fig.add_subplot(1, 1, 1)
+    points = result.config.points
+    values = np.array(
+        [summary.get(i, {}).get(column, math.nan) or math.nan for i in range(len(points))],
+        dtype=np.float64,
+    )
+    if len(keys) == 1:
+        ax.plot(result.config.grid[keys[0]], values, "o-")
+        ax.set_xlabel(keys[0])
+        ax.set_ylabel(column)
+    else:
+        xs, ys = result.config.grid[keys[1]], result.config.grid[keys[0]]
+        grid = values.reshape(len(ys), len(xs))
+        image = ax.imshow(
+            np.where(np.isfinite(grid), grid, np.nan),
+            origin="lower",
+            aspect="auto",
+            cmap="viridis",
+        )
+        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+        ax.set_xlabel(keys[1])
+        ax.set_ylabel(keys[0])
+        finite = grid[np.isfinite(grid)]
+        middle = (finite.min() + finite.max()) / 2 if finite.size else 0.0
+        for (i, j), value in np.ndenumerate(grid):
+            text = f"{value:.3g}" if np.isfinite(value) else "div."
+            color = "k" if np.isfinite(value) and value > middle else "w"  # viridis: light
+            ax.text(j, i, text, ha="center", va="center", color=color, fontsize=8)
+        fig.colorbar(image, ax=ax, label=column)
+    ax.set_title(
+        f"{result.config.name}: {column} over {result.config.samples} samples", parse_math=False
+    )
+    return fig
+
+
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """Write a figure as PNG (atomically: :func:`tsmc_pin.io.save_figure`)."""
+    from .io import save_figure as save
+
+    return save(fig, Path(path).expanduser(), dpi=SWEEP_DPI)

@@ -1,0 +1,419 @@
+"""What a sweep runs: :class:`SweepConfig` (from code or a TOML file) and its tasks."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import schema
+from ..errors import ParameterError
+
+logger = logging.getLogger(__name__)
+
+#: Controllers a sweep can build, with the gains each accepts.
+CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
+    "tsmc": ("beta", "gamma", "k1", "k2", "rho"),
+    "tsmc-discontinuous": ("beta", "gamma", "k"),
+    "ctc": ("kp", "kd"),
+}
+#: Models the controller can compute its law on.
+CONTROLLER_MODELS: tuple[str, ...] = ("pinocchio", "closed-form")
+#: Percentiles reported by :meth:`SweepResult.summary`.
+PERCENTILES: tuple[float, ...] = (50.0, 90.0, 95.0, 99.0)
+#: How long to try to reach a Dask scheduler before giving up.
+DASK_CONNECT_TIMEOUT = "10s"
+#: Number of the nominal run of each grid point in the ``sample`` column.
+NOMINAL = -1
+_NOMINAL_KEY = 2**32 - 1
+
+# The keys a TOML configuration may use, per table, as key -> (SweepConfig field, type); the
+# tables [gains] and [grid] take any gain name (checked by SweepConfig).
+_TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
+    "sweep": {
+        "name": ("name", schema.STRING),
+        "samples": ("samples", schema.INTEGER),
+        "seed": ("seed", schema.INTEGER),
+        "nominal": ("nominal", schema.BOOLEAN),
+        "keep_trajectories": ("keep_trajectories", schema.BOOLEAN),
+    },
+    "model": {
+        "urdf": ("urdf", schema.PATH),
+        "package_dirs": ("package_dirs", schema.PATHS),
+        "controller_model": ("controller_model", schema.STRING),
+        "scale_inertia": ("scale_inertia", schema.BOOLEAN),
+    },
+    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
+    "simulation": {
+        "duration": ("duration", schema.NUMBER),
+        "dt": ("dt", schema.NUMBER),
+        "integrator": ("integrator", schema.STRING),
+        "torque_limits": ("torque_limits", schema.NUMBER),
+        "q0": ("q0", schema.NUMBERS),
+        "v0": ("v0", schema.NUMBERS),
+    },
+    "reference": {
+        "offset": ("offset", schema.NUMBERS),
+        "amplitude": ("amplitude", schema.NUMBERS),
+        "omega": ("omega", schema.NUMBERS),
+        "phase": ("phase", schema.NUMBERS),
+    },
+    "uncertainty": {
+        "mass_scale": ("mass_scale", schema.RANGE),
+        "noise": ("noise", schema.NUMBER),
+        "disturbance": ("disturbance", schema.RANGE),
+        "disturbance_omega": ("disturbance_omega", schema.RANGE),
+    },
+}
+
+
+def _schema() -> dict[str, Any]:
+    """The JSON Schema of a sweep file (:mod:`tsmc_pin.schema`)."""
+    tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in _TABLES.items()}
+    tables["controller"].update({gain: schema.NUMBERS for gain in sorted(_all_gains())})
+    return schema.table_schema(
+        tables, open_tables={"gains": schema.NUMBERS, "grid": schema.NUMBERS}
+    )
+
+
+def _field_name(table: str, key: str) -> str:
+    """How the messages call a field of a sweep file: its SweepConfig name, ``gain 'k1'``."""
+    if table == "gains" or (table == "controller" and key not in _TABLES["controller"]):
+        return f"gain {key!r}"
+    if table == "grid":
+        return f"grid {key!r}"
+    return _TABLES[table][key][0]
+
+
+def _is_number(value: Any) -> bool:
+    """A real number, not a boolean (``True`` is not 1 here)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _interval(
+    name: str, value: Any, *, low: float, strict_low: bool = False
+) -> tuple[float, float]:
+    """A (low, high) range from a number (fixed value) or a two-element list."""
+    if _is_number(value):
+        pair = (float(value), float(value))
+    elif isinstance(value, (list, tuple)) and len(value) == 2:
+        try:
+            pair = (float(value[0]), float(value[1]))
+        except (TypeError, ValueError):
+            raise ParameterError(name, value, "a number or [low, high]") from None
+    else:
+        raise ParameterError(name, value, "a number or [low, high]")
+    if not all(math.isfinite(x) for x in pair) or pair[0] > pair[1]:
+        raise ParameterError(name, value, "finite [low, high] with low <= high")
+    if pair[0] < low or (strict_low and pair[0] <= low):
+        raise ParameterError(name, value, f"values {'>' if strict_low else '>='} {low:g}")
+    return pair
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """What a sweep simulates and how it perturbs the plant (all fields have paper defaults).
+
+    Attributes:
+        name: A label for the outputs; it names the default output folder, so it must be a
+            plain file name (see :func:`tsmc_pin.outputs.check_file_name`).
+        urdf: URDF of the arm, or None for the paper's 3-DOF arm.
+        package_dirs: Folders holding the packages of ``package://`` URIs.
+        controller: ``"tsmc"``, ``"tsmc-discontinuous"`` or ``"ctc"``.
+        controller_model: ``"pinocchio"`` (any arm) or ``"closed-form"`` (eq. 19; paper arm only)
+            for the nominal model the law is computed on. The plant is always Pinocchio.
+        law: ``"derived"`` or ``"printed"`` form of the TSMC's |ė| term.
+        gains: Base gains, by name (scalar or one value per joint); unset gains take the
+            controller's defaults (the paper's for TSMC).
+        grid: Gain name -> values; the sweep runs every combination (empty: the base gains only).
+        samples: Monte Carlo samples per grid point, >= 0.
+        seed: Root seed of every draw.
+        duration: Simulated time per run in [s].
+        dt: Step (control period) in [s].
+        integrator: ``"rk4"`` or ``"euler"``.
+        torque_limits: Largest |tau| in [N m], or None.
+        q0: Initial joint positions in [rad] (a scalar or one per joint), or None to start on
+            the reference.
+        v0: Initial joint speeds in [rad/s], or None to start with the reference's speed.
+        offset: Reference offset in [rad]: the reference is ``offset + amplitude sin(omega t +
+            phase)`` per joint. Unset values come from the paper's ``0.2 + 2 sin 2t`` on the
+            paper arm, and from :func:`tsmc_pin.defaults.default_reference` (inside the joint
+            limits) on any other arm.
+        amplitude: Reference amplitude in [rad].
+        omega: Reference angular frequency in [rad/s].
+        phase: Reference phase in [rad].
+        mass_scale: Range ``(low, high)`` of the uniform per-link mass factor (paper: +-10 %).
+        scale_inertia: Also scale each link's rotational inertia with its mass.
+        noise: Half-width of the uniform measurement noise on q and q̇ (paper: 1e-4).
+        disturbance: Range [N m] of the disturbance amplitude per joint ((0, 0): none).
+        disturbance_omega: Range [rad/s] of the disturbance frequency per joint.
+        nominal: Also run the nominal plant (no noise, no disturbance) once per grid point.
+        keep_trajectories: Send every run's arrays back (memory: see ``docs/performance.md``).
+
+    Raises:
+        ParameterError: If a value is out of range or a gain is unknown to the controller.
+    """
+
+    name: str = "sweep"
+    urdf: str | None = None
+    package_dirs: tuple[str, ...] = ()
+    controller: str = "tsmc"
+    controller_model: str = "pinocchio"
+    law: str = "derived"
+    gains: Mapping[str, Any] = field(default_factory=dict)
+    grid: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    samples: int = 100
+    seed: int = 0
+    duration: float = 10.0
+    dt: float = 1e-3
+    integrator: str = "rk4"
+    torque_limits: float | None = None
+    q0: float | tuple[float, ...] | None = None
+    v0: float | tuple[float, ...] | None = None
+    offset: float | tuple[float, ...] | None = None
+    amplitude: float | tuple[float, ...] | None = None
+    omega: float | tuple[float, ...] | None = None
+    phase: float | tuple[float, ...] | None = None
+    mass_scale: tuple[float, float] = (0.9, 1.1)
+    scale_inertia: bool = False
+    noise: float = 1e-4
+    disturbance: tuple[float, float] = (0.0, 0.0)
+    disturbance_omega: tuple[float, float] = (1.0, 1.0)
+    nominal: bool = True
+    keep_trajectories: bool = False
+
+    def __post_init__(self) -> None:
+        from ..outputs import check_file_name
+
+        set_ = object.__setattr__
+        check_file_name("name", self.name)  # it names the default output folder
+        if self.controller not in CONTROLLER_GAINS:
+            raise ParameterError("controller", self.controller, " or ".join(CONTROLLER_GAINS))
+        if self.controller_model not in CONTROLLER_MODELS:
+            raise ParameterError(
+                "controller_model", self.controller_model, " or ".join(CONTROLLER_MODELS)
+            )
+        if self.controller_model == "closed-form" and self.urdf is not None:
+            raise ParameterError(
+                "controller_model",
+                self.controller_model,
+                "'pinocchio' for a URDF other than the paper arm (the closed form is the "
+                "paper's 3-DOF arm only)",
+            )
+        if self.law not in ("derived", "printed"):
+            raise ParameterError("law", self.law, "'derived' or 'printed'")
+        if self.integrator not in ("rk4", "euler"):
+            raise ParameterError("integrator", self.integrator, "'rk4' or 'euler'")
+        allowed = CONTROLLER_GAINS[self.controller]
+        gains = {}
+        for key, value in dict(self.gains).items():
+            if key not in allowed:
+                raise ParameterError(
+                    f"gain {key!r}", value, f"a gain of {self.controller}: {', '.join(allowed)}"
+                )
+            gains[key] = tuple(value) if isinstance(value, (list, tuple)) else float(value)
+        set_(self, "gains", gains)
+        grid = {}
+        for key, values in dict(self.grid).items():
+            if key not in allowed:
+                raise ParameterError(
+                    f"grid {key!r}", values, f"a gain of {self.controller}: {', '.join(allowed)}"
+                )
+            if _is_number(values):
+                values = (values,)
+            if not isinstance(values, (list, tuple)) or not all(_is_number(v) for v in values):
+                raise ParameterError(f"grid {key!r}", values, "a list of numbers")
+            numbers = tuple(float(v) for v in values)
+            if not numbers or not all(math.isfinite(v) for v in numbers):
+                raise ParameterError(f"grid {key!r}", values, "a non-empty list of finite numbers")
+            grid[key] = numbers
+        set_(self, "grid", grid)
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 0:
+            raise ParameterError("samples", self.samples, "an integer >= 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError("seed", self.seed, "an integer >= 0")
+        for name in ("duration", "dt"):
+            value = getattr(self, name)
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
+                raise ParameterError(name, value, "a finite number > 0 [s]")
+            set_(self, name, float(value))
+        if self.dt > self.duration:
+            raise ParameterError("dt", self.dt, f"<= duration ({self.duration:g} s)")
+        if self.torque_limits is not None:
+            if not _is_number(self.torque_limits) or not 0 < self.torque_limits < math.inf:
+                raise ParameterError("torque_limits", self.torque_limits, "a number > 0 [N m]")
+        for name in ("q0", "v0", "offset", "amplitude", "omega", "phase"):
+            value = getattr(self, name)
+            if isinstance(value, (list, tuple)) and value and all(_is_number(v) for v in value):
+                set_(self, name, tuple(float(v) for v in value))
+            elif _is_number(value):
+                set_(self, name, float(value))
+            elif value is not None:
+                raise ParameterError(name, value, "a number or a list of numbers")
+            numbers = getattr(self, name)
+            if numbers is not None and not np.all(np.isfinite(numbers)):
+                raise ParameterError(name, value, "finite numbers")
+        set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
+        from ..simulation import MAX_NOISE
+
+        if not _is_number(self.noise) or not (0 <= self.noise <= MAX_NOISE):
+            raise ParameterError("noise", self.noise, f"a number in [0, {MAX_NOISE:g}]")
+        set_(self, "noise", float(self.noise))
+        set_(self, "disturbance", _interval("disturbance", self.disturbance, low=0.0))
+        set_(
+            self,
+            "disturbance_omega",
+            _interval("disturbance_omega", self.disturbance_omega, low=0.0),
+        )
+        set_(self, "package_dirs", tuple(str(p) for p in self.package_dirs))
+        if self.urdf is not None:
+            set_(self, "urdf", str(self.urdf))
+
+    # Shape of the sweep.
+
+    @property
+    def point_count(self) -> int:
+        """Number of grid points (the product of the grid's lengths), without listing them."""
+        return math.prod(len(values) for values in self.grid.values())
+
+    @property
+    def run_count(self) -> int:
+        """Number of runs, ``len(self.tasks())``, without building them."""
+        return self.point_count * (self.samples + (1 if self.nominal else 0))
+
+    @property
+    def steps(self) -> int:
+        """Steps of each run, ``round(duration / dt)``."""
+        return max(1, round(self.duration / self.dt))
+
+    @property
+    def points(self) -> list[dict[str, float]]:
+        """Every combination of the grid's values, in row-major order of :attr:`grid`."""
+        keys = list(self.grid)
+        return [dict(zip(keys, combo)) for combo in itertools.product(*self.grid.values())]
+
+    def tasks(self) -> list[SweepTask]:
+        """The runs of the sweep: per grid point the nominal run (if asked) and the samples."""
+        tasks = []
+        samples = ([NOMINAL] if self.nominal else []) + list(range(self.samples))
+        for point, gains in enumerate(self.points):
+            for sample in samples:
+                tasks.append(SweepTask(len(tasks), point, sample, tuple(gains.items())))
+        return tasks
+
+    def replace(self, **changes: Any) -> SweepConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain data (JSON-friendly)."""
+        data = dataclasses.asdict(self)
+        data["gains"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.gains.items()}
+        data["grid"] = {k: list(v) for k, v in self.grid.items()}
+        return data
+
+    # Reading TOML.
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: str | Path | None = None) -> SweepConfig:
+        """Build a configuration from the tables of a TOML file (see :meth:`from_toml`).
+
+        Args:
+            data: The parsed TOML document.
+            base_dir: Folder that relative ``urdf`` and ``package_dirs`` paths are relative to.
+
+        Raises:
+            ParameterError: If a table or key is unknown, or a value is refused.
+        """
+        schema.validate(data, _schema(), name=_field_name)
+        kwargs: dict[str, Any] = {}
+        for table, content in data.items():
+            if table in ("gains", "grid"):
+                kwargs.setdefault(table, {}).update(content)
+                continue
+            for key, value in content.items():
+                if table == "controller" and key not in _TABLES["controller"]:
+                    kwargs.setdefault("gains", {})[key] = value
+                else:
+                    kwargs[_TABLES[table][key][0]] = value
+        base = Path(base_dir) if base_dir is not None else None
+        if kwargs.get("urdf") == "":
+            kwargs.pop("urdf")
+        elif (
+            base is not None
+            and "urdf" in kwargs
+            and not Path(kwargs["urdf"]).expanduser().is_absolute()
+        ):
+            kwargs["urdf"] = str(base / kwargs["urdf"])
+        if "package_dirs" in kwargs:
+            dirs = kwargs["package_dirs"]
+            dirs = [dirs] if isinstance(dirs, str) else dirs
+            kwargs["package_dirs"] = tuple(
+                str(base / d) if base is not None and not Path(d).is_absolute() else str(d)
+                for d in dirs
+            )
+        try:
+            return cls(**kwargs)
+        except TypeError as err:  # a wrongly typed value the checks did not anticipate
+            raise ParameterError("sweep configuration", kwargs, str(err)) from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> SweepConfig:
+        """Read a configuration from a TOML file.
+
+        The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories),
+        ``[model]`` (urdf, package_dirs, controller_model, scale_inertia), ``[controller]``
+        (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
+        (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
+        omega, phase) and ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega).
+        Relative paths are relative to the file's folder. See
+        ``examples/paper_monte_carlo.toml``.
+
+        Raises:
+            InputError: If the file is missing, not a regular file, too large or not TOML
+                (see :func:`tsmc_pin.io.read_toml`).
+            ParameterError: If :meth:`from_dict` refuses it.
+        """
+        from ..io import read_toml
+
+        source = Path(path).expanduser()
+        return cls.from_dict(read_toml(source), base_dir=source.parent)
+
+
+def _all_gains() -> set[str]:
+    return {g for gains in CONTROLLER_GAINS.values() for g in gains}
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One run of a sweep.
+
+    Attributes:
+        run: Position of the run in :meth:`SweepConfig.tasks`.
+        point: Index of the grid point in :attr:`SweepConfig.points`.
+        sample: Monte Carlo sample, or :data:`NOMINAL` (-1) for the nominal run.
+        gains: The grid point's gains, as ``(name, value)`` pairs.
+    """
+
+    run: int
+    point: int
+    sample: int
+    gains: tuple[tuple[str, float], ...] = ()
+
+    def rng(self, seed: int) -> np.random.Generator:
+        """The generator of this run's draws: child ``sample`` of ``SeedSequence(seed)``.
+
+        The nominal run (which the default runner does not draw for) gets the child
+        ``2**32 - 1``, beyond any sample.
+        """
+        key = self.sample if self.sample >= 0 else _NOMINAL_KEY
+        return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(key,)))

@@ -1,0 +1,347 @@
+"""Running a sweep: in this process, on local worker processes or on a Dask cluster; checks of
+its size before anything starts; Ctrl-C and SIGTERM."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError, RunInterrupted
+from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
+from .result import SweepResult
+from .runs import Runner, RunOutput, build_controller, build_reference, models_of, run_simulation
+
+logger = logging.getLogger(__name__)
+
+
+class SweepInterrupted(RunInterrupted):
+    """A sweep stopped by Ctrl-C; :attr:`result` holds the runs that had finished.
+
+    Attributes:
+        result: The partial :class:`SweepResult` (``interrupted`` is True).
+    """
+
+    def __init__(self, result: SweepResult) -> None:
+        super().__init__(None, result)
+        self.args = (f"sweep interrupted after {result.runs} runs",)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.result,))
+
+
+def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int, RunOutput]:
+    """Run one task (module level, so process pools and Dask can pickle it by reference)."""
+    return task.run, runner(config, task)
+
+
+def _worker_init(parent: int) -> None:
+    """Worker initializer: stopping is the parent's business, and no worker outlives it.
+
+    SIGINT (Ctrl-C reaches the whole process group) and SIGTERM (systemd and SLURM signal every
+    process of a job) are ignored: the parent stops the sweep, keeps the finished runs and
+    kills the workers. A thread ends the worker as soon as its parent is gone (killed with
+    SIGKILL, say), where it would otherwise wait for work forever.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    watch = threading.Thread(target=_exit_with, args=(parent,), name="tsmc-pin-parent", daemon=True)
+    watch.start()
+
+
+#: How often a worker checks that its parent is alive, in [s].
+PARENT_CHECK_PERIOD = 0.5
+
+
+def _exit_with(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_PERIOD)
+    os._exit(1)
+
+
+def default_workers() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def check(config: SweepConfig) -> None:
+    """Build the arm, a controller for every value of the grid and the reference once, here.
+
+    So that a gain out of range or an unreadable URDF stops the sweep before any worker
+    starts, with the toolkit's error naming it. The controllers check each gain on its own,
+    so one controller per grid value covers every combination: a 1000 x 1000 grid costs
+    2000 controllers here, not a million.
+
+    Raises:
+        UrdfError: If the URDF cannot be loaded.
+        InvalidGainError: If a gain of the base gains or of a grid point is out of range.
+        ParameterError: If the reference does not fit the arm.
+    """
+    plant, model = models_of(config)
+    first = {name: values[0] for name, values in config.grid.items()}  # the first point
+    build_controller(config, model, first)
+    for name, values in config.grid.items():
+        for value in values[1:]:
+            build_controller(config, model, {**first, name: value})
+    reference = build_reference(config, plant)
+    try:
+        np.broadcast_to(np.asarray(reference(0.0)[0], dtype=np.float64), (plant.nv,))
+    except ValueError:
+        raise ParameterError(
+            "reference", reference, f"scalars or {plant.nv} values per parameter"
+        ) from None
+
+
+def check_size(
+    config: SweepConfig,
+    workers: int | None = None,
+    *,
+    local: bool = True,
+    runner: Runner | None = None,
+) -> None:
+    """Refuse a sweep too large for the limits of :mod:`tsmc_pin.bounds`, before any run.
+
+    Counts the runs and the columns of their rows without listing them (a 1000 x 1000 gain
+    grid is refused here, not after building a million controllers), and estimates the
+    memory of the rows, the worker processes and the kept trajectories, and the time.
+
+    Args:
+        config: The sweep.
+        workers: Local worker processes (default: all cores), or Dask threads with
+            ``local=False``.
+        local: The workers are processes of this machine.
+        runner: The runner (default :func:`run_simulation`); another one's simulations are
+            not estimated, only the rows.
+
+    Raises:
+        ParameterError: If a run has more steps than :data:`tsmc_pin.simulation.MAX_STEPS`.
+        ResourceLimitError: If the sweep needs more memory or time than the limits allow.
+        UrdfError: If the URDF cannot be loaded.
+    """
+    from .. import bounds
+    from ..simulation import check_run_size
+
+    plant, _ = models_of(config)
+    check_run_size(plant.nq, plant.nv, config.duration, config.dt)
+    runs = config.run_count
+    count = int(workers) if workers else default_workers()
+    columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
+    simulates = runner is None or runner is run_simulation
+    estimate = bounds.sweep(
+        runs,
+        config.steps if simulates else 0,
+        plant.nq,
+        plant.nv,
+        columns=columns,
+        workers=count,
+        local=local,
+        keep_trajectories=config.keep_trajectories,
+    )
+    bounds.check(estimate)
+
+
+def run_sweep(
+    config: SweepConfig,
+    *,
+    workers: int | None = None,
+    scheduler: Any = None,
+    progress: bool = False,
+    runner: Runner | None = None,
+) -> SweepResult:
+    """Run every task of ``config`` and collect the rows.
+
+    Args:
+        config: The sweep.
+        workers: Local worker processes (default: all cores; 1 runs in this process). Ignored
+            with ``scheduler``.
+        scheduler: A Dask scheduler address (``"tcp://HOST:PORT"``) or a
+            :class:`distributed.Client`; runs go to that cluster.
+        progress: Show a tqdm progress bar on stderr.
+        runner: ``runner(config, task) -> RunOutput``, a picklable module-level function
+            (default :func:`run_simulation`).
+
+    Returns:
+        The :class:`SweepResult`, rows sorted by run number.
+
+    Raises:
+        SweepInterrupted: On Ctrl-C, with the finished runs.
+        ParameterError: If ``workers`` < 1, or the scheduler cannot be reached.
+        ResourceLimitError: If the sweep is too large for the limits (see :func:`check_size`).
+        InvalidGainError: If a gain is out of range (see :func:`check`).
+        UrdfError: If the URDF cannot be loaded.
+    """
+    run_one = runner if runner is not None else run_simulation
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1
+    ):
+        raise ParameterError("workers", workers, "an integer >= 1")
+    if scheduler is None:
+        check_size(config, workers, runner=run_one)
+    check(config)
+    tasks = config.tasks()
+    result = SweepResult(config)
+    if scheduler is not None:
+        backend, stream = "dask", _run_dask(run_one, config, tasks, scheduler, result)
+    else:
+        count = min(int(workers) if workers else default_workers(), max(1, len(tasks)))
+        result.workers = count
+        if count == 1:
+            backend, stream = "serial", (_execute(run_one, config, task) for task in tasks)
+        else:
+            backend, stream = "processes", _run_pool(run_one, config, tasks, count)
+    result.backend = backend
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), unit="run", desc=config.name, smoothing=0.05)
+    by_run = {task.run: task for task in tasks}
+    started = time.perf_counter()
+    try:
+        for run, output in stream:
+            task = by_run[run]
+            (result.nominal if task.sample == NOMINAL else result.rows).append(output.row)
+            result.wall_times[run] = output.wall_time
+            if output.trajectory is not None:
+                result.trajectories[run] = output.trajectory
+            if bar is not None:
+                bar.update(1)
+    except KeyboardInterrupt:
+        result.interrupted = True
+        close = getattr(stream, "close", None)
+        try:
+            if close is not None:
+                close()  # runs the generators' cleanup: cancel the rest, stop the workers
+        except KeyboardInterrupt:  # a second Ctrl-C while the workers stop: the same request
+            pass
+        raise SweepInterrupted(_finish(result, started, bar)) from None
+    return _finish(result, started, bar)
+
+
+def _finish(result: SweepResult, started: float, bar: Any) -> SweepResult:
+    result.elapsed = time.perf_counter() - started
+    if bar is not None:
+        bar.close()
+    result.rows.sort(key=lambda row: row["run"])
+    result.nominal.sort(key=lambda row: row["point"])
+    logger.info(
+        "sweep %s: %d runs in %.2f s (%.2f runs/s, %s, %d workers)%s",
+        result.config.name,
+        result.runs,
+        result.elapsed,
+        result.throughput,
+        result.backend,
+        result.workers,
+        " - interrupted" if result.interrupted else "",
+    )
+    return result
+
+
+def _run_pool(
+    runner: Runner, config: SweepConfig, tasks: list[SweepTask], workers: int
+) -> Iterator[tuple[int, RunOutput]]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from ..io import deferred_interrupts
+
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
+    finished = False
+    try:
+        futures = [pool.submit(_execute, runner, config, task) for task in tasks]
+        for future in as_completed(futures):
+            yield future.result()
+        finished = True
+    finally:
+        with deferred_interrupts():
+            if finished:
+                pool.shutdown(wait=True)
+            else:
+                _stop_pool(pool)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel the runs not started, kill the workers (they ignore SIGTERM) and reap them.
+
+    A run in progress is lost either way; waiting for it could take as long as the run. The
+    runs are cancelled by the pool itself (``shutdown(cancel_futures=True)``): a future
+    cancelled from outside stays among the pool's pending work, and when the killed workers
+    break the pool, Python 3.11 fails on it (``InvalidStateError`` in the pool's thread).
+    """
+    # What is needed below, taken before shutdown() drops the pool's references to it.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    kill = getattr(pool, "kill_workers", None)  # Python 3.14
+    if kill is not None:
+        kill()
+    for process in processes:
+        with contextlib.suppress(Exception):  # already gone
+            process.kill()
+    for process in processes:
+        process.join(timeout=10)
+    # A worker killed while it was sending a result (a kept trajectory is large) leaves half a
+    # message in the result pipe, and the pool's manager thread would wait for the rest
+    # forever (and the interpreter with it, at exit). With the workers gone, ours is the last
+    # write end of that pipe: closing it turns the wait into an end of file, which the pool
+    # handles as a broken pool.
+    if writer is not None:
+        with contextlib.suppress(OSError):
+            writer.close()
+    if manager is not None:
+        manager.join(timeout=30)
+
+
+def _run_dask(
+    runner: Runner,
+    config: SweepConfig,
+    tasks: list[SweepTask],
+    scheduler: Any,
+    result: SweepResult,
+) -> Iterator[tuple[int, RunOutput]]:
+    from distributed import Client, as_completed
+
+    own = not isinstance(scheduler, Client)
+    if own:
+        try:
+            client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ParameterError(
+                "scheduler",
+                scheduler,
+                "the address of a reachable Dask scheduler, tcp://HOST:PORT",
+                hint=f"is 'dask scheduler' running there? ({type(err).__name__}: {err})",
+            ) from None
+    else:
+        client = scheduler
+    try:
+        result.workers = max(1, sum(client.nthreads().values()))
+        check_size(config, result.workers, local=False, runner=runner)
+        futures = client.map(
+            _execute, [runner] * len(tasks), [config] * len(tasks), tasks, pure=False
+        )
+        try:
+            for _, value in as_completed(futures, with_results=True):
+                yield value
+        finally:
+            client.cancel(futures)
+    finally:
+        if own:
+            client.close()

@@ -1,0 +1,217 @@
+"""One run of a sweep: the uncertainty drawn for its task, the run derived from the sweep's base
+run, and the row of numbers sent back (:func:`run_simulation`, the default runner)."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import SimulationDiverged
+from ..models.base import FloatArray
+from .config import NOMINAL, SweepConfig, SweepTask
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """What a runner sends back for one task.
+
+    Attributes:
+        row: Flat summary of the run (str, int, float and bool values only).
+        wall_time: Time the run took in [s] (not part of the row: rows are reproducible).
+        trajectory: The run's arrays, when :attr:`SweepConfig.keep_trajectories` asks for them.
+    """
+
+    row: dict[str, Any]
+    wall_time: float = 0.0
+    trajectory: dict[str, FloatArray] | None = None
+
+
+Runner = Callable[[SweepConfig, SweepTask], RunOutput]
+
+
+_local = threading.local()
+
+
+def models_of(config: SweepConfig) -> tuple[Any, Any]:
+    """The nominal plant and the controller's nominal model, built once per thread."""
+    key = (config.urdf, config.package_dirs, config.controller_model)
+    cache = getattr(_local, "models", None)
+    if cache is None:
+        cache = _local.models = {}
+    if key not in cache:
+        from ..descriptions.resources import PAPER_URDF
+        from ..models import PaperModel, PinocchioModel
+
+        plant = PinocchioModel.from_urdf(
+            config.urdf or PAPER_URDF, package_dirs=list(config.package_dirs) or None
+        )
+        nominal = PaperModel("corrected") if config.controller_model == "closed-form" else plant
+        cache.clear()  # one configuration per sweep; do not grow without bound
+        cache[key] = (plant, nominal)
+    return cache[key]
+
+
+@dataclass(frozen=True)
+class SineDisturbance:
+    """d_i(t) = amplitude_i sin(omega_i t + phase_i) in [N m] (picklable)."""
+
+    amplitude: tuple[float, ...]
+    omega: tuple[float, ...]
+    phase: tuple[float, ...]
+
+    def __call__(self, t: float) -> FloatArray:
+        return np.asarray(self.amplitude) * np.sin(
+            np.asarray(self.omega) * t + np.asarray(self.phase)
+        )
+
+
+@dataclass(frozen=True)
+class Draw:
+    """The uncertainty of one run, drawn from its seed.
+
+    Attributes:
+        mass_scale: Factor per body of the plant.
+        noise_seed: Seed of the measurement noise (None: no noise).
+        disturbance: The disturbance torque, or None.
+    """
+
+    mass_scale: tuple[float, ...]
+    noise_seed: int | None
+    disturbance: SineDisturbance | None
+
+
+def draw(config: SweepConfig, task: SweepTask, bodies: int, nv: int) -> Draw:
+    """The uncertainty of ``task``: nominal for the nominal run, else seeded draws.
+
+    The draws are made in a fixed order from :meth:`SweepTask.rng`, so they do not depend on
+    what else is drawn or where the run executes.
+    """
+    if task.sample == NOMINAL:
+        return Draw((1.0,) * bodies, None, None)
+    rng = task.rng(config.seed)
+    low, high = config.mass_scale
+    scale = rng.uniform(low, high, bodies)
+    noise_seed = int(rng.integers(0, 2**63 - 1))
+    amplitude = rng.uniform(*config.disturbance, nv)
+    omega = rng.uniform(*config.disturbance_omega, nv)
+    phase = rng.uniform(0.0, 2.0 * np.pi, nv)
+    disturbance = None
+    if np.any(amplitude > 0):
+        disturbance = SineDisturbance(
+            tuple(amplitude.tolist()), tuple(omega.tolist()), tuple(phase.tolist())
+        )
+    return Draw(tuple(scale.tolist()), noise_seed if config.noise > 0 else None, disturbance)
+
+
+def build_controller(config: SweepConfig, model: Any, gains: Mapping[str, Any]) -> Any:
+    """The configured controller on ``model`` with the base gains overridden by ``gains``."""
+    from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
+
+    values = {**config.gains, **dict(gains)}
+    if config.controller == "tsmc":
+        return TSMC(model, law=config.law, **values)
+    if config.controller == "tsmc-discontinuous":
+        return DiscontinuousTSMC(model, law=config.law, **values)
+    return ComputedTorque(model, **values)
+
+
+def build_reference(config: SweepConfig, model: Any) -> Any:
+    """The configured :class:`~tsmc_pin.Sinusoid`; unset parameters from the arm's default."""
+    from ..references import Sinusoid
+
+    if config.urdf is None:
+        base = Sinusoid(0.2, 2.0, 2.0)  # the paper's q_d = 0.2 + 2 sin(2 t)
+    else:
+        from ..references import default_reference
+
+        base = default_reference(model)
+    given = {
+        name: getattr(config, name)
+        for name in ("offset", "amplitude", "omega", "phase")
+        if getattr(config, name) is not None
+    }
+    return dataclasses.replace(base, **given) if given else base
+
+
+def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
+    """The default runner: simulate one task and summarize it.
+
+    The row holds ``run``, ``point``, ``sample``, the grid point's gains, ``mass_scale_<body>``,
+    ``disturbance_<joint>`` (amplitude), ``status`` (``"ok"`` or ``"diverged"``), ``iae``
+    (summed over the joints) and ``iae_<joint>`` in [rad s], ``max_abs_e`` and
+    ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
+    A diverged run has infinite ``iae`` and ``max_abs_e``.
+    """
+    from ..simulation import simulate
+
+    started = time.perf_counter()
+    plant_nominal, model = models_of(config)
+    bodies, nv = len(plant_nominal.body_names), plant_nominal.nv
+    uncertainty = draw(config, task, bodies, nv)
+    plant = (
+        plant_nominal
+        if task.sample == NOMINAL
+        else plant_nominal.with_mass_scale(
+            uncertainty.mass_scale, scale_inertia=config.scale_inertia
+        )
+    )
+    controller = build_controller(config, model, dict(task.gains))
+    reference = build_reference(config, plant_nominal)
+    status = "ok"
+    try:
+        result = simulate(
+            plant,
+            controller,
+            reference,
+            config.duration,
+            config.dt,
+            noise=config.noise if uncertainty.noise_seed is not None else 0.0,
+            seed=uncertainty.noise_seed,
+            disturbance=uncertainty.disturbance,
+            torque_limits=config.torque_limits,
+            integrator=config.integrator,  # type: ignore[arg-type]
+            q0=config.q0,
+            v0=config.v0,
+        )
+    except SimulationDiverged as err:
+        status = "diverged"
+        result = err.result
+    joints = _names(plant.joint_names, nv, "dof")
+    row: dict[str, Any] = {"run": task.run, "point": task.point, "sample": task.sample}
+    row.update(dict(task.gains))
+    for body, factor in zip(_names(plant.body_names, bodies, "body"), uncertainty.mass_scale):
+        row[f"mass_scale_{body}"] = factor
+    amplitudes = uncertainty.disturbance.amplitude if uncertainty.disturbance else (0.0,) * nv
+    for joint, amplitude in zip(joints, amplitudes):
+        row[f"disturbance_{joint}"] = amplitude
+    row["status"] = status
+    if status == "ok":
+        iae = result.iae()
+        max_e = np.max(np.abs(result.e), axis=0)
+        torque = float(np.max(result.torque_max()))
+    else:
+        iae = max_e = np.full(nv, np.inf)
+        torque = math.inf
+    row["iae"] = float(np.sum(iae))
+    row.update({f"iae_{j}": float(x) for j, x in zip(joints, iae)})
+    row["max_abs_e"] = float(np.max(max_e))
+    row.update({f"max_abs_e_{j}": float(x) for j, x in zip(joints, max_e)})
+    row["torque_max"] = torque
+    trajectory = None
+    if config.keep_trajectories and result is not None:
+        trajectory = {name: getattr(result, name) for name in ("t", "q", "e", "tau")}
+    return RunOutput(row, time.perf_counter() - started, trajectory)
+
+
+def _names(names: Sequence[str], count: int, prefix: str) -> list[str]:
+    return list(names) if len(names) == count else [f"{prefix}{i + 1}" for i in range(count)]
