@@ -51,7 +51,7 @@ def test_run_carries_assumptions_and_both_controller_models_agree():
         ({"mass_scale": [1.1, 0.0, 1.0]}, "mass_scale"),
         ({"noise": -1.0}, "noise"),
         ({"q0": [0.0, 0.0]}, "q0"),
-        ({"gains": {"kp": 1.0}}, "gains"),
+        ({"gains": {"kp": 1.0}}, "gains 'kp'"),
     ],
 )
 def test_bad_scenarios_are_refused(changes, name):

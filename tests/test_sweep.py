@@ -351,7 +351,7 @@ def test_cli_bad_config_is_exit_2(tmp_path, capsys):
 def test_reference_defaults_per_arm():
     import tsmc_pin as tp
     from tsmc_pin.references.arm import default_reference
-    from tsmc_pin.sweep.runs import build_reference
+    from tsmc_pin.sweep.runs import sweep_reference as build_reference
 
     paper = build_reference(SweepConfig(), None)
     assert (paper.offset, paper.amplitude, paper.omega, paper.phase) == (0.2, 2.0, 2.0, 0.0)

@@ -128,13 +128,20 @@ class ControllerSpec:
     def check_gain_names(self, names: Any, where: str = "gain") -> None:
         """Refuse names that are not gains of this controller.
 
+        Args:
+            names: Gain names, or a mapping of them to values (then the error shows the value).
+            where: What the names are, for the error (``"gain"``, ``"grid"``).
+
         Raises:
-            ParameterError: Naming the first unknown gains and the allowed ones.
+            ParameterError: Naming the first unknown gain (``gain 'k1' = 3``) and the allowed
+                ones.
         """
-        unknown = sorted(set(names) - set(self.gain_names))
+        unknown = [name for name in names if name not in self.gain_names]
         if unknown:
+            name = unknown[0]
+            value = names[name] if isinstance(names, Mapping) else name
             raise ParameterError(
-                where, unknown, f"gains of {self.name}: {', '.join(self.gain_names)}"
+                f"{where} {name!r}", value, f"gains of {self.name}: {', '.join(self.gain_names)}"
             )
 
     def check_law(self, law: str | None, where: str = "law") -> None:

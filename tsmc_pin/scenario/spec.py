@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .. import simulation
 from .._validation import as_finite, check_range
 from ..controllers import controller_spec
@@ -41,7 +43,7 @@ from ..descriptions.resources import PAPER_URDF
 from ..errors import InvalidGainError, ParameterError, TsmcPinError
 from ..models import PaperModel, PinocchioModel
 from ..models.base import DynamicsModel
-from ..references import PAPER_REFERENCE, Sinusoid
+from ..references import PAPER_REFERENCE, Reference, Sinusoid
 from ..references.arm import default_reference
 from ..references.checks import check_reference_limits, check_reference_torques
 from ..result import Result
@@ -90,7 +92,9 @@ class Scenario:
             the preset's.
         reference: The reference's parameters: ``offset``, ``amplitude``, ``omega``, ``phase`` of
             a :class:`~tsmc_pin.Sinusoid`, or a table with a ``kind`` of
-            :data:`tsmc_pin.references.REFERENCES`; None: the preset's.
+            :data:`tsmc_pin.references.REFERENCES`, or a built
+            :class:`~tsmc_pin.references.Reference`; None: the preset's. Any but the paper
+            preset's own is checked against the joint limits (:attr:`reference_limits`).
         reference_limits: ``"refuse"`` or ``"clip"`` a reference that leaves the joint limits.
         duration: Simulated time in [s]; None: the preset's.
         dt: Step and control period in [s].
@@ -119,7 +123,7 @@ class Scenario:
     law: str | None = "derived"
     gains: Mapping[str, Any] = field(default_factory=dict)
     controller_model: str | None = None
-    reference: Mapping[str, Any] | None = None
+    reference: Mapping[str, Any] | Reference | None = None
     reference_limits: str = "refuse"
     duration: float | None = None
     dt: float = 1e-3
@@ -286,6 +290,19 @@ class Scenario:
             if self.preset == "paper":
                 return PAPER_REFERENCE
             return default_reference(model)
+        if isinstance(self.reference, Reference):
+            try:
+                np.broadcast_to(np.asarray(self.reference(0.0)[0], dtype=np.float64), (model.nv,))
+            except ValueError:
+                raise ParameterError(
+                    "reference", self.reference, f"scalars or {model.nv} values per parameter"
+                ) from None
+            return check_reference_limits(
+                model,
+                self.reference,
+                duration,
+                mode=self.reference_limits,  # type: ignore[arg-type]
+            )
         table = dict(self.reference)
         if "kind" in table:
             from ..references import build_reference

@@ -14,18 +14,14 @@ from typing import Any
 import numpy as np
 
 from .. import schema
+from ..controllers import all_gains, controller_spec
 from ..errors import ParameterError
+from ..outputs import check_file_name
+from ..scenario import Scenario
+from ..simulation import MAX_NOISE
 
 logger = logging.getLogger(__name__)
 
-#: Controllers a sweep can build, with the gains each accepts.
-CONTROLLER_GAINS: dict[str, tuple[str, ...]] = {
-    "tsmc": ("beta", "gamma", "k1", "k2", "rho"),
-    "tsmc-discontinuous": ("beta", "gamma", "k"),
-    "ctc": ("kp", "kd"),
-}
-#: Models the controller can compute its law on.
-CONTROLLER_MODELS: tuple[str, ...] = ("pinocchio", "closed-form")
 #: Percentiles reported by :meth:`SweepResult.summary`.
 PERCENTILES: tuple[float, ...] = (50.0, 90.0, 95.0, 99.0)
 #: How long to try to reach a Dask scheduler before giving up.
@@ -77,7 +73,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
 def _schema() -> dict[str, Any]:
     """The JSON Schema of a sweep file (:mod:`tsmc_pin.schema`)."""
     tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in _TABLES.items()}
-    tables["controller"].update({gain: schema.NUMBERS for gain in sorted(_all_gains())})
+    tables["controller"].update({gain.name: schema.NUMBERS for gain in all_gains()})
     return schema.table_schema(
         tables, open_tables={"gains": schema.NUMBERS, "grid": schema.NUMBERS}
     )
@@ -128,7 +124,8 @@ class SweepConfig:
             plain file name (see :func:`tsmc_pin.outputs.check_file_name`).
         urdf: URDF of the arm, or None for the paper's 3-DOF arm.
         package_dirs: Folders holding the packages of ``package://`` URIs.
-        controller: ``"tsmc"``, ``"tsmc-discontinuous"`` or ``"ctc"``.
+        controller: A registered controller (:data:`tsmc_pin.controllers.CONTROLLERS`:
+            ``"tsmc"``, ``"tsmc-discontinuous"``, ``"ctc"``).
         controller_model: ``"pinocchio"`` (any arm) or ``"closed-form"`` (eq. 19; paper arm only)
             for the nominal model the law is computed on. The plant is always Pinocchio.
         law: ``"derived"`` or ``"printed"`` form of the TSMC's |ė| term.
@@ -139,7 +136,7 @@ class SweepConfig:
         seed: Root seed of every draw.
         duration: Simulated time per run in [s].
         dt: Step (control period) in [s].
-        integrator: ``"rk4"`` or ``"euler"``.
+        integrator: One of :data:`tsmc_pin.simulation.INTEGRATORS`.
         torque_limits: Largest |tau| in [N m], or None.
         q0: Initial joint positions in [rad] (a scalar or one per joint), or None to start on
             the reference.
@@ -192,42 +189,18 @@ class SweepConfig:
     keep_trajectories: bool = False
 
     def __post_init__(self) -> None:
-        from ..outputs import check_file_name
-
         set_ = object.__setattr__
         check_file_name("name", self.name)  # it names the default output folder
-        if self.controller not in CONTROLLER_GAINS:
-            raise ParameterError("controller", self.controller, " or ".join(CONTROLLER_GAINS))
-        if self.controller_model not in CONTROLLER_MODELS:
-            raise ParameterError(
-                "controller_model", self.controller_model, " or ".join(CONTROLLER_MODELS)
-            )
-        if self.controller_model == "closed-form" and self.urdf is not None:
-            raise ParameterError(
-                "controller_model",
-                self.controller_model,
-                "'pinocchio' for a URDF other than the paper arm (the closed form is the "
-                "paper's 3-DOF arm only)",
-            )
-        if self.law not in ("derived", "printed"):
-            raise ParameterError("law", self.law, "'derived' or 'printed'")
-        if self.integrator not in ("rk4", "euler"):
-            raise ParameterError("integrator", self.integrator, "'rk4' or 'euler'")
-        allowed = CONTROLLER_GAINS[self.controller]
-        gains = {}
-        for key, value in dict(self.gains).items():
-            if key not in allowed:
-                raise ParameterError(
-                    f"gain {key!r}", value, f"a gain of {self.controller}: {', '.join(allowed)}"
-                )
-            gains[key] = tuple(value) if isinstance(value, (list, tuple)) else float(value)
+        spec = controller_spec(self.controller)
+        spec.check_gain_names(self.gains, "gain")
+        spec.check_gain_names(self.grid, "grid")
+        gains = {
+            key: tuple(value) if isinstance(value, (list, tuple)) else float(value)
+            for key, value in dict(self.gains).items()
+        }
         set_(self, "gains", gains)
         grid = {}
         for key, values in dict(self.grid).items():
-            if key not in allowed:
-                raise ParameterError(
-                    f"grid {key!r}", values, f"a gain of {self.controller}: {', '.join(allowed)}"
-                )
             if _is_number(values):
                 values = (values,)
             if not isinstance(values, (list, tuple)) or not all(_is_number(v) for v in values):
@@ -263,8 +236,6 @@ class SweepConfig:
             if numbers is not None and not np.all(np.isfinite(numbers)):
                 raise ParameterError(name, value, "finite numbers")
         set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
-        from ..simulation import MAX_NOISE
-
         if not _is_number(self.noise) or not (0 <= self.noise <= MAX_NOISE):
             raise ParameterError("noise", self.noise, f"a number in [0, {MAX_NOISE:g}]")
         set_(self, "noise", float(self.noise))
@@ -277,6 +248,37 @@ class SweepConfig:
         set_(self, "package_dirs", tuple(str(p) for p in self.package_dirs))
         if self.urdf is not None:
             set_(self, "urdf", str(self.urdf))
+        self.scenario().resolved_controller_model()  # the checks a run shares with simulate
+
+    def scenario(self) -> Scenario:
+        """The sweep's nominal run as a :class:`~tsmc_pin.scenario.Scenario`: the base gains,
+        unit mass factors, no noise and no disturbance (each task perturbs it, see
+        :func:`tsmc_pin.sweep.runs.run_simulation`).
+
+        Its reference is the preset's; :func:`tsmc_pin.sweep.runs.base_run` replaces it by the
+        sweep's sinusoid and starts the run on the reference unless :attr:`q0` / :attr:`v0`
+        are given.
+        """
+        spec = controller_spec(self.controller)
+        return Scenario(
+            urdf=self.urdf,
+            package_dirs=self.package_dirs,
+            controller=self.controller,
+            law=self.law,
+            gains={**spec.default_gains(), **self.gains},
+            controller_model=self.controller_model,
+            duration=self.duration,
+            dt=self.dt,
+            integrator=self.integrator,
+            torque_limits=self.torque_limits,
+            torque_check="off",  # saturation is what a sweep with torque limits studies
+            q0=self.q0,
+            v0=self.v0,
+            mass_scale=1.0,
+            scale_inertia=self.scale_inertia,
+            noise=0.0,
+            preset="paper" if self.urdf is None else "arm",
+        )
 
     # Shape of the sweep.
 
@@ -387,10 +389,6 @@ class SweepConfig:
 
         source = Path(path).expanduser()
         return cls.from_dict(read_toml(source), base_dir=source.parent)
-
-
-def _all_gains() -> set[str]:
-    return {g for gains in CONTROLLER_GAINS.values() for g in gains}
 
 
 @dataclass(frozen=True)

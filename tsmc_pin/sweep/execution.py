@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ParameterError, RunInterrupted
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
 from .result import SweepResult
-from .runs import Runner, RunOutput, build_controller, build_reference, models_of, run_simulation
+from .runs import Runner, RunOutput, base_run, build_controller, run_simulation
 
 logger = logging.getLogger(__name__)
 
@@ -88,19 +88,13 @@ def check(config: SweepConfig) -> None:
         InvalidGainError: If a gain of the base gains or of a grid point is out of range.
         ParameterError: If the reference does not fit the arm.
     """
-    plant, model = models_of(config)
+    base = base_run(config)  # the arm, the reference (checked) and the base controller
+    model = base.controller.model
     first = {name: values[0] for name, values in config.grid.items()}  # the first point
     build_controller(config, model, first)
     for name, values in config.grid.items():
         for value in values[1:]:
             build_controller(config, model, {**first, name: value})
-    reference = build_reference(config, plant)
-    try:
-        np.broadcast_to(np.asarray(reference(0.0)[0], dtype=np.float64), (plant.nv,))
-    except ValueError:
-        raise ParameterError(
-            "reference", reference, f"scalars or {plant.nv} values per parameter"
-        ) from None
 
 
 def check_size(
@@ -132,7 +126,7 @@ def check_size(
     from .. import bounds
     from ..simulation import check_run_size
 
-    plant, _ = models_of(config)
+    plant = config.scenario().load_model()
     check_run_size(plant.nq, plant.nv, config.duration, config.dt)
     runs = config.run_count
     count = int(workers) if workers else default_workers()

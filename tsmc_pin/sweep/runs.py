@@ -4,6 +4,7 @@ run, and the row of numbers sent back (:func:`run_simulation`, the default runne
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import threading
@@ -14,8 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers import Controller, controller_spec
 from ..errors import SimulationDiverged
-from ..models.base import FloatArray
+from ..models.base import DynamicsModel, FloatArray
+from ..references import PAPER_REFERENCE, Sinusoid, default_reference
+from ..scenario import Run
 from .config import NOMINAL, SweepConfig, SweepTask
 
 logger = logging.getLogger(__name__)
@@ -42,22 +46,33 @@ Runner = Callable[[SweepConfig, SweepTask], RunOutput]
 _local = threading.local()
 
 
-def models_of(config: SweepConfig) -> tuple[Any, Any]:
-    """The nominal plant and the controller's nominal model, built once per thread."""
-    key = (config.urdf, config.package_dirs, config.controller_model)
-    cache = getattr(_local, "models", None)
-    if cache is None:
-        cache = _local.models = {}
-    if key not in cache:
-        from ..descriptions.resources import PAPER_URDF
-        from ..models import PaperModel, PinocchioModel
+def base_run(config: SweepConfig) -> Run:
+    """The sweep's nominal run, built once per thread from :meth:`SweepConfig.scenario`.
 
-        plant = PinocchioModel.from_urdf(
-            config.urdf or PAPER_URDF, package_dirs=list(config.package_dirs) or None
-        )
-        nominal = PaperModel("corrected") if config.controller_model == "closed-form" else plant
+    Its reference is :func:`sweep_reference`; it starts on the reference unless the sweep
+    gives ``q0`` / ``v0``. Every task derives its run from this one (:func:`task_run`).
+
+    Raises:
+        UrdfError: If the description cannot be loaded.
+        ParameterError: If the reference leaves the joint limits, or a value is refused.
+    """
+    key = json.dumps(config.to_dict(), sort_keys=True, default=str)
+    cache = getattr(_local, "runs", None)
+    if cache is None:
+        cache = _local.runs = {}
+    if key not in cache:
+        scenario = config.scenario()
+        model = scenario.load_model()
+        run = scenario.replace(reference=sweep_reference(config, model)).build(model)
+        if config.q0 is None or config.v0 is None:  # start on the reference
+            run = run.replace(
+                options=run.options.replace(
+                    q0=run.options.q0 if config.q0 is not None else None,
+                    v0=run.options.v0 if config.v0 is not None else None,
+                )
+            )
         cache.clear()  # one configuration per sweep; do not grow without bound
-        cache[key] = (plant, nominal)
+        cache[key] = run
     return cache[key]
 
 
@@ -113,27 +128,20 @@ def draw(config: SweepConfig, task: SweepTask, bodies: int, nv: int) -> Draw:
     return Draw(tuple(scale.tolist()), noise_seed if config.noise > 0 else None, disturbance)
 
 
-def build_controller(config: SweepConfig, model: Any, gains: Mapping[str, Any]) -> Any:
+def build_controller(
+    config: SweepConfig, model: DynamicsModel, gains: Mapping[str, Any]
+) -> Controller:
     """The configured controller on ``model`` with the base gains overridden by ``gains``."""
-    from ..controllers import TSMC, ComputedTorque, DiscontinuousTSMC
-
-    values = {**config.gains, **dict(gains)}
-    if config.controller == "tsmc":
-        return TSMC(model, law=config.law, **values)
-    if config.controller == "tsmc-discontinuous":
-        return DiscontinuousTSMC(model, law=config.law, **values)
-    return ComputedTorque(model, **values)
+    spec = controller_spec(config.controller)
+    return spec.build(model, {**config.gains, **dict(gains)}, config.law if spec.laws else None)
 
 
-def build_reference(config: SweepConfig, model: Any) -> Any:
-    """The configured :class:`~tsmc_pin.Sinusoid`; unset parameters from the arm's default."""
-    from ..references import Sinusoid
-
-    if config.urdf is None:
-        base = Sinusoid(0.2, 2.0, 2.0)  # the paper's q_d = 0.2 + 2 sin(2 t)
+def sweep_reference(config: SweepConfig, model: DynamicsModel | None) -> Sinusoid:
+    """The configured :class:`~tsmc_pin.Sinusoid`; unset parameters from the arm's default
+    (the paper's ``0.2 + 2 sin 2t`` on the paper arm, ``model`` None or not)."""
+    if config.urdf is None or model is None:
+        base = PAPER_REFERENCE
     else:
-        from ..references import default_reference
-
         base = default_reference(model)
     given = {
         name: getattr(config, name)
@@ -141,6 +149,28 @@ def build_reference(config: SweepConfig, model: Any) -> Any:
         if getattr(config, name) is not None
     }
     return dataclasses.replace(base, **given) if given else base
+
+
+def task_run(config: SweepConfig, task: SweepTask, uncertainty: Draw) -> Run:
+    """The run of ``task``: the base run with its plant, gains, noise and disturbance."""
+    base = base_run(config)
+    run = base
+    if task.sample != NOMINAL:
+        plant = base.model.with_mass_scale(
+            uncertainty.mass_scale, scale_inertia=config.scale_inertia
+        )
+        noise = config.noise if uncertainty.noise_seed is not None else 0.0
+        run = run.replace(
+            plant=plant,
+            mass_scale=uncertainty.mass_scale,
+            disturbance=uncertainty.disturbance,
+            options=base.options.replace(noise=noise, seed=uncertainty.noise_seed),
+        )
+    if task.gains:
+        run = run.replace(
+            controller=build_controller(config, base.controller.model, dict(task.gains))
+        )
+    return run
 
 
 def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
@@ -152,37 +182,16 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
     A diverged run has infinite ``iae`` and ``max_abs_e``.
     """
-    from ..simulation import simulate
-
     started = time.perf_counter()
-    plant_nominal, model = models_of(config)
+    base = base_run(config)
+    plant_nominal = base.model
     bodies, nv = len(plant_nominal.body_names), plant_nominal.nv
     uncertainty = draw(config, task, bodies, nv)
-    plant = (
-        plant_nominal
-        if task.sample == NOMINAL
-        else plant_nominal.with_mass_scale(
-            uncertainty.mass_scale, scale_inertia=config.scale_inertia
-        )
-    )
-    controller = build_controller(config, model, dict(task.gains))
-    reference = build_reference(config, plant_nominal)
+    run = task_run(config, task, uncertainty)
+    plant = run.plant
     status = "ok"
     try:
-        result = simulate(
-            plant,
-            controller,
-            reference,
-            config.duration,
-            config.dt,
-            noise=config.noise if uncertainty.noise_seed is not None else 0.0,
-            seed=uncertainty.noise_seed,
-            disturbance=uncertainty.disturbance,
-            torque_limits=config.torque_limits,
-            integrator=config.integrator,  # type: ignore[arg-type]
-            q0=config.q0,
-            v0=config.v0,
-        )
+        result = run.simulate()
     except SimulationDiverged as err:
         status = "diverged"
         result = err.result
