@@ -427,3 +427,32 @@ def test_initial_state_reaches_the_simulation():
 def test_bad_initial_state_is_refused(value):
     with pytest.raises(ParameterError):
         SweepConfig(q0=value)
+
+
+@pytest.mark.parametrize("urdf", [None, "examples/planar_2dof.urdf"])
+def test_the_nominal_run_is_the_run_simulate_makes(urdf):
+    """Same arm, defaults, gains and reference: the sweep's nominal row equals a Scenario's run."""
+    import tsmc_pin as tp
+    from tsmc_pin.scenario import Scenario
+
+    path = None if urdf is None else str(tp.urdf_dir() / urdf)
+    config = SweepConfig(urdf=path, samples=0, duration=1.0, amplitude=0.1)
+    row = run_sweep(config, workers=1).nominal[0]
+    model = tp.PinocchioModel.from_urdf(path or tp.PAPER_URDF)
+    from tsmc_pin.sweep.runs import sweep_reference
+
+    scenario = Scenario(
+        urdf=path,
+        preset="paper" if path is None else "arm",
+        controller_model="pinocchio",
+        reference=sweep_reference(config, model),
+        duration=1.0,
+        mass_scale=1.0,
+        noise=0.0,
+    )
+    run = scenario.build()
+    result = run.replace(options=run.options.replace(q0=None, v0=None)).simulate()
+    assert row["sample"] == -1
+    assert row["iae"] == pytest.approx(float(np.sum(result.iae())), rel=1e-12)
+    if path is not None:  # the arm defaults, not the paper's gains
+        assert run.controller.parameters()["k1"] == pytest.approx(300.0)

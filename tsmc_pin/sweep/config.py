@@ -130,7 +130,9 @@ class SweepConfig:
             for the nominal model the law is computed on. The plant is always Pinocchio.
         law: ``"derived"`` or ``"printed"`` form of the TSMC's |ė| term.
         gains: Base gains, by name (scalar or one value per joint); unset gains take the
-            controller's defaults (the paper's for TSMC).
+            controller's defaults as ``simulate`` does: the paper's on the paper arm, its
+            ``arm_gains`` on any other (TSMC: β 0.5, k1 = k2 = 300; see
+            :mod:`tsmc_pin.scenario.defaults`).
         grid: Gain name -> values; the sweep runs every combination (empty: the base gains only).
         samples: Monte Carlo samples per grid point, >= 0.
         seed: Root seed of every draw.
@@ -259,13 +261,12 @@ class SweepConfig:
         sweep's sinusoid and starts the run on the reference unless :attr:`q0` / :attr:`v0`
         are given.
         """
-        spec = controller_spec(self.controller)
         return Scenario(
             urdf=self.urdf,
             package_dirs=self.package_dirs,
             controller=self.controller,
             law=self.law,
-            gains={**spec.default_gains(), **self.gains},
+            gains=dict(self.gains),  # unset: the preset's (paper or arm defaults)
             controller_model=self.controller_model,
             duration=self.duration,
             dt=self.dt,

@@ -133,7 +133,8 @@ def build_controller(
 ) -> Controller:
     """The configured controller on ``model`` with the base gains overridden by ``gains``."""
     spec = controller_spec(config.controller)
-    return spec.build(model, {**config.gains, **dict(gains)}, config.law if spec.laws else None)
+    law = config.law if spec.laws else None
+    return spec.build(model, {**config.gains, **dict(gains)}, law, arm=config.urdf is not None)
 
 
 def sweep_reference(config: SweepConfig, model: DynamicsModel | None) -> Sinusoid:
