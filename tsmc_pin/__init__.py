@@ -14,6 +14,7 @@ Typical use::
 
 from __future__ import annotations
 
+from ._version import __version__
 from .controllers import TSMC, ComputedTorque, Controller, DiscontinuousTSMC, reaching_law_residual
 from .descriptions.resources import PAPER_URDF, urdf_dir
 from .descriptions.visuals import mesh_references
@@ -75,8 +76,6 @@ from .viz import (
     export_html,
     export_result_html,
 )
-
-__version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_GAINS",

@@ -33,7 +33,7 @@ def enabled(jit: bool | None = None) -> bool:
     return laws() is not None
 
 
-def laws() -> dict[str, Callable[..., None]] | None:
+def laws() -> dict[str, Callable[..., Any]] | None:
     """The compiled functions by name (``"tsm"``, ``"ctc"``: control laws;
     ``"paper_inverse"``: the closed form's inverse dynamics), or None without numba."""
     global _laws, _failed

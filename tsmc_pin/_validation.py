@@ -6,11 +6,9 @@ import math
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from ._types import FloatArray
 from .errors import InvalidGainError, ParameterError
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def as_vector(name: str, value: Any, size: int, *, broadcast: bool = False) -> FloatArray:

@@ -46,6 +46,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from ._text import format_bytes, format_seconds
 from .errors import ParameterError, ResourceLimitError
 
 #: Environment variable that sets the memory limit.
@@ -263,30 +264,6 @@ def reading(what: str, nbytes: float, detail: str) -> Estimate:
 
 
 # Formatting and parsing.
-
-
-def format_bytes(count: float) -> str:
-    """A byte count for messages: ``512 bytes``, ``20 MiB``, ``1.5 GiB``."""
-    if not math.isfinite(count):
-        return "unlimited"
-    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
-        if count >= scale:
-            value = count / scale
-            return (
-                f"{value:.0f} {unit}" if abs(value - round(value)) < 0.05 else f"{value:.1f} {unit}"
-            )
-    return f"{count:.0f} bytes"
-
-
-def format_seconds(seconds: float) -> str:
-    """A duration for messages: ``45 s``, ``12 min``, ``3.5 h``, ``17 days``."""
-    if not math.isfinite(seconds):
-        return "unlimited"
-    for unit, scale in (("years", 365 * 86400.0), ("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
-        if seconds >= (2 * scale if unit in ("years", "days") else scale):
-            value = seconds / scale
-            return f"{value:.1f} {unit}" if value < 10 else f"{value:.3g} {unit}"
-    return f"{seconds:.3g} s"
 
 
 _SIZE_UNITS = {

@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ._text import printable
+from ._text import format_bytes, format_seconds, printable
 
 
 class TsmcPinError(Exception):
@@ -194,7 +194,6 @@ class ResourceLimitError(TsmcPinError, ValueError):
         detail: str = "",
         hint: str | None = None,
     ) -> None:
-        from .bounds import format_bytes, format_seconds
 
         self.what = what
         self.resource = resource

@@ -286,8 +286,8 @@ def deferred_interrupts() -> Iterator[None]:
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
-        for number in dict.fromkeys(pending):
-            signal.raise_signal(number)
+        for signum in dict.fromkeys(pending):  # each signal once, in order
+            signal.raise_signal(signum)
 
 
 @contextlib.contextmanager
@@ -759,10 +759,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         InputError: If the file is missing, not a regular file, too large, not UTF-8, not
             valid TOML or nested too deeply.
     """
-    try:
+    if sys.version_info >= (3, 11):
         import tomllib
-    except ModuleNotFoundError:  # Python 3.10: the same parser, as a package
-        import tomli as tomllib  # type: ignore[no-redef]
+    else:  # Python 3.10: the same parser, as a package
+        import tomli as tomllib
 
     source = Path(path).expanduser()
     data = read_input(source, what="TOML file", max_bytes=MAX_TOML_BYTES)

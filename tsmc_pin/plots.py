@@ -16,16 +16,15 @@ import math
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from .errors import ParameterError
+from .io import atomic_paths
+from .io import save_figure as save
 from .models.base import FloatArray
 from .result import Result
-
-if TYPE_CHECKING:
-    from .sweep import SweepResult
 
 logger = logging.getLogger(__name__)
 
@@ -64,7 +63,6 @@ def plot_result(
     Raises:
         OutputError: If a file cannot be written.
     """
-    from .io import atomic_paths
 
     folder = Path(directory).expanduser()
     name = title or str(result.metadata.get("controller", {}).get("name", "run"))
@@ -201,7 +199,18 @@ def _sweep_figure() -> Any:
     return fig
 
 
-def sweep_histogram(result: SweepResult, metric: str = "iae") -> Any:
+class SweepData(Protocol):
+    """What the sweep figures read of a :class:`~tsmc_pin.sweep.SweepResult` (so that this
+    module, below :mod:`tsmc_pin.sweep`, does not import it)."""
+
+    rows: list[dict[str, Any]]
+    nominal: list[dict[str, Any]]
+    config: Any  # its name, grid and points
+
+    def summary(self) -> list[dict[str, Any]]: ...
+
+
+def sweep_histogram(result: SweepData, metric: str = "iae") -> Any:
     """The histogram of ``metric`` over a sweep's Monte Carlo runs, the nominal plant and the
     worst case marked (a matplotlib Figure)."""
     fig = _sweep_figure()
@@ -225,7 +234,7 @@ def sweep_histogram(result: SweepResult, metric: str = "iae") -> Any:
     return fig
 
 
-def sweep_heatmap(result: SweepResult, metric: str = "iae", stat: str = "worst") -> Any:
+def sweep_heatmap(result: SweepData, metric: str = "iae", stat: str = "worst") -> Any:
     """``<metric>_<stat>`` over a sweep's gain grid: a heat map over two gains, a line over one.
 
     Raises:
@@ -275,6 +284,5 @@ def sweep_heatmap(result: SweepResult, metric: str = "iae", stat: str = "worst")
 
 def save_figure(fig: Any, path: str | Path) -> Path:
     """Write a figure as PNG (atomically: :func:`tsmc_pin.io.save_figure`)."""
-    from .io import save_figure as save
 
     return save(fig, Path(path).expanduser(), dpi=SWEEP_DPI)

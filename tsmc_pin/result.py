@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics
+from . import bounds, metrics
 from .errors import InputError, ParameterError
+from .io import atomic_paths, json_text, open_input, to_jsonable
 from .models.base import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -189,7 +190,6 @@ class Result:
         Raises:
             OutputError: If a file cannot be written.
         """
-        from .io import atomic_paths, json_text, to_jsonable
 
         target, sidecar = self.files(path)
         arrays = {name: getattr(self, name) for name in ARRAYS if getattr(self, name) is not None}
@@ -222,8 +222,6 @@ class Result:
                 not a result file (saying what is wrong).
             ResourceLimitError: If its arrays need more memory than the limit allows.
         """
-        from . import bounds
-        from .io import open_input
 
         source = Path(path).expanduser()
         limit = int(min(bounds.max_memory(), 2**62))
@@ -290,7 +288,6 @@ _DECODING_ERRORS = (
 
 def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dict[str, Any]]:
     """The arrays and the header of a result archive, checked before anything is decoded."""
-    from . import bounds
 
     def refuse(reason: str) -> InputError:
         return InputError(source, f"not a tsmc_pin result file ({reason})")

@@ -24,8 +24,8 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from .. import __version__
 from .._text import printable
+from .._version import __version__
 from ..errors import TsmcPinError
 from ._common import interrupted_status, stop_signals, stopped_by
 from ._stderr import CurrentStderr, native_stderr_to_log, warnings_to_log

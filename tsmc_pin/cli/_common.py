@@ -17,6 +17,7 @@ from typing import Any
 from .._text import printable
 from ..controllers import all_gains, controller_spec, controllers_with_gain
 from ..errors import ParameterError
+from ..outputs import check_outputs as check
 
 
 def positive_int(text: str) -> int:
@@ -200,7 +201,6 @@ def check_outputs(
     Raises:
         OutputError: The first output that cannot be written.
     """
-    from ..outputs import check_outputs as check
 
     where = check(outputs, inputs)
     if 1 in where.values():

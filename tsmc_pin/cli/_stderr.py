@@ -79,7 +79,7 @@ def native_stderr_to_log() -> Iterator[None]:
     the caller replaced it): then there is no terminal to protect.
     """
     try:
-        redirect = sys.stderr is sys.__stderr__ and sys.stderr.fileno() == 2
+        redirect = sys.stderr is sys.__stderr__ and sys.__stderr__.fileno() == 2
     except (AttributeError, OSError, ValueError):
         redirect = False
     if not redirect:

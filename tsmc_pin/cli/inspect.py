@@ -6,6 +6,9 @@ import argparse
 from typing import Any
 
 from .._text import printable
+from ..inspection import inspect_urdf
+from ..io import write_json
+from ..outputs import Output, describe
 from ._common import add_lock_argument, add_urdf_arguments, check_outputs, format_table
 
 
@@ -35,9 +38,6 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..inspection import inspect_urdf
-    from ..io import write_json
-    from ..outputs import Output, describe
 
     outputs = check_outputs(
         [Output.file("--json", args.json, suffixes=(".json",), stream=True)],

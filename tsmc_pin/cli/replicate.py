@@ -9,7 +9,14 @@ from typing import Any
 import numpy as np
 
 from .._text import printable
+from ..descriptions.resources import PAPER_URDF
+from ..experiments.evidence import evidence
+from ..experiments.paper import PAPER_IAE, iae_ratio, iae_spread, paper_scenario, sensitivity_study
+from ..io import write_json
+from ..outputs import describe
+from ..plots import plot_result
 from ._common import finite_float, format_table, nonnegative_int
+from .simulate import check_run_outputs
 from .view import add_html_argument, write_html
 
 
@@ -122,7 +129,6 @@ def _one_or_three(values: list[float] | None) -> Any:
 
 def build_scenario(args: argparse.Namespace) -> Any:
     """The scenario of the command line (defaults: :func:`tsmc_pin.paper_scenario`)."""
-    from ..experiments.paper import paper_scenario
 
     changes: dict[str, Any] = {"law": args.law, "seed": args.seed, "control": args.control}
     for name in ("q0", "v0", "mass_scale"):
@@ -135,11 +141,6 @@ def build_scenario(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..descriptions.resources import PAPER_URDF
-    from ..experiments.paper import PAPER_IAE, iae_ratio
-    from ..io import write_json
-    from ..outputs import describe
-    from .simulate import check_run_outputs
 
     scenario = build_scenario(args)
     outputs = check_run_outputs(args, PAPER_URDF)
@@ -194,8 +195,6 @@ def run(args: argparse.Namespace) -> int:
         path = result.save(args.save)
         print(f"\nrun saved to {printable(path)}")
     if args.plots:
-        from ..plots import plot_result
-
         paths = plot_result(result, args.plots, title="TSMC (16), paper scenario")
         print(f"\nfigures written: {', '.join(printable(p) for p in paths)}")
     write_html(args.html, result, scenario.plant())
@@ -210,7 +209,6 @@ def _gains(gains: dict[str, Any]) -> str:
 
 
 def _sensitivity(scenario: Any) -> dict[str, Any]:
-    from ..experiments.paper import PAPER_IAE, iae_spread, sensitivity_study
 
     print(
         "\nSensitivity of the IAE to the assumptions the paper leaves open "
@@ -259,7 +257,6 @@ def _sensitivity(scenario: Any) -> dict[str, Any]:
 
 
 def _evidence(scenario: Any) -> dict[str, Any]:
-    from ..experiments.evidence import evidence
 
     report = evidence(scenario)
     print(

@@ -12,8 +12,13 @@ import numpy as np
 from .._text import printable
 from .._validation import check_range
 from ..controllers import CONTROLLERS, all_gains
-from ..errors import ParameterError
+from ..errors import ParameterError, RunInterrupted, SimulationDiverged
+from ..io import write_json
+from ..outputs import Output, describe
+from ..plots import figure_paths, plot_result
+from ..result import Result
 from ..scenario import Run, Scenario, load_scenario, renamed
+from ..viz import check_replay
 from ._common import (
     add_gain_arguments,
     add_lock_argument,
@@ -277,9 +282,6 @@ def build_run(args: argparse.Namespace) -> Run:
 def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
     """The pre-flight check of ``--json``, ``--save``, ``--plots`` and ``--html`` (simulate and
     replicate): every file they would write, before the run."""
-    from ..outputs import Output
-    from ..plots import figure_paths
-    from ..result import Result
 
     figures = [path.name for path in figure_paths(".")]
     return check_outputs(
@@ -295,7 +297,6 @@ def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
 
 def save_partial(result: Any, path: str, t: float | None) -> int:
     """Save the partial result of an interrupted run; a second interrupt says what is lost."""
-    from ..result import Result
 
     files = list(Result.files(path))
     before = file_states(files)
@@ -318,17 +319,12 @@ def save_partial(result: Any, path: str, t: float | None) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import RunInterrupted, SimulationDiverged
-    from ..io import write_json
-    from ..outputs import describe
 
     setup = build_run(args)
     plant, controller = setup.plant, setup.controller
     check_html_visuals(args.html, plant)
     kwargs = setup.kwargs
     if args.html is not None:  # the replay's size, before the run
-        from ..viz import check_replay
-
         check_replay(plant, kwargs["duration"])
     outputs = check_run_outputs(args, getattr(plant, "urdf_path", None))
     where = printable(args.config or args.urdf or "the paper arm")
@@ -391,8 +387,6 @@ def run(args: argparse.Namespace) -> int:
     if args.save:
         print(f"run saved to {printable(result.save(args.save))}")
     if args.plots:
-        from ..plots import plot_result
-
         paths = plot_result(result, args.plots)
         print(f"figures written: {', '.join(printable(p) for p in paths)}")
     write_html(args.html, result, plant)

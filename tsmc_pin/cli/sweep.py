@@ -8,6 +8,17 @@ from pathlib import Path
 from typing import Any
 
 from .._text import printable
+from ..errors import ParameterError
+from ..outputs import Output
+from ..sweep import (
+    DATA_FILES,
+    FIGURE_FILES,
+    FILES,
+    SweepConfig,
+    SweepInterrupted,
+    check_size,
+    run_sweep,
+)
 from ._common import (
     check_outputs,
     file_states,
@@ -86,9 +97,6 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import ParameterError
-    from ..outputs import Output
-    from ..sweep import FILES, SweepConfig, SweepInterrupted, check_size, run_sweep
 
     config = SweepConfig.from_toml(args.config)
     changes: dict[str, Any] = {}
@@ -143,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _save_interrupted(result: Any, output: Path, tasks: int, *, plots: bool) -> int:
     """Save the finished runs of an interrupted sweep; a second interrupt says what is lost."""
-    from ..sweep import DATA_FILES, FIGURE_FILES
 
     how, folder, runs = stopped_by(), printable(output), result.runs
     print(f"tsmc-pin: {how}: saving the {runs} finished runs to {folder}", file=sys.stderr)

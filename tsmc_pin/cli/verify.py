@@ -6,6 +6,9 @@ import argparse
 from typing import Any
 
 from .._text import printable
+from ..experiments.verification import verify
+from ..io import write_json
+from ..outputs import Output, describe
 from ._common import (
     add_lock_argument,
     add_urdf_arguments,
@@ -56,9 +59,6 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..experiments.verification import verify
-    from ..io import write_json
-    from ..outputs import Output, describe
 
     outputs = check_outputs(
         [Output.file("--json", args.json, suffixes=(".json",), stream=True)],

@@ -9,7 +9,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .. import viz
 from .._text import printable
+from ..errors import ModelError
+from ..outputs import Output
+from ..result import Result
 from ..scenario import Scenario
 from ._common import add_lock_argument, add_urdf_arguments, check_outputs, finite_float
 
@@ -115,7 +119,6 @@ def default_run(args: argparse.Namespace, model: Any) -> Any:
 
 
 def _check_result(result: Any, model: Any, path: Path) -> None:
-    from ..errors import ModelError
 
     if result.q.shape[1] != model.nq:
         raise ModelError(
@@ -132,8 +135,6 @@ def _check_result(result: Any, model: Any, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import viz
-    from ..outputs import Output
 
     check_outputs(
         [Output.file("--html", args.html, suffixes=HTML_SUFFIXES)],
@@ -143,8 +144,6 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(args)
     viz.check_visuals(model)  # a broken or oversized mesh is refused before the run
     if args.result is not None:
-        from ..result import Result
-
         result = Result.load(args.result)
         _check_result(result, model, args.result)
         viz.check_replay(model, result.duration, fps=args.fps, speed=args.speed)
@@ -219,8 +218,6 @@ def check_html_visuals(path: Path | None, model: Any) -> None:
         MeshError: If a visual mesh of ``model``'s URDF is refused.
     """
     if path is not None:
-        from .. import viz
-
         viz.check_visuals(model)
 
 
@@ -237,7 +234,6 @@ def write_html(path: Path | None, result: Any, model: Any) -> None:
     """
     if path is None:
         return
-    from .. import viz
 
     export = viz.export_result_html(result, model, viz.check_output_path(path))
     print(

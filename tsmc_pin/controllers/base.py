@@ -37,7 +37,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -259,7 +259,9 @@ class InverseDynamicsController(Controller):
         if not self._euclidean:  # continuous joints: e is a Lie-group difference
             return None
         inverse, model, data = bind_dynamics(self.model._dynamics_kernels(jit)[1])
-        sliding = self._sliding if self.has_sliding_variable else None
+        sliding: Callable[[FloatArray], FloatArray] | None = None
+        if self.has_sliding_variable:  # then _sliding returns an array
+            sliding = cast("Callable[[FloatArray], FloatArray]", self._sliding)
         return Kernel(self._bind(jit), inverse, model, data, sliding)
 
     def torque(

@@ -178,7 +178,7 @@ class ControllerSpec:
         values: dict[str, Any] = {**self.default_gains(arm=arm), **gains}
         if self.laws:
             values["law"] = law if law is not None else self.laws[0]
-        return self.cls(model, **values)  # type: ignore[call-arg]
+        return self.cls(model, **values)
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}

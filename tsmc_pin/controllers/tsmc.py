@@ -480,6 +480,7 @@ def reaching_law_residual(
         a = model.forward_dynamics(q, v, tau)
         e_dot = v - v_ref
         achieved = controller.sliding_derivative(e_dot, a - a_ref)
+        assert controller.s is not None  # set by torque()
         target = controller.reaching_law(e_dot, controller.s)
         worst = max(worst, float(np.max(np.abs(achieved - target))))
     return worst

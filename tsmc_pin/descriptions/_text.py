@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 
 
 def one_line(text: str) -> str:
@@ -15,6 +15,6 @@ def clip(text: str, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def fmt(values: Sequence[float]) -> str:
+def fmt(values: Iterable[float]) -> str:
     """Numbers as ``(1, 2.5, 3)``, six significant digits."""
     return "(" + ", ".join(f"{float(v):.6g}" for v in values) + ")"

@@ -195,7 +195,7 @@ def load_yourdfpy(
     package_dirs: Sequence[str | Path] | None = None,
     load_meshes: bool = False,
     build_scene_graph: bool = True,
-):  # -> yourdfpy.URDF (kept untyped: yourdfpy ships no type hints)
+) -> Any:  # a yourdfpy.URDF (yourdfpy ships no type hints)
     """Read a URDF with yourdfpy, after the same checks as :func:`load_description`.
 
     ``build_scene_graph=False`` skips trimesh's scene graph (``get_transform`` is then not

@@ -34,7 +34,7 @@ import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 from ..errors import MeshError
 
@@ -397,7 +397,13 @@ def visual_files(
                 raise MeshError(urdf_path, reason, err.hint, err.mesh, err.status) from None
             not_drawn.append(f"{reason}; it is drawn as a placeholder box")
             placeholders[uri] = MeshReference(
-                link or "", use, uri, located.path, err.status, err.reason, err.hint
+                link or "",
+                use,
+                uri,
+                located.path,
+                cast("MeshStatus", err.status),
+                err.reason,
+                err.hint,
             )
             continue
         for dropped in mesh.dropped:

@@ -33,11 +33,14 @@ import numpy as np
 
 from .._validation import as_finite, as_vector, check_range
 from ..controllers import CONTROLLERS, LAWS, Controller, controller_spec
+from ..descriptions.resources import PAPER_URDF
 from ..errors import ParameterError
+from ..models import PaperModel, PinocchioModel
 from ..models.base import DynamicsModel, FloatArray
 from ..references import PAPER_REFERENCE
 from ..result import Result
-from ..simulation import CONTROLS, INTEGRATORS, simulate
+from ..scenario import Run
+from ..simulation import CONTROLS, INTEGRATORS, SimulationOptions
 
 logger = logging.getLogger(__name__)
 
@@ -130,8 +133,6 @@ class PaperScenario:
 
     def plant(self) -> DynamicsModel:
         """Pinocchio ABA on the paper URDF with the link masses scaled (J_i kept)."""
-        from ..descriptions.resources import PAPER_URDF
-        from ..models import PaperModel, PinocchioModel
 
         if self.plant_model == "printed":
             return PaperModel("printed").with_mass_scale(self.mass_scales)
@@ -140,8 +141,6 @@ class PaperScenario:
 
     def controller_model(self) -> DynamicsModel:
         """The nominal model the controller computes its law on."""
-        from ..descriptions.resources import PAPER_URDF
-        from ..models import PaperModel, PinocchioModel
 
         if self.plant_model == "printed":
             return PaperModel("printed")
@@ -189,29 +188,44 @@ class PaperScenario:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
+    def build(self) -> Run:
+        """The scenario as a :class:`~tsmc_pin.scenario.Run` (plant, controller, reference and
+        options), like :meth:`tsmc_pin.scenario.Scenario.build` for any arm."""
+
+        options = SimulationOptions(
+            duration=float(self.duration),
+            dt=float(self.dt),
+            integrator=self.integrator,
+            control=self.control,
+            noise=self.noise,
+            seed=self.seed,
+            q0=self.q0,
+            v0=self.v0,
+        )
+        return Run(
+            scenario=self,
+            model=PinocchioModel.from_urdf(PAPER_URDF),
+            plant=self.plant(),
+            controller=self.build_controller(),
+            reference=PAPER_REFERENCE,
+            options=options,
+            controller_model=self.model if self.plant_model == "pinocchio" else "printed",
+            mass_scale=self.mass_scales,
+        )
+
     def run(self, progress: bool | float = False) -> Result:
         """Simulate the scenario. The result's metadata holds :meth:`assumptions`.
 
         Raises:
             SimulationDiverged: If the run diverges (with the partial result).
         """
-        result = simulate(
-            self.plant(),
-            self.build_controller(),
-            PAPER_REFERENCE,
-            self.duration,
-            dt=self.dt,
-            q0=self.q0,
-            v0=self.v0,
-            noise=self.noise,
-            seed=self.seed,
-            integrator=self.integrator,  # type: ignore[arg-type]
-            progress=progress,
-            control=self.control,  # type: ignore[arg-type]
-        )
+        result = self.build().simulate(progress)
         result.metadata["assumptions"] = self.assumptions()
         result.metadata["paper_iae"] = list(PAPER_IAE)
         return result
+
+    #: The name :class:`~tsmc_pin.scenario.Scenario` uses.
+    simulate = run
 
 
 def paper_scenario(model: ModelChoice = "closed-form", **changes: Any) -> PaperScenario:

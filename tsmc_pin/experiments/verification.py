@@ -690,8 +690,8 @@ class _YourdfpyKinematics:
         """World placement (4x4) of every link, and the length of the path to it in [m]."""
         robot = self.robot
         robot.update_cfg(dict(configuration))  # without a scene graph: sets the joint values
-        placement = {root: np.eye(4) for root in self.roots}
-        length = dict.fromkeys(self.roots, 0.0)
+        placement: dict[str, FloatArray] = {root: np.eye(4) for root in self.roots}
+        length: dict[str, float] = dict.fromkeys(self.roots, 0.0)
         for joint in self.order:
             matrix, value = robot._forward_kinematics_joint(joint)
             placement[joint.child] = placement[joint.parent] @ matrix

@@ -8,11 +8,9 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from .._types import FloatArray
 from ..errors import ModelError
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class DynamicsModel(ABC):

@@ -37,6 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .. import _jit
 from .._validation import as_vector
 from ..errors import ModelError, ParameterError
 from .base import DynamicsModel, FloatArray
@@ -258,13 +259,14 @@ class PaperModel(DynamicsModel):
     def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
         if self.variant == "printed":
             return self.forward_dynamics, self.inverse_dynamics
-        from .. import _jit
 
         if _jit.enabled(jit):
-            compiled, phi, scratch = _jit.laws()["paper_inverse"], self._phi, np.empty(42)  # type: ignore[index]
+            kernels = _jit.laws()
+            assert kernels is not None  # enabled() means numba is there
+            compiled, phi, scratch = kernels["paper_inverse"], self._phi, np.empty(42)
 
             def inverse_compiled(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
-                return compiled(q, v, a, phi, scratch)  # type: ignore[no-any-return]
+                return compiled(q, v, a, phi, scratch)
 
             return self.forward_dynamics, inverse_compiled
         # inverse_dynamics on scratch arrays owned by the closure (the same operations in the

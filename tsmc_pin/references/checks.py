@@ -220,7 +220,7 @@ def reference_torque_demand(
         dt: Sampling step in [s].
     """
     if torque_limits is None:
-        limits = np.asarray(model.effort_limits, dtype=np.float64)
+        limits: FloatArray = np.asarray(model.effort_limits, dtype=np.float64)
     else:  # checked first: a limit of 0 (an arm that cannot move) is refused, not divided by
         limits = check_range("torque_limits", torque_limits, model.nv, low=0.0)
     t = _times(duration, dt)

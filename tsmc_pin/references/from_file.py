@@ -48,6 +48,7 @@ import numpy as np
 from .._validation import as_finite
 from ..errors import InputError, ParameterError
 from ..models.base import DynamicsModel, FloatArray
+from ..result import Result
 from .limits import JointLimits
 from .registry import ParameterSpec, ReferenceSpec
 from .spline import SplineReference, as_ppoly
@@ -406,7 +407,6 @@ def result_reference(
             a sample leaves the joint limits.
         ParameterError: If ``signal`` is unknown.
     """
-    from ..result import Result
 
     if signal not in ("state", "reference"):
         raise ParameterError("signal", signal, "'state' or 'reference'")

@@ -60,6 +60,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .. import metrics
 from .._validation import as_positive
 from ..errors import ParameterError, UnreachableTarget
 from ..models.base import DynamicsModel, FloatArray
@@ -595,7 +596,6 @@ class TaskSpaceError:
 
     def summary(self) -> dict[str, float]:
         """Largest and RMS position [m] and orientation [rad] errors."""
-        from .. import metrics
 
         return {
             "position_max": float(np.max(self.position)),

@@ -43,7 +43,7 @@ from ..descriptions.resources import PAPER_URDF
 from ..errors import InvalidGainError, ParameterError, TsmcPinError
 from ..models import PaperModel, PinocchioModel
 from ..models.base import DynamicsModel
-from ..references import PAPER_REFERENCE, Reference, Sinusoid
+from ..references import PAPER_REFERENCE, Reference, Sinusoid, build_reference
 from ..references.arm import default_reference
 from ..references.checks import check_reference_limits, check_reference_torques
 from ..result import Result
@@ -305,8 +305,6 @@ class Scenario:
             )
         table = dict(self.reference)
         if "kind" in table:
-            from ..references import build_reference
-
             return build_reference(model, table, duration=duration)
         unknown = sorted(set(table) - set(SINUSOID_KEYS))
         if unknown:

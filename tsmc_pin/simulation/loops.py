@@ -67,7 +67,9 @@ def run_lean(
     x_ref = np.hstack([inputs.q_ref, inputs.v_ref])
     a_ref = inputs.a_ref
     noisy = inputs.noise_q is not None
-    noise = np.hstack([inputs.noise_q, inputs.noise_v]) if noisy else x_ref  # x_ref: unused
+    noise = x_ref  # unused without noise
+    if inputs.noise_q is not None and inputs.noise_v is not None:
+        noise = np.hstack([inputs.noise_q, inputs.noise_v])
     stage_d = [stage.d for stage in inputs.stages]
     disturbed = inputs.d is not None
     limits = inputs.limits

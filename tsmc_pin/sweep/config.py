@@ -16,6 +16,7 @@ import numpy as np
 from .. import schema
 from ..controllers import all_gains, controller_spec
 from ..errors import ParameterError
+from ..io import read_toml
 from ..outputs import check_file_name
 from ..scenario import Scenario
 from ..simulation import MAX_NOISE
@@ -201,7 +202,8 @@ class SweepConfig:
             for key, value in dict(self.gains).items()
         }
         set_(self, "gains", gains)
-        grid = {}
+        grid: dict[str, tuple[float, ...]] = {}
+        values: Any
         for key, values in dict(self.grid).items():
             if _is_number(values):
                 values = (values,)
@@ -306,7 +308,7 @@ class SweepConfig:
 
     def tasks(self) -> list[SweepTask]:
         """The runs of the sweep: per grid point the nominal run (if asked) and the samples."""
-        tasks = []
+        tasks: list[SweepTask] = []
         samples = ([NOMINAL] if self.nominal else []) + list(range(self.samples))
         for point, gains in enumerate(self.points):
             for sample in samples:
@@ -386,7 +388,6 @@ class SweepConfig:
                 (see :func:`tsmc_pin.io.read_toml`).
             ParameterError: If :meth:`from_dict` refuses it.
         """
-        from ..io import read_toml
 
         source = Path(path).expanduser()
         return cls.from_dict(read_toml(source), base_dir=source.parent)

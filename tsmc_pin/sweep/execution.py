@@ -13,7 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import bounds
 from ..errors import ParameterError, RunInterrupted
+from ..io import deferred_interrupts
+from ..simulation import check_run_size
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
 from .result import SweepResult
 from .runs import Runner, RunOutput, base_run, build_controller, run_simulation
@@ -123,8 +126,6 @@ def check_size(
         ResourceLimitError: If the sweep needs more memory or time than the limits allow.
         UrdfError: If the URDF cannot be loaded.
     """
-    from .. import bounds
-    from ..simulation import check_run_size
 
     plant = config.scenario().load_model()
     check_run_size(plant.nq, plant.nv, config.duration, config.dt)
@@ -247,8 +248,6 @@ def _run_pool(
 ) -> Iterator[tuple[int, RunOutput]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from ..io import deferred_interrupts
 
     pool = ProcessPoolExecutor(
         max_workers=workers,

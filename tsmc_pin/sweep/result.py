@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable, Mapping
@@ -11,7 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from .. import _jit, bounds
 from .. import plots as plotting
+from .._version import __version__
+from ..errors import InputError
+from ..io import atomic_paths, json_text, open_input
 from ..models.base import FloatArray
 from .config import PERCENTILES, SweepConfig
 
@@ -149,14 +154,13 @@ class SweepResult:
         Raises:
             OutputError: If a file cannot be written.
         """
-        from ..io import atomic_paths, json_text
 
         folder = Path(directory).expanduser()
         report = json_text(self.report())
-        writers: dict[str, Callable[[Path], None]] = {}
+        writers: dict[str, Callable[[Path], object]] = {}
         for name, rows in (("runs.csv", self.rows), ("nominal.csv", self.nominal)):
             if rows:
-                writers[name] = lambda temp, rows=rows: _write_csv(temp, rows)
+                writers[name] = functools.partial(_write_csv, rows=rows)
         writers["sweep.json"] = lambda temp: temp.write_text(report, encoding="utf-8")
         if self.trajectories:
             arrays = {
@@ -199,8 +203,6 @@ def _environment() -> dict[str, Any]:
     """Versions that decide the numbers' last bits (see :mod:`tsmc_pin._jit`)."""
     import pinocchio
 
-    from .. import __version__, _jit
-
     numba_version = None
     if _jit.enabled():
         import numba
@@ -238,10 +240,6 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
     """
     import csv
     import io as text_io
-
-    from .. import bounds
-    from ..errors import InputError
-    from ..io import open_input
 
     source = Path(path).expanduser()
     limit = int(min(bounds.max_memory() / 10, 2**62))

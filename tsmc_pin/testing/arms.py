@@ -34,11 +34,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
+
+from .._types import FloatArray
+from ..descriptions.resources import urdf_dir
+from ..io import atomic_path
 
 logger = logging.getLogger(__name__)
 
-FloatArray = npt.NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 
 #: Name of the ROS-style package that holds the example meshes.
@@ -87,7 +89,10 @@ def _basis(direction: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def cylinder_triangles(
-    p0: Sequence[float], p1: Sequence[float], radius: float, segments: int = 12
+    p0: Sequence[float] | FloatArray,
+    p1: Sequence[float] | FloatArray,
+    radius: float,
+    segments: int = 12,
 ) -> FloatArray:
     """Triangles (shape ``(4 * segments, 3, 3)``) of a closed cylinder from ``p0`` to ``p1`` [m]."""
     a = np.asarray(p0, dtype=np.float64)
@@ -180,7 +185,9 @@ def _link(
 ) -> str:
     """A ``<link>``; ``mesh`` is a filename, ``primitives`` (geometry xml, xyz, rpy) tuples."""
     body = inertial.xml() if inertial else ""
-    shapes = [(f'<mesh filename="{mesh}"/>', (0, 0, 0), (0, 0, 0))] if mesh else []
+    shapes: list[tuple[str, Sequence[float], Sequence[float]]] = []
+    if mesh:
+        shapes.append((f'<mesh filename="{mesh}"/>', (0, 0, 0), (0, 0, 0)))
     shapes += list(primitives)
     for geometry, xyz, rpy in shapes:
         colour = f'\n      <material name="{material}"/>' if material else ""
@@ -346,7 +353,7 @@ _FINGER_SIZE = (0.02, 0.02, 0.05)
 
 def _panda_meshes() -> dict[str, FloatArray]:
     meshes = {"panda_link0": cylinder_triangles((0, 0, 0), (0, 0, 0.26), 0.08)}
-    segments = {
+    segments: dict[int, list[tuple[Vec3, Vec3, float]]] = {
         1: [((0, 0, -0.2), (0, 0, 0.0), 0.06)],
         2: [((0, 0, -0.06), (0, 0, 0.06), 0.06), ((0, 0, 0), (0, -0.25, 0), 0.055)],
         3: [((0, 0, -0.2), (0, 0, 0.0), 0.06), ((0, 0, 0), (0.0825, 0, 0), 0.05)],
@@ -789,8 +796,6 @@ def write_examples(root: str | Path | None = None) -> list[Path]:
     Returns:
         The paths written.
     """
-    from ..descriptions.resources import urdf_dir
-    from ..io import atomic_path
 
     base = Path(root) if root is not None else urdf_dir() / "examples"
     written = []
@@ -806,7 +811,6 @@ def write_examples(root: str | Path | None = None) -> list[Path]:
 
 def stale_examples(root: str | Path | None = None) -> list[str]:
     """Relative paths of shipped example files that are missing or differ from the generator."""
-    from ..descriptions.resources import urdf_dir
 
     base = Path(root) if root is not None else urdf_dir() / "examples"
     return [

@@ -8,9 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
+from ..io import atomic_open, check_output_file
 from .page import SceneRecorder, scene_html
 from .scene import ArmScene
 from .server import import_meshcat
@@ -20,10 +18,9 @@ from .visuals import as_pinocchio
 
 if TYPE_CHECKING:
     from ..models.base import DynamicsModel
+from .._types import FloatArray
 
 logger = logging.getLogger(__name__)
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -111,7 +108,6 @@ def export_html(
         ParameterError: If the arrays have wrong shapes or values.
         OutputError: If the file cannot be written.
     """
-    from ..io import atomic_open
 
     trajectory = Trajectory(t, q, q_ref)
     recorder, scene, frames = record_scene(
@@ -167,7 +163,6 @@ def check_output_path(path: str | Path, suffixes: Sequence[str] = (".html", ".ht
     Raises:
         OutputError: If ``path`` cannot be written or does not end in ``.html``.
     """
-    from ..io import check_output_file
 
     check_output_file(path, suffixes=suffixes)
     return Path(path).expanduser()

@@ -7,11 +7,8 @@ import logging
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
 from .scene import ArmScene
-from .server import MeshcatServer
+from .server import MeshcatServer, connect
 from .style import ROOT, ViewerStyle
 from .trajectory import Trajectory
 
@@ -19,8 +16,6 @@ if TYPE_CHECKING:
     from ..models.base import DynamicsModel
 
 logger = logging.getLogger(__name__)
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class LiveViewer:
@@ -47,7 +42,6 @@ class LiveViewer:
         reference: bool = True,
         style: ViewerStyle | None = None,
     ) -> None:
-        from .server import connect
 
         self.server = MeshcatServer() if zmq_url is None else None
         try:

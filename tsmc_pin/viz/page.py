@@ -22,12 +22,13 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from .server import import_meshcat
+
 logger = logging.getLogger(__name__)
 
 
 def _viewer_script() -> str:
     """Meshcat's bundled viewer (three.js, msgpack, dat.gui) as JavaScript text."""
-    from .server import import_meshcat
 
     path = Path(import_meshcat().__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
     text = path.read_text(encoding="utf-8")

@@ -10,8 +10,8 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import numpy.typing as npt
 
+from .. import bounds
 from .server import import_meshcat
 from .style import CAMERA_FOV_DEG, ROOT, ViewerStyle
 from .trajectory import Trajectory, frame_count
@@ -21,10 +21,9 @@ if TYPE_CHECKING:
     import pinocchio as pin
 
     from ..models.base import DynamicsModel
+from .._types import FloatArray
 
 logger = logging.getLogger(__name__)
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class ArmScene:
@@ -227,8 +226,6 @@ class ArmScene:
         """
         from meshcat.commands import SetAnimation
 
-        from .. import bounds
-
         moving = sum(1 for g in self.arm.visual_model.geometryObjects if g.parentJoint != 0)
         if self.ghost is not None:
             moving += len(self.ghost.visual_model.geometryObjects)
@@ -277,7 +274,9 @@ def _ghost_viewer(viewer: Any) -> Any:
     meshcat = import_meshcat()
     import meshcat.geometry as mg
 
-    class GhostVisualizer(meshcat.Visualizer):  # type: ignore[misc]
+    visualizer: Any = meshcat.Visualizer
+
+    class GhostVisualizer(visualizer):
         __slots__ = ()
 
         def __getitem__(self, path: str) -> GhostVisualizer:

@@ -221,7 +221,7 @@ def connect(zmq_url: str, *, timeout: float = 10.0) -> Any:
     meshcat = import_meshcat()
     from meshcat.visualizer import ViewerWindow
 
-    class _Window(ViewerWindow):  # type: ignore[misc]
+    class _Window(ViewerWindow):
         def __init__(self) -> None:
             self.server_proc = None
             self.zmq_url = zmq_url
@@ -267,7 +267,7 @@ def _serve(zmq_url: str | None, parent_pid: int | None) -> None:
     import tornado.web
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
-    class Misdirected(tornado.web.RequestHandler):  # type: ignore[misc]
+    class Misdirected(tornado.web.RequestHandler):
         """Any request that does not name the server by a loopback host and its port."""
 
         def prepare(self) -> None:
@@ -276,7 +276,7 @@ def _serve(zmq_url: str | None, parent_pid: int | None) -> None:
             self.set_header("Content-Type", "text/plain; charset=utf-8")
             self.finish("421 Misdirected Request: this viewer answers to 127.0.0.1 only\n")
 
-    class LoopbackBridge(ZMQWebSocketBridge):  # type: ignore[misc]
+    class LoopbackBridge(ZMQWebSocketBridge):
         def make_app(self) -> Any:
             app = super().make_app()
             listen, find_handler = app.listen, app.find_handler

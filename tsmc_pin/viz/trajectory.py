@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import numpy.typing as npt
 
+from .. import bounds
 from ..errors import ModelError, ParameterError
 from .visuals import visual_model
 
@@ -18,10 +18,9 @@ if TYPE_CHECKING:
     import pinocchio as pin
 
     from ..models.base import DynamicsModel
+from .._types import FloatArray
 
 logger = logging.getLogger(__name__)
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -163,7 +162,6 @@ def check_replay(
         ParameterError: If ``fps``, ``speed`` or ``duration`` is out of range.
         ResourceLimitError: If the replay needs more memory or time than the limits allow.
     """
-    from .. import bounds
 
     frames = frame_count(duration, fps, speed)
     _, geometry = visual_model(model)

@@ -12,7 +12,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import ModelError, UrdfError
+from ..descriptions import check_urdf_tree, parse_urdf_xml, read_urdf_text
+from ..descriptions.mesh_files import store
+from ..descriptions.resources import PAPER_URDF
+from ..descriptions.visuals import viewer_urdf, visual_files
+from ..errors import MeshError, ModelError, UrdfError
+from ..models.paper_model import PaperModel
+from ..models.pinocchio_model import PinocchioModel
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -29,14 +35,10 @@ FloatArray = npt.NDArray[np.float64]
 
 def as_pinocchio(model: DynamicsModel) -> PinocchioModel:
     """The Pinocchio model to draw ``model`` with (the paper arm's URDF for a PaperModel)."""
-    from ..models.paper_model import PaperModel
-    from ..models.pinocchio_model import PinocchioModel
 
     if isinstance(model, PinocchioModel):
         return model
     if isinstance(model, PaperModel):
-        from ..descriptions.resources import PAPER_URDF
-
         return PinocchioModel.from_urdf(PAPER_URDF)
     raise ModelError(
         f"cannot draw a {type(model).__name__}: the viewer needs a PinocchioModel with a URDF"
@@ -55,7 +57,6 @@ def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Vis
         UrdfError: If the URDF is refused.
         MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
     """
-    from ..descriptions.visuals import visual_files
 
     pmodel, urdf_path, root = _urdf_of(model)
     return visual_files(urdf_path, root, pmodel.package_dirs, limits)
@@ -63,7 +64,6 @@ def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Vis
 
 def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
     """The Pinocchio model to draw ``model`` with, its URDF and the checked ``<robot>``."""
-    from ..descriptions import check_urdf_tree, parse_urdf_xml, read_urdf_text
 
     pmodel = as_pinocchio(model)
     if pmodel.urdf_path is None:
@@ -94,8 +94,6 @@ def visual_model(
         MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
     """
     import pinocchio as pin
-
-    from ..descriptions.visuals import viewer_urdf, visual_files
 
     pmodel, urdf_path, root = _urdf_of(model)
     visuals = visual_files(urdf_path, root, pmodel.package_dirs, limits)
@@ -131,9 +129,6 @@ def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None
     """After Pinocchio failed on the checked copies: load each with coal (assimp) alone and
     refuse the first that fails, naming its link and file, with assimp's whole message."""
     import coal
-
-    from ..descriptions.mesh_files import store
-    from ..errors import MeshError
 
     for uri, mesh in visuals.meshes.items():
         try:

@@ -81,12 +81,12 @@ def _gltf_json(data: bytes) -> dict[str, Any]:
 
 
 def _field(owner: dict[str, Any], key: str, kind: type, default: Any = None) -> Any:
-    value = owner.get(key, default)
+    value: Any = owner.get(key, default)
     if value is None and default is None:
         return None
     if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
         raise broken(f"glTF {key!r} is not {'an integer' if kind is int else kind.__name__}")
-    if kind is int and value < 0:
+    if isinstance(value, int) and value < 0:
         raise broken(f"glTF {key!r} is negative")
     return value
 
