@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -222,7 +223,8 @@ def test_bad_command_line_exits_2() -> None:
 
 
 def _interrupt(argv: list[str], ready: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    """Start ``tsmc-pin argv``, wait until ``ready`` shows on stderr, then send SIGINT."""
+    """Start ``tsmc-pin argv``, wait until the regular expression ``ready`` matches its
+    stderr, then send SIGINT."""
     import threading
 
     process = subprocess.Popen(
@@ -243,7 +245,7 @@ def _interrupt(argv: list[str], ready: str, cwd: Path) -> subprocess.CompletedPr
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and process.poll() is None:
-            if ready.encode() in b"".join(chunks):
+            if re.search(ready.encode(), b"".join(chunks)):
                 break
             time.sleep(0.1)
         time.sleep(0.5)  # let it do some work
@@ -317,7 +319,9 @@ def test_ctrl_c_during_a_sweep_saves_the_finished_runs(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
     argv = ["sweep", "--config", str(config), "--samples", "2000", "--duration", "0.5"]
     argv += ["--workers", "1", "--output", str(out), "--no-plots"]
-    done = _interrupt(argv, "paper-monte-carlo:", tmp_path)
+    # Interrupted once a run has finished (the progress bar counts it), however long the
+    # first one takes on a loaded machine.
+    done = _interrupt(argv, r"paper-monte-carlo:.*\| *[1-9][0-9]*/[0-9]+", tmp_path)
     assert done.returncode == 130, done.stderr[-2000:]
     assert "Traceback" not in done.stderr
     assert "runs finished, saved to" in done.stderr
