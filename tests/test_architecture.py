@@ -106,7 +106,18 @@ def test_no_import_cycles():
 #: The layers, bottom first: a part may import its own layer and the layers below it.
 LAYERS = [
     # Errors and the checks every untrusted input goes through.
-    {"_text", "_types", "_version", "errors", "_validation", "_jit", "bounds", "io", "outputs", "schema"},
+    {
+        "_text",
+        "_types",
+        "_version",
+        "errors",
+        "_validation",
+        "_jit",
+        "bounds",
+        "io",
+        "outputs",
+        "schema",
+    },
     {"descriptions"},  # files -> a checked description
     {"models", "inspection", "testing"},  # a description -> dynamics
     {"controllers", "metrics", "result"},  # laws on a model; what a run records

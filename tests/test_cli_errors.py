@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _patching import replace_everywhere
 from test_urdf_hostile import HOSTILE, REFUSALS
 
 import tsmc_pin as tp
@@ -172,7 +173,7 @@ def test_internal_error_exits_1(
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("something inside broke")
 
-    monkeypatch.setattr(verify_module, "verify", broken)
+    replace_everywhere(monkeypatch, verify_module, "verify", broken)
     assert main(["verify", "--samples", "5"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("tsmc-pin: internal error: RuntimeError: something inside broke")
@@ -189,7 +190,7 @@ def test_keyboard_interrupt_exits_130(
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(verify_module, "verify", interrupted)
+    replace_everywhere(monkeypatch, verify_module, "verify", interrupted)
     assert main(["verify", "--samples", "5"]) == 130
     assert "interrupted" in capsys.readouterr().err
 
@@ -206,7 +207,7 @@ def test_a_multi_line_message_is_printed_on_one_line(
     def refuses(*args: object, **kwargs: object) -> None:
         raise tp.ParameterError("q0", np.eye(3), "3 numbers")
 
-    monkeypatch.setattr(verify_module, "verify", refuses)
+    replace_everywhere(monkeypatch, verify_module, "verify", refuses)
     assert main(["verify", "--samples", "5"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1

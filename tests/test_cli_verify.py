@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _patching import replace_everywhere
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
@@ -49,7 +50,7 @@ def test_verify_exits_one_when_a_check_fails(
     def drifted(*args: object, **kwargs: object) -> tp.VerificationReport:
         return original(*args, params=tp.PaperParameters(m3=0.25), **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(verify_module, "verify", drifted)
+    replace_everywhere(monkeypatch, verify_module, "verify", drifted)
     assert main(["verify", "--samples", "10"]) == 1
     assert "FAILED" in capsys.readouterr().out
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _patching import replace_everywhere
 from test_cli_errors import _assert_one_error_line
 
 import tsmc_pin as tp
@@ -703,7 +704,7 @@ def test_refused_meshes_exit_2_with_one_line_before_any_work(
     def no_run(*args: object, **kwargs: object) -> None:
         raise AssertionError("the run started before the mesh was checked")
 
-    monkeypatch.setattr(tsmc_pin.simulation, "simulate", no_run)
+    replace_everywhere(monkeypatch, tsmc_pin.simulation, "simulate", no_run)
     monkeypatch.setattr(tsmc_pin.cli.view, "default_run", no_run)
     _refuse_native(monkeypatch)
     argv = [command, "--urdf", str(urdf), "--html", str(page)]

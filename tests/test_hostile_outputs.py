@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _patching import replace_everywhere
 
 import tsmc_pin as tp
 from tsmc_pin import io as tio
@@ -251,11 +252,12 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def work(*args: object, **kwargs: object) -> None:
         raise AssertionError("the work started before the outputs were checked")
 
-    monkeypatch.setattr(simulation, "simulate", work)
+    replace_everywhere(monkeypatch, simulation, "simulate", work)
     monkeypatch.setattr(scenarios.PaperScenario, "run", work)
-    monkeypatch.setattr(verify_module, "verify", work)
-    monkeypatch.setattr(inspect_module, "inspect_urdf", work)
-    monkeypatch.setattr(sweep, "run_sweep", work)
+    monkeypatch.setattr(scenarios.PaperScenario, "simulate", work)
+    replace_everywhere(monkeypatch, verify_module, "verify", work)
+    replace_everywhere(monkeypatch, inspect_module, "inspect_urdf", work)
+    replace_everywhere(monkeypatch, sweep, "run_sweep", work)
     monkeypatch.setattr(view, "default_run", work)
     monkeypatch.setattr(tp.Result, "load", work)
 
@@ -842,7 +844,7 @@ def test_a_figure_that_fails_costs_neither_the_data_nor_leaves_an_old_figure(
     def broken(result: SweepResult, *args: object) -> None:
         raise RuntimeError("renderer crashed")
 
-    monkeypatch.setattr(tp.plots, "sweep_histogram", broken)
+    replace_everywhere(monkeypatch, tp.plots, "sweep_histogram", broken)
     with pytest.raises(RuntimeError, match="renderer crashed"):
         _sweep(SweepConfig(name="new"), 5).save(out)
     assert _files(out) == ["nominal.csv", "runs.csv", "sweep.json"]

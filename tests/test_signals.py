@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _patching import replace_everywhere
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
@@ -310,11 +311,11 @@ def test_a_second_interrupt_while_a_sweep_saves_is_one_line(
     def second_ctrl_c(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sweep, "run_sweep", interrupted)
+    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
     if where == "data":
         monkeypatch.setattr(sweep_result, "_write_csv", second_ctrl_c)
     else:
-        monkeypatch.setattr(tp.plots, "sweep_histogram", second_ctrl_c)
+        replace_everywhere(monkeypatch, tp.plots, "sweep_histogram", second_ctrl_c)
     config = tmp_path / "c.toml"
     config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
     out = tmp_path / "out"
@@ -343,7 +344,7 @@ def test_a_second_interrupt_while_simulate_saves_is_one_line(
     def second_ctrl_c(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(simulation, "simulate", interrupted)
+    replace_everywhere(monkeypatch, simulation, "simulate", interrupted)
     monkeypatch.setattr(np, "savez_compressed", second_ctrl_c)
     assert main(["simulate", "--duration", "5", "--save", str(target)]) == 130
     err = capsys.readouterr().err.strip().splitlines()
