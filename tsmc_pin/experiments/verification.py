@@ -45,7 +45,13 @@ term scales (:class:`TermScales`, an RNEA run on absolute values, path lengths a
   its forward error grows.
 * M(q) (symmetry, the closed form): T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ entry by entry.
 * Property II: the terms of the RNEA derivatives Ṁ is made of (:func:`mass_matrix_derivative`)
-  and of 2C, entry by entry; the closed-form C matrix likewise.
+  and of 2C, entry by entry; the closed-form C matrix likewise. These two algorithms
+  (``computeRNEADerivatives``, ``computeCoriolisMatrix``) express every motion and force at
+  the world origin, so a lever is also measured from there: each product of levers counts
+  once more with one of them lengthened by twice the path from the root to the joint
+  (:attr:`TermScales.shift`). Without it an arm mounted 1000 m from the origin failed
+  (3.1 x its tolerance), and so did a body sitting on its revolute joint, carried 0.3 m off
+  the origin by a prismatic joint (1.2 x: its only lever is the one from the origin).
 * M positive definite: the smallest eigenvalue must exceed the eigenvalues' own rounding
   error c n ε λ_max, i.e. cond M < 1 / (c n ε): 9.4e13 at 3 joints, 2.2e12 at 128.
 * Forward kinematics of link k: rotation entries against T = 1, translations against T =
@@ -55,10 +61,13 @@ The rule is invariant under a change of units: scaling every mass by 1e6, or eve
 1e-3, scales every error and its tolerance alike, so a 1e-3 kg arm and a 1e6 kg one, or a
 2-joint and a 128-joint chain, are held to the same relative standard. Measured on ~250 arms
 (generated chains of 1 to 128 joints and 1e-3 to 1e6 kg, example-robot-data's arms), the
-errors use at most 7 % of their tolerance (FK 9 %), while a relative fault of 1e-10 in a
-term fails its check. Each :class:`Check` reports the error and tolerance at its worst entry
-(largest error / tolerance, ``ratio``), the largest absolute error, and the largest error
-relative to its term scale (``max_rel_error``: a few ε for a sound computation).
+errors use at most 7 % of their tolerance (FK 9 %), on 2100 chains with vanishing levers
+(centres on their joints, joints at their parent's origin, sliders) at most 6.4 %, while a
+relative fault of 1e-10 in a term fails its check (far from the world origin, a fault in C
+of 1e-10 per metre of the distance: the rounding grows with it). Each :class:`Check` reports
+the error and tolerance at its worst entry (largest error / tolerance, ``ratio``), the
+largest absolute error, and the largest error relative to its term scale
+(``max_rel_error``: a few ε for a sound computation).
 """
 
 from __future__ import annotations
@@ -352,12 +361,17 @@ class TermScales:
       line: rounding acts on every transform on the way);
     * speeds W_k = Σ_j A_jk |q̇_j| (angular), V_k = Σ_j B_jk |q̇_j| (linear), accelerations
       likewise from |q̈|;
-    * force and torque bounds F_k = m_k (V̇_k + 2 W_k V_k + |g|), N_k = Ī_k (Ẇ_k + 2 W_k²);
+    * force and torque bounds F_k = m_k (V̇_k + 2 W_k V_k + |g|), N_k = Ī_k (Ẇ_k + 2 W_k²) +
+      m_k V_k²: the last is the moment v × m v of the bias force at the body's frame, zero
+      but rounded (without it a light body on its revolute joint, carried fast by a prismatic
+      joint, failed ABA vs CRBA: its joint's other terms are ~1e-5 of it);
     * the torque terms T_i = Σ_k A_ik N_k + B_ik F_k (+ |τ_i|): M q̈ + C q̇ + G = τ;
     * the mass matrix terms T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ;
     * the RNEA derivatives: T^D = ∂T/∂|q̇| for d(C q̇)/dq̇, and for d(M q̇ + G)/dq a factor of
       4 per radian (axis, lever, inertia and gravity directions turn) and, per metre of a
-      prismatic joint, the terms with one lever replaced by 1.
+      prismatic joint, the terms with one lever replaced by 1; both to first order in the
+      shift O_jk = 2 t_j P_j (P_j the path from the root to joint j), the levers of
+      Pinocchio's world-frame algorithms (:meth:`derivatives`).
 
     Args:
         model: The arm (its ``data`` is used for forward kinematics).
@@ -399,13 +413,16 @@ class TermScales:
         length = path[None, 1:] - path[self.owner][:, None] + self.lever[None, :]
         self.a = self.support * turn[:, None]
         self.b = self.support * (turn[:, None] * length + slide[:, None])
+        # World-frame algorithms: a lever from the world origin is at most P_j + R_k, with
+        # R_k <= P_j + L_jk along the path, so it exceeds L_jk by at most 2 P_j.
+        self.shift = self.support * (2.0 * turn * path[self.owner])[:, None]
         self.turn, self.slide = turn, slide
 
     def torque(self, v: FloatArray, a: FloatArray, tau: FloatArray | None = None) -> FloatArray:
         """T_i, the terms of M(q) a + C(q, v) v + G(q) (plus |τ_i|), per joint."""
         speed_w, speed_v = self.a.T @ np.abs(v), self.b.T @ np.abs(v)
         accel_w, accel_v = self.a.T @ np.abs(a), self.b.T @ np.abs(a)
-        torque = self.moment * (accel_w + 2.0 * speed_w**2)
+        torque = self.moment * (accel_w + 2.0 * speed_w**2) + self.mass * speed_v**2
         force = self.mass * (accel_v + 2.0 * speed_w * speed_v) + self.weight
         terms = self.a @ torque + self.b @ force
         return terms if tau is None else terms + np.abs(tau)
@@ -415,11 +432,29 @@ class TermScales:
         return (self.a * self.moment) @ self.a.T + (self.b * self.mass) @ self.b.T
 
     def derivatives(self, v: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """T^D (terms of d(C v)/dv at a = 0) and T^P (of d(M v + G)/dq at v = 0, a = v)."""
-        a, b, s = self.a, self.b, self.support
+        """T^D (terms of d(C v)/dv at a = 0) and T^P (of d(M v + G)/dq at v = 0, a = v).
+
+        Both are for Pinocchio's world-frame algorithms (``computeRNEADerivatives``,
+        ``computeCoriolisMatrix``), so each product of levers also appears with one of them
+        measured from the world origin (:attr:`shift` added to it): the terms of the first
+        order in the shift, (T(B + O) - T(B - O)) / 2, exact for these sums of products of at
+        most two levers. Products with two shifted levers (m R² and the like) are left out:
+        on arms mounted 1 to 1e5 m from the origin the errors grow linearly with the
+        distance, as this scale does (one with R² would be 1e5 times looser at 1e5 m).
+        """
+        d_terms, p_terms = self._derivative_terms(self.b, v)
+        d_out, p_out = self._derivative_terms(self.b + self.shift, v)
+        d_in, p_in = self._derivative_terms(self.b - self.shift, v)
+        return d_terms + 0.5 * (d_out - d_in), p_terms + 0.5 * (p_out - p_in)
+
+    def _derivative_terms(self, b: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """T^D and T^P with the levers ``b`` (a polynomial of degree 2 in them)."""
+        a, s = self.a, self.support
         speed_w, speed_v = a.T @ np.abs(v), b.T @ np.abs(v)
+        # d/dq̇_j of A N + B F: N = Ī (Ẇ + 2 W²) + m V², F = m (V̇ + 2 W V + |g|).
         d_terms = (
             4.0 * (a * (self.moment * speed_w)) @ a.T
+            + 2.0 * (a * (self.mass * speed_v)) @ b.T
             + 2.0 * (b * (self.mass * speed_v)) @ a.T
             + 2.0 * (b * (self.mass * speed_w)) @ b.T
         )
