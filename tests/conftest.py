@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 from _chromium import pytest_sessionfinish  # noqa: F401  (a hook: no browser outlives the run)
 
 import tsmc_pin as tp
+
+# A shell starts a background job with SIGINT ignored, and an ignored signal stays ignored in
+# every process started from it: the tests that press Ctrl-C on a child would then see it
+# shrugged off. Catching it here gives the children the default action again (exec resets a
+# caught signal to default).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
