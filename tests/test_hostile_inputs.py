@@ -545,7 +545,12 @@ def test_missing_glyphs_are_one_log_line(tmp_path: Path) -> None:
     argv = ["simulate", "--urdf", str(urdf), "--duration", "0.05", "--plots", str(tmp_path)]
     done = _run(argv, tmp_path)
     assert done.returncode == 0
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    # The progress bar shows when the run is slow (a loaded machine): it is not a warning.
+    lines = [
+        line
+        for line in done.stderr.splitlines()
+        if line.strip() and not line.startswith("simulating:")
+    ]
     assert len(lines) == 1, done.stderr
     assert re.fullmatch(
         r"WARNING tsmc_pin.plots: [5-9] characters of the joint names or the title have no glyph "
