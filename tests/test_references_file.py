@@ -187,14 +187,14 @@ def test_files_that_are_not_regular_or_too_large_are_refused_before_reading(
         csv_reference(tmp_path, panda())
     fifo = tmp_path / "pipe.csv"
     os.mkfifo(fifo)
-    with pytest.raises(tp.InputError, match="not a regular CSV file"):  # and no blocking open
+    with pytest.raises(tp.InputError, match="FIFO, not a regular CSV file"):  # no blocking open
         csv_reference(fifo, panda())
-    with pytest.raises(tp.InputError, match="not a regular CSV file"):
+    with pytest.raises(tp.InputError, match="device, not a regular CSV file"):
         csv_reference("/dev/zero", panda())
     big = tmp_path / "big.csv"
     big.write_text(GOOD_HEADER + "\n" + "\n".join(_rows(50)) + "\n")
     monkeypatch.setattr(from_file, "MAX_CSV_BYTES", 1000)
-    with pytest.raises(tp.InputError, match=r"bytes, more than the limit of 1000 for a CSV file"):
+    with pytest.raises(tp.InputError, match=r"more than the limit of 1000 bytes for a CSV file"):
         csv_reference(big, panda())
     monkeypatch.setattr(from_file, "MAX_CSV_BYTES", 10**6)
     monkeypatch.setattr(from_file, "MAX_ROWS", 10)

@@ -1,12 +1,14 @@
 """Figures of a :class:`~tsmc_pin.Result` in the style of the paper's Appendix I, as PNG.
 
 Four figures: joint angles against the reference, the tracking error, the torque, and the
-sliding variable (when the controller has one). Each has one panel per joint (up to
-:data:`MAX_PANELS`; more joints share one panel). matplotlib is imported here only, with the
-Agg backend through :class:`matplotlib.figure.Figure` (no pyplot, no global state). The
-figures of a run are one unit (:func:`tsmc_pin.io.atomic_paths`): all are published together,
-or none, and a figure of an older run that this one does not have (``sliding.png``) is removed
-with them. Joint names are drawn as plain text, never as matplotlib math.
+sliding variable (when the controller has one); for a task-space reference two more, the
+tool's position against the desired one and its position and orientation errors. Each has
+one panel per joint (up to :data:`MAX_PANELS`; more joints share one panel). matplotlib is
+imported here only, with the Agg backend through :class:`matplotlib.figure.Figure` (no
+pyplot, no global state). The figures of a run are one unit (:func:`tsmc_pin.io.atomic_paths`):
+all are published together, or none, and a figure of an older run that this one does not have
+(``sliding.png``) is removed with them. Joint names are drawn as plain text, never as
+matplotlib math.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ logger = logging.getLogger(__name__)
 #: Largest number of joints that get a panel each.
 MAX_PANELS = 6
 #: The figures :func:`plot_result` writes, by file stem.
-FIGURES = ("tracking", "error", "torque", "sliding")
+FIGURES = ("tracking", "error", "torque", "sliding", "tool", "tool_error")
 #: Figures whose initial transient may dwarf the rest (s(0) = -24.2 and 4.4 kN m on the paper
 #: run): their axes are fitted to the run after its first :data:`TRANSIENT_SHARE` when the
 #: transient is :data:`OFF_SCALE_FACTOR` times larger, and the peak is written on the panel.
@@ -58,7 +60,8 @@ def plot_result(
         dpi: Resolution in dots per inch.
 
     Returns:
-        The paths written, in the order of :data:`FIGURES` (no sliding figure without ``s``).
+        The paths written, in the order of :data:`FIGURES` (no sliding figure without ``s``;
+        the tool's position and error, in [mm] and [mrad], for a task-space reference only).
 
     Raises:
         OutputError: If a file cannot be written.
@@ -81,15 +84,34 @@ def plot_result(
     ]
     if result.s is not None:
         specs.append(("sliding", "sliding variable s", [(result.s, "s", {"color": "tab:purple"})]))
+    panels: dict[str, Sequence[str]] = {}
+    if result.tool is not None and result.tool_ref is not None and result.tool_error is not None:
+        frame = result.task_frame
+        specs.append(
+            (
+                "tool",
+                f"position of {frame} [m]",
+                [
+                    (result.tool, "p", {"color": "tab:blue"}),
+                    (result.tool_ref, "p_d", {"color": "tab:red", "linestyle": "--"}),
+                ],
+            )
+        )
+        panels["tool"] = ("x", "y", "z")
+        error = result.tool_error * 1e3
+        names: Sequence[str] = ["position [mm]", "orientation [mrad]"]
+        if not np.any(np.isfinite(error[:, 1])):  # the orientation is free
+            error, names = error[:, :1], names[:1]
+        specs.append(("tool_error", f"error of {frame}", [(error, "error", {"color": "tab:blue"})]))
+        panels["tool_error"] = names
     written = [folder / f"{prefix}{stem}.png" for stem, _, _ in specs]
     stale = [path for path in figure_paths(folder, prefix) if path not in written]
     missing: set[str] = set()
     with atomic_paths(written, remove=stale) as temps:
         for temp, (stem, ylabel, series) in zip(temps, specs):
             heading = f"{name}: {stem}"
-            missing |= _figure(
-                temp, t, series, result.joint_names, ylabel, heading, dpi, stem in ZOOMED
-            )
+            names = panels.get(stem, result.joint_names)
+            missing |= _figure(temp, t, series, names, ylabel, heading, dpi, stem in ZOOMED)
     if missing:
         logger.warning(
             "%d characters of the joint names or the title have no glyph in the font and are "

@@ -26,6 +26,12 @@ logger = logging.getLogger(__name__)
 #: Arrays of a result, in the order they are saved. ``s`` may be absent.
 ARRAYS = ("t", "q", "v", "x", "e", "q_ref", "x_ref", "v_ref", "a_ref", "tau", "s")
 _TANGENT = ("v", "x", "e", "x_ref", "v_ref", "a_ref", "tau", "s")
+#: The arrays of a run whose reference is in task space (all three or none), with their widths;
+#: saved after :data:`ARRAYS`.
+TASK_ARRAYS = {"tool": 3, "tool_ref": 3, "tool_error": 2}
+_SAVED = (*ARRAYS, *TASK_ARRAYS)
+#: Arrays a result may lack.
+OPTIONAL = ("s", *TASK_ARRAYS)
 FORMAT_VERSION = 1
 
 
@@ -49,6 +55,12 @@ class Result:
         a_ref: Reference accelerations, shape ``(N, nv)``.
         tau: Applied joint torques in [N m], shape ``(N, nv)``.
         s: Sliding variable (from the measured state), shape ``(N, nv)``, or None.
+        tool: For a task-space reference: the actual position of its frame in the world in
+            [m], shape ``(N, 3)``; else None (``metadata["task_space"]`` names the frame).
+        tool_ref: The desired position of the frame, shape ``(N, 3)``, or None.
+        tool_error: The frame's position error in [m] (distance from the desired position)
+            and orientation error in [rad] (angle of the rotation from the desired
+            orientation; NaN where the orientation is free), shape ``(N, 2)``, or None.
         joint_names: One name per degree of freedom.
         metadata: What produced the run (controller, plant, step, noise, assumptions...).
     """
@@ -66,18 +78,26 @@ class Result:
     s: FloatArray | None = None
     joint_names: tuple[str, ...] = ()
     metadata: dict[str, Any] = field(default_factory=dict)
+    tool: FloatArray | None = None
+    tool_ref: FloatArray | None = None
+    tool_error: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)
         nv = self.v.shape[1] if self.v.ndim == 2 else -1
-        for name in ARRAYS[1:]:
+        for name in _SAVED[1:]:
             value = getattr(self, name)
-            if value is None and name == "s":
+            if value is None and name in OPTIONAL:
                 continue
             if value.ndim != 2 or value.shape[0] != n:
                 raise ParameterError(name, value.shape, f"an array of shape ({n}, ...)")
             if name in _TANGENT and value.shape[1] != nv:
                 raise ParameterError(name, value.shape, f"shape ({n}, {nv})")
+            if name in TASK_ARRAYS and value.shape[1] != TASK_ARRAYS[name]:
+                raise ParameterError(name, value.shape, f"shape ({n}, {TASK_ARRAYS[name]})")
+        given = [name for name in TASK_ARRAYS if getattr(self, name) is not None]
+        if given and len(given) != len(TASK_ARRAYS):
+            raise ParameterError("tool arrays", given, f"all of {', '.join(TASK_ARRAYS)} or none")
         if self.q_ref.shape != self.q.shape:
             raise ParameterError("q_ref", self.q_ref.shape, f"shape {self.q.shape}")
         if self.joint_names and len(self.joint_names) != nv:
@@ -148,8 +168,40 @@ class Result:
         """Largest applied |tau| per joint, in [N m]."""
         return metrics.max_abs(self.tau[:-1] if len(self.tau) > 1 else self.tau)
 
+    @property
+    def task_frame(self) -> str | None:
+        """The frame of a task-space reference, or None (no tool arrays)."""
+        if self.tool_error is None:
+            return None
+        info = self.metadata.get("task_space")
+        frame = info.get("frame") if isinstance(info, dict) else None
+        return str(frame) if frame is not None else "tool"
+
+    def task_space_summary(self, window: float = 1.0) -> dict[str, Any] | None:
+        """The frame's errors of a task-space run: IAE (in [m s] and [rad s]), RMS and largest
+        (in [m] and [rad]) over the run and over its final ``window`` seconds, for the
+        position and the orientation (None where the orientation is free); None for a run
+        without tool arrays."""
+        if self.tool_error is None:
+            return None
+        summary: dict[str, Any] = {"frame": self.task_frame}
+        for column, name in enumerate(("position", "orientation")):
+            error = self.tool_error[:, column : column + 1]
+            if not np.all(np.isfinite(error)):
+                values = dict.fromkeys(("iae", "rms", "max", "max_final"))
+            else:
+                values = {
+                    "iae": float(metrics.iae(self.t, error)[0]),
+                    "rms": float(metrics.rms(self.t, error)[0]),
+                    "max": float(np.max(error)),
+                    "max_final": float(metrics.max_abs_final(self.t, error, window)[0]),
+                }
+            summary.update({f"{name}_{key}": value for key, value in values.items()})
+        return summary
+
     def summary(self) -> dict[str, Any]:
-        """Every metric per joint, as JSON-friendly lists, with the joint names."""
+        """Every metric per joint, as JSON-friendly lists, with the joint names; and for a
+        task-space run the frame's errors (``task_space``, see :meth:`task_space_summary`)."""
         return {
             "joint_names": list(self.joint_names),
             "nq": self.nq,
@@ -165,6 +217,7 @@ class Result:
             "settling_tolerance": metrics.SETTLING_TOLERANCE,
             "chattering": self.chattering().tolist(),
             "torque_max": self.torque_max().tolist(),
+            "task_space": self.task_space_summary(),
         }
 
     # Files.
@@ -192,7 +245,7 @@ class Result:
         """
 
         target, sidecar = self.files(path)
-        arrays = {name: getattr(self, name) for name in ARRAYS if getattr(self, name) is not None}
+        arrays = {name: getattr(self, name) for name in _SAVED if getattr(self, name) is not None}
         header = {
             "format_version": FORMAT_VERSION,
             "joint_names": list(self.joint_names),
@@ -207,7 +260,7 @@ class Result:
         return target
 
     @classmethod
-    def load(cls, path: str | Path) -> Result:
+    def load(cls, path: str | Path, *, max_bytes: int | None = None) -> Result:
         """Read a result written by :meth:`save`, checking it as untrusted input.
 
         The file is opened by :func:`tsmc_pin.io.open_input` (a regular file no larger than
@@ -217,6 +270,10 @@ class Result:
         inflate more than :data:`MAX_INFLATION` times, and a JSON header of at most
         :data:`MAX_HEADER_BYTES` that is an object. Pickles are never loaded.
 
+        Args:
+            path: The ``.npz`` file.
+            max_bytes: Largest file accepted, in bytes (default: the memory limit).
+
         Raises:
             InputError: If the file is missing, not a regular file, truncated, too large, or
                 not a result file (saying what is wrong).
@@ -224,10 +281,10 @@ class Result:
         """
 
         source = Path(path).expanduser()
-        limit = int(min(bounds.max_memory(), 2**62))
+        limit = int(min(bounds.max_memory(), 2**62, max_bytes or 2**62))
         with open_input(source, what="result file", max_bytes=limit) as stream:
             arrays, header = _read_archive(source, stream)
-        missing = [name for name in ARRAYS if name not in arrays and name != "s"]
+        missing = [name for name in ARRAYS if name not in arrays and name not in OPTIONAL]
         if missing:
             raise InputError(source, f"not a tsmc_pin result file (missing {missing})")
         joint_names = header.get("joint_names", [])
@@ -243,8 +300,8 @@ class Result:
             raise InputError(
                 source, "not a tsmc_pin result file (t is not an increasing list of finite times)"
             )
-        for name in ("q", "q_ref"):
-            if not np.all(np.isfinite(arrays[name])):
+        for name in ("q", "q_ref", "tool", "tool_ref"):
+            if name in arrays and not np.all(np.isfinite(arrays[name])):
                 raise InputError(source, f"not a tsmc_pin result file ({name} is not finite)")
         try:
             return cls(**arrays, joint_names=tuple(joint_names), metadata=metadata)
@@ -267,9 +324,9 @@ MAX_HEADER_BYTES = 16 << 20
 MAX_INFLATION = 200
 #: Declared size below which the inflation ratio is not checked, in bytes.
 INFLATION_FLOOR = 64 << 20
-#: Most members of a result archive (it has at most 12).
+#: Most members of a result archive (it has at most 15).
 MAX_MEMBERS = 64
-_RANKS = {"t": 1, **{name: 2 for name in ARRAYS[1:]}}
+_RANKS = {"t": 1, **{name: 2 for name in _SAVED[1:]}}
 #: What zipfile, zlib and numpy's .npy reader raise on a damaged archive (found by fuzzing:
 #: a flipped byte in a deflate stream raises zlib.error).
 _DECODING_ERRORS = (
@@ -303,7 +360,7 @@ def _read_archive(source: Path, stream: Any) -> tuple[dict[str, FloatArray], dic
         members = {}
         for info in infos:
             name = info.filename.removesuffix(".npy")
-            if (name in ARRAYS or name == "header") and name not in members:
+            if (name in _SAVED or name == "header") and name not in members:
                 members[name] = info
         if "header" not in members:
             raise refuse("no header")

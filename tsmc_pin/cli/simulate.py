@@ -33,6 +33,8 @@ from ._common import (
     stopped_by,
     vector,
 )
+from ._reference import add_reference_arguments, named, reference_table
+from ._reference import given as reference_options_given
 from .view import HTML_SUFFIXES, add_html_argument, check_html_visuals, write_html
 
 
@@ -151,6 +153,7 @@ def register(subparsers: Any) -> None:
         help="clip |τ| to these limits (one, per joint, or 'urdf' for the URDF's effort limits)",
     )
     add_gain_arguments(parser)
+    add_reference_arguments(parser)
     parser.add_argument(
         "--json",
         default=None,
@@ -232,7 +235,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             f"--{name.replace('_', '-')}"
             for name, default in RUN_OPTION_DEFAULTS.items()
             if getattr(args, name) != default
-        ]
+        ] + reference_options_given(args)
         if extra:
             raise ParameterError(
                 "--config",
@@ -241,6 +244,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             )
         return load_scenario(args.config)
     try:
+        reference = reference_table(args)
         return Scenario(
             urdf=args.urdf,
             package_dirs=tuple(args.package_dir),
@@ -249,6 +253,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             law=args.law,
             gains=gains_from_args(args, args.controller),
             controller_model=args.model,
+            reference=reference,
             duration=args.duration,
             dt=args.dt,
             integrator=args.integrator,
@@ -273,7 +278,9 @@ def build_run(args: argparse.Namespace) -> Run:
     try:
         built = scenario.build()
     except ParameterError as err:
-        raise renamed(err, {} if args.config else OPTION_NAMES) from None
+        if args.config:
+            raise
+        raise named(renamed(err, OPTION_NAMES)) from None
     for warning in built.warnings:
         print(f"warning: {printable(warning)}", file=sys.stderr)
     return built
@@ -316,6 +323,20 @@ def save_partial(result: Any, path: str, t: float | None) -> int:
         file=sys.stderr,
     )
     return interrupted_status()
+
+
+def task_space_table(task: dict[str, Any]) -> str:
+    """The frame's errors of a task-space run (:meth:`Result.task_space_summary`) as a table:
+    the position in [m] (IAE in [m s]), the orientation in [rad] ("free": not tracked)."""
+    rows = []
+    for name in ("position", "orientation"):
+        values = [task[f"{name}_{key}"] for key in ("iae", "rms", "max", "max_final")]
+        label = name if any(v is not None for v in values) else f"{name} (free)"
+        rows.append((label, *values))
+    return format_table(
+        [f"tool {task['frame']}", "IAE [m s, rad s]", "RMS [m, rad]", "max [m, rad]",
+         "max last s"], rows,
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -374,6 +395,10 @@ def run(args: argparse.Namespace) -> int:
             ],
         )
     )
+    task = summary["task_space"]
+    if task is not None:
+        print()
+        print(task_space_table(task))
     loop = result.metadata["wall_time"]
     print(
         f"\nsimulated in {elapsed:.3f} s (loop {loop:.3f} s, "

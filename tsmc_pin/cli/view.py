@@ -11,11 +11,13 @@ from typing import Any
 
 from .. import viz
 from .._text import printable
-from ..errors import ModelError
+from ..errors import ModelError, ParameterError
 from ..outputs import Output
 from ..result import Result
 from ..scenario import Scenario
 from ._common import add_lock_argument, add_urdf_arguments, check_outputs, finite_float
+from ._reference import add_reference_arguments, named, reference_table
+from ._reference import given as reference_options_given
 
 #: Suffixes an ``--html`` file may have.
 HTML_SUFFIXES = (".html", ".htm")
@@ -73,6 +75,7 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="frames per second of the recorded replay (default: 30)",
     )
+    add_reference_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -99,6 +102,7 @@ def default_scenario(args: argparse.Namespace) -> Scenario:
         urdf=args.urdf,
         package_dirs=tuple(args.package_dir),
         locked_joints=dict(args.lock),
+        reference=reference_table(args),
         preset="paper" if paper else "arm",
     )
 
@@ -108,14 +112,18 @@ def load_model(args: argparse.Namespace) -> Any:
     return default_scenario(args).load_model()
 
 
-def default_duration(args: argparse.Namespace) -> float:
-    """Simulated time of :func:`default_run`, in [s]."""
-    return default_scenario(args).resolved_duration()
+def default_setup(args: argparse.Namespace, model: Any) -> Any:
+    """The default run (see :func:`default_scenario`) built on the loaded ``model``: a
+    refused ``--reference`` option is named here, before anything is simulated."""
+    try:
+        return default_scenario(args).build(model)
+    except ParameterError as err:
+        raise named(err) from None
 
 
 def default_run(args: argparse.Namespace, model: Any) -> Any:
     """Simulate the default run (see :func:`default_scenario`) on the loaded ``model``."""
-    return default_scenario(args).build(model).simulate(progress=1.0)
+    return default_setup(args, model).simulate(progress=1.0)
 
 
 def _check_result(result: Any, model: Any, path: Path) -> None:
@@ -141,6 +149,11 @@ def run(args: argparse.Namespace) -> int:
         inputs={"--urdf": args.urdf, "--result": args.result},
     )
     target = viz.check_output_path(args.html) if args.html is not None else None
+    if args.result is not None and reference_options_given(args):
+        raise ParameterError(
+            reference_options_given(args)[0], "given", "no reference option with --result"
+        )
+    table = reference_table(args)  # a bad option is refused before the arm is loaded
     model = load_model(args)
     viz.check_visuals(model)  # a broken or oversized mesh is refused before the run
     if args.result is not None:
@@ -149,17 +162,16 @@ def run(args: argparse.Namespace) -> int:
         viz.check_replay(model, result.duration, fps=args.fps, speed=args.speed)
         where = printable(args.result)
     else:
-        viz.check_replay(model, default_duration(args), fps=args.fps, speed=args.speed)
-        where = "the default run"
+        setup = default_setup(args, model)
+        viz.check_replay(model, setup.options.duration, fps=args.fps, speed=args.speed)
+        where = "the default run" if table is None else f"the {table['kind']} reference"
         print(f"Simulating {where} on {printable(args.urdf or 'the paper arm')}...", flush=True)
-        result = default_run(args, model)
+        result = setup.simulate(progress=1.0)
     trajectory = viz.Trajectory.from_result(result, model)
     options = {"fps": args.fps, "speed": args.speed}
 
     if target is not None:
-        export = viz.export_html(
-            model, trajectory.t, trajectory.q, target, q_ref=trajectory.q_ref, **options
-        )
+        export = viz.export_trajectory_html(model, trajectory, target, **options)
         print(
             f"replay of {where} ({export.duration:g} s, {export.frames} frames) written to "
             f"{printable(export.path)} ({export.size / 1e6:.2f} MB)"

@@ -36,9 +36,7 @@ line naming the file, the line and what is wrong.
 from __future__ import annotations
 
 import logging
-import os
 import re
-import stat
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -47,6 +45,7 @@ import numpy as np
 
 from .._validation import as_finite
 from ..errors import InputError, ParameterError
+from ..io import read_input
 from ..models.base import DynamicsModel, FloatArray
 from ..result import Result
 from .limits import JointLimits
@@ -71,63 +70,6 @@ _NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
 _TIME_NAMES = ("t", "time")
 
 Signal = Literal["state", "reference"]
-
-
-# TODO(io.read_untrusted): replace both by tsmc_pin.io's safe reader (branch sec-inputs:
-# open_input/read_input) when it lands; these are the same checks (regular file, opened
-# without blocking, size capped before anything is read).
-def _open_untrusted(source: Path, what: str, max_bytes: int) -> Any:
-    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
-    try:
-        descriptor = os.open(source, flags)
-    except FileNotFoundError:
-        raise InputError(source, "no such file") from None
-    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
-        reason = "permission denied" if isinstance(err, PermissionError) else None
-        raise InputError(source, reason or getattr(err, "strerror", None) or str(err)) from None
-    try:
-        info = os.fstat(descriptor)
-        if stat.S_ISDIR(info.st_mode):
-            raise InputError(source, f"it is a folder, not a regular {what}")
-        if not stat.S_ISREG(info.st_mode):
-            raise InputError(source, f"not a regular {what} (a FIFO or device could block)")
-        if info.st_size > max_bytes:
-            raise InputError(
-                source,
-                f"the file is {info.st_size} bytes, more than the limit of {max_bytes} "
-                f"for a {what}",
-            )
-        return os.fdopen(descriptor, "rb")
-    except BaseException:
-        os.close(descriptor)
-        raise
-
-
-def check_untrusted(path: str | Path, *, what: str, max_bytes: int) -> Path:
-    """Refuse a file that is missing, not a regular file or larger than ``max_bytes``.
-
-    Raises:
-        InputError: Naming the file and the reason.
-    """
-    source = Path(path).expanduser()
-    _open_untrusted(source, what, max_bytes).close()
-    return source
-
-
-def read_untrusted(path: str | Path, *, what: str, max_bytes: int) -> bytes:
-    """The bytes of an untrusted file (see :func:`check_untrusted`), at most ``max_bytes``.
-
-    Raises:
-        InputError: As :func:`check_untrusted`, or if more than ``max_bytes`` can be read.
-    """
-    source = Path(path).expanduser()
-    with _open_untrusted(source, what, max_bytes) as stream:
-        data = stream.read(max_bytes + 1)
-    if len(data) > max_bytes:
-        raise InputError(
-            source, f"the file is larger than the limit of {max_bytes} bytes for a {what}"
-        )
-    return data
 
 
 class RecordedReference(SplineReference):
@@ -272,7 +214,7 @@ def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[Any, ...]:
         InputError: If the file is refused (see the module docstring), naming the line.
     """
     source = Path(path).expanduser()
-    data = read_untrusted(source, what="CSV file", max_bytes=MAX_CSV_BYTES)
+    data = read_input(source, what="CSV file", max_bytes=MAX_CSV_BYTES)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -411,8 +353,7 @@ def result_reference(
     if signal not in ("state", "reference"):
         raise ParameterError("signal", signal, "'state' or 'reference'")
     source = Path(path).expanduser()
-    check_untrusted(source, what="result file", max_bytes=MAX_RESULT_BYTES)
-    result = Result.load(source)
+    result = Result.load(source, max_bytes=MAX_RESULT_BYTES)
     names = list(result.joint_names)
     model_names = list(model.joint_names)
     if result.nv != model.nv:
@@ -443,15 +384,13 @@ def _build(model: DynamicsModel, values: dict[str, Any]) -> RecordedReference:
     suffix = path.suffix.lower()
     if suffix == ".csv":
         if values["signal"] is not None:
-            raise ParameterError("[reference] signal", values["signal"], "nothing for a CSV file")
+            raise ParameterError("signal", values["signal"], "nothing for a CSV file")
         return csv_reference(path, model, smoothing=values["smoothing"])
     if suffix == ".npz":
         if values["smoothing"] is not None:
-            raise ParameterError(
-                "[reference] smoothing", values["smoothing"], "nothing for a result file"
-            )
+            raise ParameterError("smoothing", values["smoothing"], "nothing for a result file")
         return result_reference(path, model, signal=values["signal"] or "state")
-    raise ParameterError("[reference] path", str(path), "a .csv file or a result's .npz")
+    raise ParameterError("path", str(path), "a .csv file or a result's .npz")
 
 
 FILE_SPEC = ReferenceSpec(

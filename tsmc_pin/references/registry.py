@@ -319,7 +319,10 @@ class ReferenceSpec:
         """
         values = self.check(params, model.nv, where=where, base_dir=base_dir)
         mode = values.pop("limits")
-        reference = self.builder(model, values)
+        try:
+            reference = self.builder(model, values)
+        except ParameterError as err:
+            raise self._named(err, where) from None
         span = reference.duration
         if not math.isfinite(span):
             span = CHECK_DURATION if duration is None else float(duration)
@@ -330,6 +333,16 @@ class ReferenceSpec:
             lower, upper = model.position_limits
             return reference.clipped(lower, upper)
         return checked  # type: ignore[return-value]
+
+    def _named(self, error: ParameterError, where: str) -> ParameterError:
+        """A builder's error on one of the parameters, named as the caller names them
+        (``"[reference] start"``; the builders name the bare parameter)."""
+        first = error.name.split(" ", 1)[0]  # "start", "start of joint j1"
+        if type(error) is ParameterError and first in self.parameter_names:
+            return ParameterError(
+                f"{where} {error.name}".strip(), error.value, error.allowed, error.hint
+            )
+        return error
 
 
 _REGISTRY: dict[str, ReferenceSpec] = {}

@@ -53,6 +53,7 @@ joint :data:`MAX_SLOWDOWN` times faster than its limit (near a singularity) is r
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -64,6 +65,7 @@ from .. import metrics
 from .._validation import as_positive
 from ..errors import ParameterError, UnreachableTarget
 from ..models.base import DynamicsModel, FloatArray
+from .base import Saturated
 from .limits import (
     ACCELERATION_PARAMETERS,
     VELOCITY_PARAMETERS,
@@ -641,4 +643,37 @@ def task_space_error(
         orientation=np.full(len(angles), np.nan) if free else angles,
         desired=desired,
         actual=actual,
+    )
+
+
+def task_space_reference(reference: Any) -> TaskSpaceReference | None:
+    """The task-space reference a run's reference was made from (also through the clipping
+    of ``limits = "clip"``), or None for a joint-space one."""
+    while isinstance(reference, Saturated):
+        reference = reference.inner
+    return reference if isinstance(reference, TaskSpaceReference) else None
+
+
+def with_task_space(result: Any, model: Any, reference: Any) -> Any:
+    """``result`` (a :class:`~tsmc_pin.Result`) with the tool arrays of a task-space
+    reference: ``tool`` and ``tool_ref`` (the frame's actual and desired positions) and
+    ``tool_error`` (its position and orientation errors), and ``metadata["task_space"]``; the
+    result unchanged for a joint-space reference or a model without frames.
+
+    The simulator calls it on every result it makes, complete or partial.
+    """
+    task = task_space_reference(reference)
+    if task is None or not hasattr(getattr(model, "model", None), "existFrame"):
+        return result
+    error = task_space_error(result, model, reference=task)
+    metadata = {
+        **result.metadata,
+        "task_space": {"frame": error.frame, "orientation": "free" if task.free else "tracked"},
+    }
+    return dataclasses.replace(
+        result,
+        tool=error.actual,
+        tool_ref=error.desired,
+        tool_error=np.column_stack([error.position, error.orientation]),
+        metadata=metadata,
     )

@@ -45,6 +45,9 @@ logger = logging.getLogger(__name__)
 
 #: Default duration of a run on the default reference, in [s].
 DEFAULT_DURATION = 5.0
+#: Time in [s] a run goes on after a reference that ends (a move, waypoints, a recording) when
+#: no duration is given: the run lasts the reference's duration plus this.
+SETTLE_TIME = 0.5
 #: TSMC gains for any arm at a 1 ms control step; see the module docstring for the choice.
 DEFAULT_GAINS: Mapping[str, float] = MappingProxyType(TSMC_SPEC.arm_gains)
 #: The gains of the paper's Section V, for comparison.

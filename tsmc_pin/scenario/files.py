@@ -51,6 +51,7 @@ from .. import schema
 from ..controllers import all_gains
 from ..errors import ParameterError
 from ..io import read_toml
+from ..references import reference_spec
 from .spec import Run, Scenario, renamed
 
 #: Keys of each table, as ``key -> (Scenario field, type)`` (see :mod:`tsmc_pin.schema`).
@@ -152,6 +153,10 @@ class ScenarioConfig(Scenario):
             ParameterError: If a table or key is unknown, a value has the wrong type (see
                 :mod:`tsmc_pin.schema`) or is refused.
         """
+        base = Path(base_dir) if base_dir is not None else None
+        kind_table = _reference_kind_table(data.get("reference"), base)
+        if kind_table is not None:  # checked by the registry's parameter specs when built
+            data = {table: content for table, content in data.items() if table != "reference"}
         schema.validate(data, _schema())
         kwargs: dict[str, Any] = {}
         gains: dict[str, Any] = {}
@@ -164,7 +169,6 @@ class ScenarioConfig(Scenario):
                     reference[key] = value
                 else:
                     kwargs[TABLES[table][key][0]] = value
-        base = Path(base_dir) if base_dir is not None else None
         if kwargs.get("urdf") is not None:
             kwargs["urdf"] = _relative_to(base, kwargs["urdf"])
         if "package_dirs" in kwargs:
@@ -175,6 +179,8 @@ class ScenarioConfig(Scenario):
             kwargs["gains"] = gains
         if reference:
             kwargs["reference"] = reference
+        if kind_table is not None:
+            kwargs["reference"] = kind_table
         return cls(**kwargs)
 
     @classmethod
@@ -199,6 +205,24 @@ class ScenarioConfig(Scenario):
 def load_scenario(path: str | Path) -> ScenarioConfig:
     """Read a scenario TOML file (see :class:`ScenarioConfig` and the module docstring)."""
     return ScenarioConfig.from_toml(path)
+
+
+def _reference_kind_table(table: Any, base: Path | None) -> dict[str, Any] | None:
+    """A ``[reference]`` table with a ``kind`` (its kind checked, its paths made relative to
+    the file's folder), or None for a sinusoid table (checked by the schema).
+
+    Raises:
+        ParameterError: If the kind is not a registered one.
+    """
+    if not isinstance(table, dict) or "kind" not in table:
+        return None
+    spec = reference_spec(table["kind"], where="[reference] kind")
+    resolved = dict(table)
+    for parameter in spec.all_parameters:
+        value = resolved.get(parameter.name)
+        if parameter.kind == "path" and isinstance(value, str) and value and "\0" not in value:
+            resolved[parameter.name] = _relative_to(base, value)
+    return resolved
 
 
 def _relative_to(base: Path | None, value: str) -> str:

@@ -18,7 +18,9 @@ reference                 q_d = 0.2 + 2 sin 2t on every joint        the arm's d
 gains                     the paper's (Section V)                   ``arm_gains`` of the
                                                                     controller (TSMC: β 0.5,
                                                                     k1 = k2 = 300)
-duration                  10 s                                      5 s
+duration                  10 s                                      5 s; a reference that
+                                                                    ends (a move, waypoints,
+                                                                    a file): its end + 0.5 s
 plant mass scale          1.1 on every link                         1
 noise                     1e-4                                      0
 q0, v0                    0, 0                                      the reference's start
@@ -28,6 +30,7 @@ q0, v0                    0, 0                                      the referenc
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -249,6 +252,11 @@ class Scenario:
         continuous = self.control == "continuous"
         check_run_size(model.nq, model.nv, duration, self.dt, continuous=continuous)
         reference = self._reference(model, duration)
+        end = float(getattr(reference, "duration", math.inf))
+        if self.duration is None and math.isfinite(end):  # the whole move, and a settling
+            duration = math.ceil((end + defaults.SETTLE_TIME) / self.dt - 1e-9) * float(self.dt)
+            check_step(duration, self.dt)
+            check_run_size(model.nq, model.nv, duration, self.dt, continuous=continuous)
         spec = controller_spec(self.controller)
         cmodel: DynamicsModel = PaperModel("corrected") if model_choice == "closed-form" else model
         controller = spec.build(cmodel, self.gains, self.law if spec.laws else None, arm=not paper)

@@ -16,6 +16,7 @@ import numpy as np
 from .._validation import as_vector, check_range
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
+from ..references.task_space import task_space_reference
 from .options import MAX_NOISE, SimulationOptions
 
 #: ``ref(t) -> (x_ref, v_ref, a_ref)`` in tangent coordinates.
@@ -61,6 +62,9 @@ class RunInputs:
         stages: The reference and disturbance at each of the integrator's fractions of the
             step (see :class:`StageValues`); fractions 0 and 1 are views of the rows above.
         limits: Torque limits per joint, or None.
+        task: The task-space reference the joint reference was made from, or None (the
+            result then records the tool's errors, see
+            :func:`~tsmc_pin.references.task_space.with_task_space`).
     """
 
     t: FloatArray
@@ -77,6 +81,7 @@ class RunInputs:
     d: FloatArray | None
     stages: tuple[StageValues, ...]
     limits: FloatArray | None
+    task: Any = None
 
     @property
     def steps(self) -> int:
@@ -169,7 +174,7 @@ class RunInputs:
             limits = check_range("torque_limits", options.torque_limits, nv, low=0.0)
         return cls(
             t, x_ref, v_ref, a_ref, q_ref, x0, q0, v0, noise, noise_q, noise_v, d,
-            tuple(stages), limits,
+            tuple(stages), limits, task_space_reference(reference),
         )  # fmt: skip
 
 

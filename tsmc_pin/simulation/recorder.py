@@ -17,6 +17,7 @@ import numpy as np
 from ..controllers.base import Controller
 from ..errors import RunInterrupted, SimulationDiverged
 from ..models.base import FloatArray
+from ..references.task_space import with_task_space
 from ..result import Result
 from .inputs import RunInputs
 from .options import DIVERGENCE_LIMIT, SimulationOptions
@@ -109,7 +110,7 @@ class Recorder:
             metadata["clipped"] = bool(at_limit.any())
         if extra:
             metadata.update(extra)
-        return Result(
+        result = Result(
             t=inputs.t[:n].copy(),
             q=q.copy(),
             v=v.copy(),
@@ -124,6 +125,7 @@ class Recorder:
             joint_names=self.joint_names,
             metadata=metadata,
         )
+        return with_task_space(result, model, inputs.task)
 
     def metadata(self, elapsed: float) -> dict[str, Any]:
         """What produced the run, JSON-friendly."""

@@ -25,7 +25,14 @@ scene from a loopback-only Meshcat server (:mod:`.server`); :class:`ArmScene` dr
 ``meshcat.Visualizer``.
 """
 
-from .html import HtmlExport, check_output_path, export_html, export_result_html, record_scene
+from .html import (
+    HtmlExport,
+    check_output_path,
+    export_html,
+    export_result_html,
+    export_trajectory_html,
+    record_scene,
+)
 from .live import LiveViewer
 from .scene import ArmScene, camera_pose, set_camera
 from .server import LOOPBACK, MeshcatServer, ViewerError
@@ -50,6 +57,7 @@ __all__ = [
     "check_visuals",
     "export_html",
     "export_result_html",
+    "export_trajectory_html",
     "frame_count",
     "record_scene",
     "set_camera",

@@ -84,6 +84,8 @@ def export_html(
     title: str | None = None,
     style: ViewerStyle | None = None,
     controls: bool = True,
+    tool: FloatArray | None = None,
+    tool_ref: FloatArray | None = None,
 ) -> HtmlExport:
     """Write a recorded replay as one self-contained HTML file.
 
@@ -103,20 +105,25 @@ def export_html(
         style: Colours and camera placement.
         controls: Show Meshcat's control panel opened on the animation (play, pause, reset,
             time slider, speed).
+        tool: For a task-space reference, the actual path of its frame [m], ``(N, 3)``:
+            drawn instead of the end effector's path (with ``tool_ref``).
+        tool_ref: The desired path of the frame, ``(N, 3)``.
 
     Raises:
         ParameterError: If the arrays have wrong shapes or values.
         OutputError: If the file cannot be written.
     """
 
-    trajectory = Trajectory(t, q, q_ref)
+    trajectory = Trajectory(t, q, q_ref, tool, tool_ref)
     recorder, scene, frames = record_scene(
         model, trajectory, fps=fps, speed=speed, loop=loop, style=style
     )
     name = _model_name(model)
     speed_text = "" if speed == 1 else f", speed x{speed:g}"
     caption = f"{name}: {trajectory.duration:g} s{speed_text}. Solid: actual"
-    if trajectory.q_ref is not None:
+    if trajectory.tool is not None:
+        caption += ", translucent: reference; red: actual tool path, blue: desired tool path"
+    elif trajectory.q_ref is not None:
         caption += ", translucent: reference; red: actual tip path, blue: desired"
     else:
         caption += "; red: tip path"
@@ -143,7 +150,24 @@ def export_result_html(
     arguments go to :func:`export_html`.
     """
     trajectory = Trajectory.from_result(result, model)
-    return export_html(model, trajectory.t, trajectory.q, path, q_ref=trajectory.q_ref, **kwargs)
+    return export_trajectory_html(model, trajectory, path, **kwargs)
+
+
+def export_trajectory_html(
+    model: DynamicsModel, trajectory: Trajectory, path: str | Path, **kwargs: Any
+) -> HtmlExport:
+    """Write the replay of a :class:`Trajectory` (its reference ghost and tool paths) as one
+    HTML file; keyword arguments go to :func:`export_html`."""
+    return export_html(
+        model,
+        trajectory.t,
+        trajectory.q,
+        path,
+        q_ref=trajectory.q_ref,
+        tool=trajectory.tool,
+        tool_ref=trajectory.tool_ref,
+        **kwargs,
+    )
 
 
 def _model_name(model: DynamicsModel) -> str:

@@ -232,10 +232,13 @@ class ArmScene:
         bounds.check(bounds.replay(frame_count(trajectory.duration, fps, speed), moving))
         frames = trajectory.resample(self.model, fps, speed)
         self.display(frames.q[0], None if frames.q_ref is None else frames.q_ref[0])
-        self.draw_paths(
-            self.end_effector_path(frames.q),
-            None if frames.q_ref is None else self.end_effector_path(frames.q_ref),
-        )
+        if frames.tool is not None:  # a task-space reference: its frame's paths
+            self.draw_paths(frames.tool, frames.tool_ref)
+        else:
+            self.draw_paths(
+                self.end_effector_path(frames.q),
+                None if frames.q_ref is None else self.end_effector_path(frames.q_ref),
+            )
         self.frame_camera(self._sampled_points(frames))
         clips = self.animation(frames, fps)
         self.viewer.window.send(

@@ -31,11 +31,16 @@ class Trajectory:
         t: Sample times in [s], strictly increasing, shape ``(N,)``.
         q: Configurations, shape ``(N, nq)`` (continuous joints as ``(cos, sin)``).
         q_ref: Reference configurations, shape ``(N, nq)``, or None.
+        tool: The actual path of a task-space reference's frame in the world [m], ``(N, 3)``,
+            or None (the viewer then draws the end effector's path from ``q``).
+        tool_ref: Its desired path, ``(N, 3)``, or None.
     """
 
     t: FloatArray
     q: FloatArray
     q_ref: FloatArray | None = None
+    tool: FloatArray | None = None
+    tool_ref: FloatArray | None = None
 
     def __post_init__(self) -> None:
         t = np.array(self.t, dtype=np.float64)
@@ -60,6 +65,14 @@ class Trajectory:
             if not np.all(np.isfinite(q_ref)):
                 raise ParameterError("q_ref", "non-finite values", "finite configurations")
             object.__setattr__(self, "q_ref", q_ref)
+        for name in ("tool", "tool_ref"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            path = np.array(value, dtype=np.float64)
+            if path.shape != (t.size, 3) or not np.all(np.isfinite(path)):
+                raise ParameterError(name, path.shape, f"finite positions of shape ({t.size}, 3)")
+            object.__setattr__(self, name, path)
 
     @classmethod
     def from_result(cls, result: Any, model: DynamicsModel | None = None) -> Trajectory:
@@ -80,7 +93,10 @@ class Trajectory:
                     "model", None, "the model of the result, to place the reference"
                 )
             q_ref = np.array([model.configuration(x) for x in np.asarray(x_ref, dtype=float)])
-        return cls(np.asarray(result.t), np.asarray(result.q), q_ref)
+        tool, tool_ref = getattr(result, "tool", None), getattr(result, "tool_ref", None)
+        if tool is None or tool_ref is None:
+            tool = tool_ref = None
+        return cls(np.asarray(result.t), np.asarray(result.q), q_ref, tool, tool_ref)
 
     @property
     def duration(self) -> float:
@@ -124,7 +140,18 @@ class Trajectory:
                 [pin.interpolate(model, q[i], q[j], a) for i, j, a in zip(index, upper, alpha)]
             )
 
-        return Trajectory(times, at(self.q), None if self.q_ref is None else at(self.q_ref))
+        def path(points: FloatArray | None) -> FloatArray | None:
+            if points is None:
+                return None
+            return points[index] + alpha[:, None] * (points[upper] - points[index])
+
+        return Trajectory(
+            times,
+            at(self.q),
+            None if self.q_ref is None else at(self.q_ref),
+            path(self.tool),
+            path(self.tool_ref),
+        )
 
 
 def _check_rate(fps: float, speed: float) -> None:
