@@ -154,7 +154,7 @@ class ScenarioConfig(Scenario):
                 :mod:`tsmc_pin.schema`) or is refused.
         """
         base = Path(base_dir) if base_dir is not None else None
-        kind_table = _reference_kind_table(data.get("reference"), base)
+        kind_table = reference_kind_table(data.get("reference"), base)
         if kind_table is not None:  # checked by the registry's parameter specs when built
             data = {table: content for table, content in data.items() if table != "reference"}
         schema.validate(data, _schema())
@@ -207,7 +207,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
     return ScenarioConfig.from_toml(path)
 
 
-def _reference_kind_table(table: Any, base: Path | None) -> dict[str, Any] | None:
+def reference_kind_table(table: Any, base: Path | None) -> dict[str, Any] | None:
     """A ``[reference]`` table with a ``kind`` (its kind checked, its paths made relative to
     the file's folder), or None for a sinusoid table (checked by the schema).
 

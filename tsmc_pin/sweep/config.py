@@ -18,7 +18,9 @@ from ..controllers import all_gains, controller_spec
 from ..errors import ParameterError
 from ..io import read_toml
 from ..outputs import check_file_name
+from ..references import reference_spec
 from ..scenario import Scenario
+from ..scenario.files import reference_kind_table
 from ..simulation import MAX_NOISE
 
 logger = logging.getLogger(__name__)
@@ -151,6 +153,11 @@ class SweepConfig:
         amplitude: Reference amplitude in [rad].
         omega: Reference angular frequency in [rad/s].
         phase: Reference phase in [rad].
+        reference: A ``[reference]`` table with a ``kind`` of
+            :data:`tsmc_pin.references.REFERENCES` (``{"kind": "task-space", "positions":
+            [...]}``), instead of the sinusoid's offset, amplitude, omega and phase; None: the
+            sinusoid. Its parameters are checked by the registry when the sweep is checked,
+            before any run.
         mass_scale: Range ``(low, high)`` of the uniform per-link mass factor (paper: +-10 %).
         scale_inertia: Also scale each link's rotational inertia with its mass.
         noise: Half-width of the uniform measurement noise on q and q̇ (paper: 1e-4).
@@ -183,6 +190,7 @@ class SweepConfig:
     amplitude: float | tuple[float, ...] | None = None
     omega: float | tuple[float, ...] | None = None
     phase: float | tuple[float, ...] | None = None
+    reference: Mapping[str, Any] | None = None
     mass_scale: tuple[float, float] = (0.9, 1.1)
     scale_inertia: bool = False
     noise: float = 1e-4
@@ -239,6 +247,8 @@ class SweepConfig:
             numbers = getattr(self, name)
             if numbers is not None and not np.all(np.isfinite(numbers)):
                 raise ParameterError(name, value, "finite numbers")
+        if self.reference is not None:
+            set_(self, "reference", _reference_table(self))
         set_(self, "mass_scale", _interval("mass_scale", self.mass_scale, low=0.0, strict_low=True))
         if not _is_number(self.noise) or not (0 <= self.noise <= MAX_NOISE):
             raise ParameterError("noise", self.noise, f"a number in [0, {MAX_NOISE:g}]")
@@ -339,8 +349,12 @@ class SweepConfig:
         Raises:
             ParameterError: If a table or key is unknown, or a value is refused.
         """
+        base = Path(base_dir) if base_dir is not None else None
+        kind_table = reference_kind_table(data.get("reference"), base)
+        if kind_table is not None:  # checked by the registry's parameter specs
+            data = {table: content for table, content in data.items() if table != "reference"}
         schema.validate(data, _schema(), name=_field_name)
-        kwargs: dict[str, Any] = {}
+        kwargs: dict[str, Any] = {} if kind_table is None else {"reference": kind_table}
         for table, content in data.items():
             if table in ("gains", "grid"):
                 kwargs.setdefault(table, {}).update(content)
@@ -350,7 +364,6 @@ class SweepConfig:
                     kwargs.setdefault("gains", {})[key] = value
                 else:
                     kwargs[_TABLES[table][key][0]] = value
-        base = Path(base_dir) if base_dir is not None else None
         if kwargs.get("urdf") == "":
             kwargs.pop("urdf")
         elif (
@@ -379,9 +392,9 @@ class SweepConfig:
         ``[model]`` (urdf, package_dirs, controller_model, scale_inertia), ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
-        omega, phase) and ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega).
-        Relative paths are relative to the file's folder. See
-        ``examples/paper_monte_carlo.toml``.
+        omega, phase; or a ``kind`` and its parameters, see ``docs/references.md``) and
+        ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega). Relative paths
+        are relative to the file's folder. See ``examples/paper_monte_carlo.toml``.
 
         Raises:
             InputError: If the file is missing, not a regular file, too large or not TOML
@@ -391,6 +404,26 @@ class SweepConfig:
 
         source = Path(path).expanduser()
         return cls.from_dict(read_toml(source), base_dir=source.parent)
+
+
+def _reference_table(config: SweepConfig) -> dict[str, Any]:
+    """The ``reference`` table of a sweep, its kind and keys checked (the values are checked
+    by the registry when the reference is built, on the arm)."""
+    table = config.reference
+    if not isinstance(table, Mapping) or "kind" not in table:
+        raise ParameterError("reference", table, "a table with a kind")
+    spec = reference_spec(table["kind"], where="[reference] kind")
+    unknown = sorted(str(key) for key in table if key != "kind" and key not in spec.parameter_names)
+    if unknown:
+        raise ParameterError(
+            "[reference] key",
+            unknown[0] if len(unknown) == 1 else unknown,
+            f"keys of the {spec.name} reference: {', '.join(spec.parameter_names)}",
+        )
+    given = [name for name in ("offset", "amplitude", "omega", "phase") if getattr(config, name)]
+    if given:
+        raise ParameterError(given[0], getattr(config, given[0]), "unset with a reference kind")
+    return {key: str(value) if isinstance(value, Path) else value for key, value in table.items()}
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from ..controllers import Controller, controller_spec
 from ..errors import SimulationDiverged
 from ..models.base import DynamicsModel, FloatArray
 from ..references import PAPER_REFERENCE, Sinusoid, default_reference
+from ..references.task_space import task_space_reference
 from ..scenario import Run
 from .config import NOMINAL, SweepConfig, SweepTask
 
@@ -63,7 +64,8 @@ def base_run(config: SweepConfig) -> Run:
     if key not in cache:
         scenario = config.scenario()
         model = scenario.load_model()
-        run = scenario.replace(reference=sweep_reference(config, model)).build(model)
+        reference = config.reference or sweep_reference(config, model)
+        run = scenario.replace(reference=reference).build(model)
         if config.q0 is None or config.v0 is None:  # start on the reference
             run = run.replace(
                 options=run.options.replace(
@@ -181,7 +183,10 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     ``disturbance_<joint>`` (amplitude), ``status`` (``"ok"`` or ``"diverged"``), ``iae``
     (summed over the joints) and ``iae_<joint>`` in [rad s], ``max_abs_e`` and
     ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
-    A diverged run has infinite ``iae`` and ``max_abs_e``.
+    A diverged run has infinite ``iae`` and ``max_abs_e``. With a task-space reference the
+    row also has ``tool_position_iae`` [m s], ``tool_position_max`` [m],
+    ``tool_orientation_iae`` [rad s] and ``tool_orientation_max`` [rad] (None where the
+    orientation is free; infinite for a diverged run).
     """
     started = time.perf_counter()
     base = base_run(config)
@@ -217,10 +222,27 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     row["max_abs_e"] = float(np.max(max_e))
     row.update({f"max_abs_e_{j}": float(x) for j, x in zip(joints, max_e)})
     row["torque_max"] = torque
+    if _task_space(run):  # every row of the sweep has the same columns
+        row.update(_tool_errors(result if status == "ok" else None))
     trajectory = None
     if config.keep_trajectories and result is not None:
         trajectory = {name: getattr(result, name) for name in ("t", "q", "e", "tau")}
     return RunOutput(row, time.perf_counter() - started, trajectory)
+
+
+def _task_space(run: Run) -> bool:
+    return task_space_reference(run.reference) is not None
+
+
+def _tool_errors(result: Any) -> dict[str, float | None]:
+    """The row's tool errors of a task-space run: IAE [m s, rad s] and largest [m, rad] of the
+    position and the orientation (None where it is free; infinite for a diverged run)."""
+    summary = None if result is None else result.task_space_summary()
+    row: dict[str, float | None] = {}
+    for name in ("position", "orientation"):
+        for key in ("iae", "max"):
+            row[f"tool_{name}_{key}"] = math.inf if summary is None else summary[f"{name}_{key}"]
+    return row
 
 
 def _names(names: Sequence[str], count: int, prefix: str) -> list[str]:
