@@ -151,7 +151,10 @@ def run(args: argparse.Namespace) -> int:
     target = viz.check_output_path(args.html) if args.html is not None else None
     if args.result is not None and reference_options_given(args):
         raise ParameterError(
-            reference_options_given(args)[0], "given", "no reference option with --result"
+            "--result",
+            str(args.result),
+            f"no reference option beside it (got {', '.join(reference_options_given(args))}): "
+            "the file holds the run",
         )
     table = reference_table(args)  # a bad option is refused before the arm is loaded
     model = load_model(args)
