@@ -140,7 +140,7 @@ def check_reference_limits(
             f"[{first.lowest:.6g}, {first.highest:.6g}]",
             f"positions within its limits [{first.lower:.6g}, {first.upper:.6g}]",
             hint=f"the reference leaves the joint limits: {described}. Reduce its amplitude, "
-            "move its offset, or let the toolkit clip it (mode='clip', --clip-reference)",
+            "move its offset, or let the toolkit clip it (limits = 'clip', --limits clip)",
         )
     logger.warning("reference clipped to the joint limits: %s", described)
     lower, upper = model.position_limits
