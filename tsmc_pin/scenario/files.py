@@ -12,7 +12,8 @@ A user's experiment on their own arm is one file they can commit::
     law = "derived"
     k1 = 300.0                         # any gain left out takes its default
 
-    [reference]                        # leave the table out for the default reference
+    [reference]                        # leave the table out for the default reference;
+    # kind = "point-to-point"          # or a kind and its keys (docs/references.md)
     offset = [0.0, 0.0, 0.0, -1.5, 0.0, 1.8, 0.0]
     amplitude = 0.3
     omega = 1.0
