@@ -403,6 +403,17 @@ def test_the_replay_draws_the_desired_and_the_actual_tool_paths(task_run) -> Non
     assert np.linalg.norm(paths["desired"][-1] - LINE[0]) < 1e-6  # the target itself
 
 
+def test_view_of_a_saved_task_space_run_draws_its_tool_paths(task_run, tmp_path) -> None:
+    folder, _ = task_run
+    result = Result.load(folder / "run.npz")
+    page = tmp_path / "again.html"
+    argv = ["view", "--urdf", str(PANDA), "--result", str(folder / "run.npz"), "--html", str(page)]
+    assert main(argv) == 0
+    paths = _paths(page.read_text())
+    np.testing.assert_allclose(paths["desired"][-1], result.tool_ref[-1], atol=1e-6)
+    np.testing.assert_allclose(paths["actual"][-1], result.tool[-1], atol=1e-6)
+
+
 def test_the_paths_are_those_of_the_reference_frame_not_the_end_effector(tmp_path) -> None:
     model = panda()
     table = {"kind": "task-space", "start": READY.tolist(), "positions": [[0.45, 0.05, 0.55]],
