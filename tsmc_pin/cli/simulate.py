@@ -134,8 +134,8 @@ def register(subparsers: Any) -> None:
         nargs="+",
         default=None,
         metavar="X",
-        help="initial joint positions, one or per joint (default: 0 on the "
-        "paper arm, the reference's start on a URDF)",
+        help="initial joint positions, one or per joint (default: the reference's start; "
+        "0 on the paper arm with its sinusoid)",
     )
     parser.add_argument(
         "--v0",

@@ -23,7 +23,8 @@ duration                  10 s                                      5 s; a refer
                                                                     a file): its end + 0.5 s
 plant mass scale          1.1 on every link                         1
 noise                     1e-4                                      0
-q0, v0                    0, 0                                      the reference's start
+q0, v0                    0, 0 (for a sinusoid; any other kind of   the reference's start
+                          reference: its start)
 ========================  ========================================  =====================
 """
 
@@ -224,6 +225,15 @@ class Scenario:
             return value
         return PAPER_DEFAULTS[name] if self.preset == "paper" else arm
 
+    def _start(self, name: str, reference: Reference) -> Any:
+        """``q0`` or ``v0``: the field, or when unset the paper preset's rest for a sinusoid
+        (the paper's kind of reference), else None: the reference's start. A move, waypoints,
+        a task-space path or a recorded file starts where it begins, on any arm."""
+        value = getattr(self, name)
+        if value is not None or self.preset != "paper" or not isinstance(reference, Sinusoid):
+            return value
+        return PAPER_DEFAULTS[name]
+
     # Building.
 
     def load_model(self) -> PinocchioModel:
@@ -285,8 +295,8 @@ class Scenario:
             noise=float(self._or_preset("noise", 0.0)),
             seed=self.seed,
             torque_limits=limits,
-            q0=self._or_preset("q0", None),
-            v0=self._or_preset("v0", None),
+            q0=self._start("q0", reference),
+            v0=self._start("v0", reference),
         )
         return Run(
             self, model, plant, controller, reference, options, model_choice, scale,
