@@ -1,11 +1,12 @@
 """The visual geometry of an arm for the viewer, from its checked description files
-(:mod:`tsmc_pin.descriptions.visuals`): Pinocchio's visual model, locked joints removed."""
+(:mod:`tsmc_pin.descriptions.visuals`): Pinocchio's visual model on the dynamics model's own
+joints, and the checked meshes it was loaded from."""
 
 from __future__ import annotations
 
 import logging
-import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
     from ..descriptions.visuals import VisualFiles
     from ..models.base import DynamicsModel
     from ..models.pinocchio_model import PinocchioModel
+    from .meshes import MeshSource
 
 logger = logging.getLogger(__name__)
 
@@ -77,16 +79,44 @@ def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
     return pmodel, urdf_path, root
 
 
-def visual_model(
-    model: DynamicsModel, limits: MeshLimits | None = None
-) -> tuple[pin.Model, pin.GeometryModel]:
-    """The kinematic model and visual geometry to draw ``model`` with.
+@dataclass(frozen=True)
+class VisualGeometry:
+    """What the viewer draws an arm with (:func:`load_visuals`).
 
-    The visual meshes are checked (:func:`check_visuals`), and Pinocchio is handed a URDF
-    that names only their checked copies, by absolute path, with a placeholder box for
-    each mesh that cannot be drawn (:func:`tsmc_pin.descriptions.visuals.viewer_urdf`): neither its
-    lookup nor meshcat's reads any other file. Locked joints are removed from both with
-    :func:`pinocchio.buildReducedModel`, at the positions they were locked at.
+    Attributes:
+        model: The kinematic model: the dynamics model's own (locked joints removed, mimic
+            joints following their masters, exactly as in the dynamics).
+        geometry: Pinocchio's visual geometry, attached to ``model``'s frames.
+        files: The checked visual meshes (:func:`tsmc_pin.descriptions.visuals.visual_files`).
+        uris: The description's ``filename`` of each checked copy Pinocchio was given, by the
+            ``meshPath`` it was given.
+    """
+
+    model: pin.Model
+    geometry: pin.GeometryModel
+    files: VisualFiles
+    uris: dict[str, str]
+
+    def sources(self) -> dict[str, MeshSource]:
+        """The checked bytes of each mesh, by ``meshPath``, for :mod:`tsmc_pin.viz.meshes`."""
+        from .meshes import MeshSource
+
+        return {
+            path: MeshSource.from_checked(self.files.meshes[uri], uri)
+            for path, uri in self.uris.items()
+        }
+
+
+def load_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> VisualGeometry:
+    """The kinematic model, visual geometry and checked meshes to draw ``model`` with.
+
+    The visual meshes are checked once (:func:`check_visuals`), and Pinocchio is handed a
+    URDF that names only their checked copies, by absolute path, with a placeholder box for
+    each mesh that cannot be drawn (:func:`tsmc_pin.descriptions.visuals.viewer_urdf`):
+    neither its lookup nor meshcat's reads any other file. The geometry is built on the
+    dynamics model itself, so it follows whatever joints that model has: locked joints are
+    gone at the positions they were locked at, and any joint Pinocchio moves from another
+    (a mimic joint) moves here too.
 
     Raises:
         ModelError: If the model has no URDF to read the geometry from.
@@ -96,33 +126,32 @@ def visual_model(
     import pinocchio as pin
 
     pmodel, urdf_path, root = _urdf_of(model)
-    visuals = visual_files(urdf_path, root, pmodel.package_dirs, limits)
-    text = viewer_urdf(root, visuals)
+    files = visual_files(urdf_path, root, pmodel.package_dirs, limits)
+    text = viewer_urdf(root, files)
+    kinematic = pin.Model(pmodel.model)  # a copy: the viewer's data never touch the dynamics
     try:
-        full = pin.buildModelFromXML(text)
-        geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.VISUAL, None, [])
+        geometry = pin.buildGeomFromUrdfString(kinematic, text, pin.GeometryType.VISUAL, None, [])
     except (RuntimeError, ValueError, OSError) as err:
-        _name_the_mesh_assimp_refuses(urdf_path, visuals)
+        _name_the_mesh_assimp_refuses(urdf_path, files)
         reason = " ".join(str(err).split()) or type(err).__name__
         raise UrdfError(urdf_path, f"cannot load the visual geometry: {reason}") from None
-    if pmodel.locked_joints:
-        reference = pin.neutral(full)
-        to_lock = []
-        for name, value in pmodel.locked_joints.items():
-            joint_id = full.getJointId(name)
-            joint = full.joints[joint_id]
-            if joint.nq == 2 and joint.nv == 1:
-                reference[joint.idx_q : joint.idx_q + 2] = (math.cos(value), math.sin(value))
-            else:
-                reference[joint.idx_q] = value
-            to_lock.append(joint_id)
-        full, (geometry,) = pin.buildReducedModel(full, [geometry], to_lock, reference)
-    if tuple(full.names) != tuple(pmodel.model.names) or full.nq != pmodel.nq:
-        raise ModelError(  # pragma: no cover - both come from the same URDF
-            "the URDF's geometry does not match the model's joints",
-            hint="was the model modified after loading?",
-        )
-    return full, geometry
+    uris = {str(store(mesh)): uri for uri, mesh in files.meshes.items()}
+    return VisualGeometry(kinematic, geometry, files, uris)
+
+
+def visual_model(
+    model: DynamicsModel, limits: MeshLimits | None = None
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The kinematic model and visual geometry to draw ``model`` with (see
+    :func:`load_visuals`, which also returns the checked meshes).
+
+    Raises:
+        ModelError: If the model has no URDF to read the geometry from.
+        UrdfError: If the URDF is refused, or Pinocchio cannot load the geometry.
+        MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
+    """
+    visuals = load_visuals(model, limits)
+    return visuals.model, visuals.geometry
 
 
 def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None:
