@@ -128,7 +128,11 @@ def export_html(
     else:
         caption += "; red: tip path"
     text = scene_html(
-        recorder.commands, title=title or f"tsmc_pin: {name}", caption=caption, controls=controls
+        recorder.commands,
+        labels=recorder.labels,
+        title=title or f"tsmc_pin: {name}",
+        caption=caption,
+        controls=controls,
     )
     target = Path(path).expanduser()
     with atomic_open(target, "w", encoding="utf-8") as stream:

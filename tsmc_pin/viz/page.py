@@ -5,7 +5,9 @@ on it records every command (``set_object``, ``set_transform``, ``set_property``
 ``set_animation``, ``delete``) instead of sending it to a server. :func:`scene_html` then
 writes the page: Meshcat's viewer script (``main.min.js``, shipped inside the meshcat wheel)
 inline, followed by the recorded commands as base64 msgpack strings that the page decodes and
-hands to ``viewer.handle_command_bytearray`` synchronously, in the order they were recorded.
+hands to ``viewer.handle_command_bytearray`` synchronously, in the order they were recorded,
+each in its own ``try``: a command that throws is reported (the console, a red line in the
+page, ``window.tsmcPinScene.failed``) and every later one still runs.
 
 Unlike ``meshcat.Visualizer.static_html`` this needs no server process, keeps the command order
 (meshcat's server replays its scene tree parent-first, and its page applies commands through
@@ -17,8 +19,9 @@ from __future__ import annotations
 
 import base64
 import html
+import json
 import logging
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +81,11 @@ class SceneRecorder:
         """The recorded commands, msgpack-encoded, in replay order."""
         return list(self._commands.values())
 
+    @property
+    def labels(self) -> list[str]:
+        """What each of :attr:`commands` is (``"set_object /meshcat/..."``), for messages."""
+        return [" ".join(key[:3]).strip() for key in self._commands]
+
     def __len__(self) -> int:
         return len(self._commands)
 
@@ -94,7 +102,7 @@ class SceneRecorder:
 
     def get_scene(self) -> str:
         """The scene as a self-contained HTML page (what ``Visualizer.static_html`` returns)."""
-        return scene_html(self.commands)
+        return scene_html(self.commands, labels=self.labels)
 
     def get_image(self) -> Any:
         """Not available offline: there is no browser to render the scene."""
@@ -104,6 +112,7 @@ class SceneRecorder:
 def scene_html(
     commands: Iterable[bytes],
     *,
+    labels: Sequence[str] | None = None,
     title: str = "tsmc_pin",
     caption: str | None = None,
     controls: bool = True,
@@ -112,6 +121,8 @@ def scene_html(
 
     Args:
         commands: msgpack-encoded meshcat commands, in the order to apply them.
+        labels: What each command is, for the report of one that fails
+            (:attr:`SceneRecorder.labels`; default ``command N``).
         title: The page title.
         caption: A line of text shown in the top-left corner (the legend), if any.
         controls: Open Meshcat's control panel on its *Animations* folder (play, pause,
@@ -119,9 +130,17 @@ def scene_html(
 
     Returns:
         The page, which loads nothing over the network. ``window.viewer`` is the
-        ``MeshCat.Viewer``; ``window.tsmcPinScene`` says how many commands were applied.
+        ``MeshCat.Viewer``; ``window.tsmcPinScene`` holds ``commands`` (how many there are)
+        and ``failed`` (``{index, command, error}`` of each command that threw; the index
+        is null for the control panel).
     """
+    commands = list(commands)
     encoded = ",\n".join(f'"{base64.b64encode(data).decode("ascii")}"' for data in commands)
+    names = list(labels) if labels is not None else []
+    if len(names) != len(commands):
+        names = [f"command {i}" for i in range(len(commands))]
+    # Labels hold names from the description: JSON with every "<" escaped stays data.
+    labels_js = json.dumps(names).replace("<", "\\u003c")
     caption_html = f'<div id="tsmc-pin-caption">{html.escape(caption)}</div>' if caption else ""
     return f"""<!DOCTYPE html>
 <html lang="en">
@@ -134,6 +153,9 @@ body {{ margin: 0; overflow: hidden; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
 #tsmc-pin-caption {{ position: absolute; left: 8px; top: 8px; padding: 4px 8px;
   font: 13px/1.4 sans-serif; color: #222; background: rgba(255, 255, 255, 0.75);
+  border-radius: 4px; pointer-events: none; }}
+#tsmc-pin-failed {{ position: absolute; left: 8px; bottom: 8px; padding: 4px 8px;
+  font: 13px/1.4 sans-serif; color: #a00; background: rgba(255, 255, 255, 0.8);
   border-radius: 4px; pointer-events: none; }}
 </style>
 </head>
@@ -156,15 +178,38 @@ window.viewer = viewer;
     for (var i = 0; i < bytes.length; i++) {{ array[i] = bytes.charCodeAt(i); }}
     return array;
   }}
+  var labels = {labels_js};
+  var failed = [];
+  function report(index, what, error) {{
+    failed.push({{index: index, command: what, error: String(error)}});
+    console.error("tsmc_pin: " + what + " failed: " + error);
+  }}
+  // Each command alone: one that throws (a mesh meshcat cannot parse, a property it cannot
+  // set) must not stop the poses, the ghost, the paths, the camera and the animation.
   for (var i = 0; i < commands.length; i++) {{
-    viewer.handle_command_bytearray(decode(commands[i]));
+    try {{
+      viewer.handle_command_bytearray(decode(commands[i]));
+    }} catch (error) {{
+      report(i, labels[i] || ("command " + i), error);
+    }}
   }}
   if ({"true" if controls else "false"}) {{
-    viewer.gui.open();
-    var folders = viewer.gui.__folders;
-    if (folders.Scene) {{ folders.Scene.close(); }}
+    try {{
+      viewer.gui.open();
+      var folders = viewer.gui.__folders;
+      if (folders.Scene) {{ folders.Scene.close(); }}
+    }} catch (error) {{
+      report(null, "the control panel", error);
+    }}
   }}
-  window.tsmcPinScene = {{ commands: commands.length }};
+  if (failed.length) {{
+    var note = document.createElement("div");
+    note.id = "tsmc-pin-failed";
+    note.textContent = failed.length + " of " + commands.length +
+      " scene commands failed (see the console); the rest is drawn.";
+    document.body.appendChild(note);
+  }}
+  window.tsmcPinScene = {{ commands: commands.length, failed: failed }};
 }})();
 </script>
 </body>
