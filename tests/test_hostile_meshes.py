@@ -204,8 +204,9 @@ def test_collada_images_outside_the_folders_are_never_embedded(
         assert SECRET.encode() not in content
         assert b"root:" not in content  # /etc/passwd
         assert os.environ.get("PATH", "-").encode() not in content  # /proc/self/environ
-        assert b"INSIDE-OK" in content  # the image inside the folder is kept
-        assert b"_meshfile_object" in content  # and the mesh drawn
+        # The mesh is drawn from its conversion (an image no material uses is not embedded;
+        # tests/test_viewer_meshes.py checks the textures that are).
+        assert b"BufferGeometry" in content and b"_meshfile" not in content
     dropped = [w for w in _warnings(caplog) if "dropped" in w]
     assert len(dropped) == 1 and "image" in dropped[0] and "outside" in dropped[0], dropped
 

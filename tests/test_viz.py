@@ -474,7 +474,13 @@ def test_ghost_is_translucent_and_yields_to_the_arm(paper_pinocchio) -> None:
     for command in arm:
         (material,) = command["object"]["materials"]
         assert "polygonOffset" not in material and material["transparent"] is False
+    # The ghost's colour is in its own materials: no set_property("color"), which meshcat
+    # cannot apply to a mesh of several materials.
     tints = [
         c for c in decoded(recorder) if c["type"] == "set_property" and c["property"] == "color"
     ]
-    assert {c["path"] for c in tints} == {c["path"] for c in ghost}
+    assert tints == []
+    r, g, b, _ = viz.ViewerStyle().ghost_rgba
+    for command in ghost:
+        (material,) = command["object"]["materials"]
+        assert material["color"] == int(r * 255) << 16 | int(g * 255) << 8 | int(b * 255)

@@ -7,21 +7,23 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import bounds
+from .._types import FloatArray
+from .meshes import VisualMesh, convert_geometry, meshcat_object, mesh_object_type
 from .server import import_meshcat
 from .style import CAMERA_FOV_DEG, ROOT, ViewerStyle
 from .trajectory import Trajectory, frame_count
-from .visuals import as_pinocchio, visual_model
+from .visuals import as_pinocchio, load_visuals
 
 if TYPE_CHECKING:
     import pinocchio as pin
 
     from ..models.base import DynamicsModel
-from .._types import FloatArray
 
 logger = logging.getLogger(__name__)
 
@@ -51,17 +53,19 @@ class ArmScene:
         import pinocchio as pin
 
         import_meshcat()  # before pinocchio.visualize imports it
-        from pinocchio.visualize import MeshcatVisualizer
 
         self.style = style or ViewerStyle()
         self.viewer = viewer
         pmodel = as_pinocchio(model)
-        self.model, geometry = visual_model(pmodel)
+        visuals = load_visuals(pmodel)
+        self.model, geometry = visuals.model, visuals.geometry
         self.end_effector = pmodel.end_effector_frame()
         self._ee_id = self.model.getFrameId(self.end_effector)
         self.camera: tuple[FloatArray, FloatArray] | None = None
+        #: The converted mesh of each geometry object drawn from a mesh file, by name.
+        self.meshes = convert_geometry(geometry, visuals.sources())
         with _quiet_pinocchio():
-            self.arm = MeshcatVisualizer(self.model, None, geometry)
+            self.arm = _visualizer(self.model, geometry, self.meshes)
             self.arm.initViewer(viewer=viewer)
             self.arm.loadViewerModel(rootNodeName=f"{ROOT}/arm")
         self.ghost = None
@@ -70,15 +74,16 @@ class ArmScene:
             for obj in geometry.geometryObjects:
                 if obj.parentJoint != 0:
                     moving.addGeometryObject(obj)
+            ghost_rgba = tuple(float(c) for c in self.style.ghost_rgba)
             with _quiet_pinocchio():
-                self.ghost = MeshcatVisualizer(self.model, None, moving)
+                self.ghost = _visualizer(self.model, moving, self.meshes, ghost_rgba)
                 self.ghost.initViewer(viewer=_ghost_viewer(viewer))
+                # Every ghost geometry gets the ghost's own material: the converted meshes
+                # from _visualizer, the primitives from visual_color. No set_property("color"),
+                # which meshcat cannot apply to a mesh of several materials.
                 self.ghost.loadViewerModel(
-                    rootNodeName=f"{ROOT}/reference", visual_color=list(self.style.ghost_rgba)
+                    rootNodeName=f"{ROOT}/reference", visual_color=list(ghost_rgba)
                 )
-            for obj in moving.geometryObjects:  # also tints meshes that keep their own material
-                node = viewer[self.ghost.getViewerNodeName(obj, pin.GeometryType.VISUAL)]
-                node.set_property("color", [float(c) for c in self.style.ghost_rgba])
         top, bottom = self.style.background
         viewer["/Background"].set_property("top_color", list(top))
         viewer["/Background"].set_property("bottom_color", list(bottom))
@@ -146,7 +151,7 @@ class ArmScene:
         for visualizer, qs in ((self.arm, frames.q), (self.ghost, frames.q_ref)):
             if visualizer is None or qs is None:
                 continue
-            corners = _local_corners(visualizer.visual_model)  # (ngeoms, 8, 3)
+            corners = _local_corners(visualizer.visual_model, self.meshes)  # (ngeoms, 8, 3)
             data = visualizer.visual_data
             for q in qs:
                 pin.forwardKinematics(self.model, visualizer.data, q)
@@ -272,12 +277,48 @@ GHOST_MATERIAL = {
 }
 
 
+def _visualizer(
+    model: pin.Model,
+    geometry: pin.GeometryModel,
+    meshes: Mapping[str, VisualMesh],
+    ghost_rgba: tuple[float, ...] | None = None,
+) -> Any:
+    """Pinocchio's ``MeshcatVisualizer`` of ``geometry``, drawing each object of ``meshes`` as
+    its converted mesh (:func:`tsmc_pin.viz.meshes.meshcat_object`) instead of the file, in the
+    URDF's colours, or in ``ghost_rgba`` with :data:`GHOST_MATERIAL`. Primitives and
+    placeholders stay Pinocchio's."""
+    import coal
+    from pinocchio.visualize import MeshcatVisualizer
+
+    class ConvertedMeshes(MeshcatVisualizer):  # type: ignore[misc]
+        def loadViewerGeometryObject(
+            self, geometry_object: Any, geometry_type: Any, color: Any = None
+        ) -> None:
+            mesh = meshes.get(geometry_object.name)
+            if mesh is None and isinstance(geometry_object.geometry, coal.ShapeBase):
+                return super().loadViewerGeometryObject(geometry_object, geometry_type, color)
+            if mesh is None:  # a file neither trimesh nor assimp could draw (warned)
+                return None
+            if ghost_rgba is not None:
+                drawn = meshcat_object(
+                    mesh, ghost_rgba=ghost_rgba, material_properties=GHOST_MATERIAL
+                )
+            else:
+                urdf = list(geometry_object.meshColor) if geometry_object.overrideMaterial else None
+                drawn = meshcat_object(mesh, urdf_rgba=urdf)
+            self.viewer[self.getViewerNodeName(geometry_object, geometry_type)].set_object(drawn)
+            return None
+
+    return ConvertedMeshes(model, None, geometry)
+
+
 def _ghost_viewer(viewer: Any) -> Any:
     """A view of ``viewer`` that gives every material it sends :data:`GHOST_MATERIAL`."""
     meshcat = import_meshcat()
     import meshcat.geometry as mg
 
     visualizer: Any = meshcat.Visualizer
+    mesh_object = mesh_object_type()
 
     class GhostVisualizer(visualizer):
         __slots__ = ()
@@ -288,7 +329,9 @@ def _ghost_viewer(viewer: Any) -> Any:
             return view
 
         def set_object(self, geometry: Any, material: Any = None) -> Any:
-            if isinstance(geometry, mg.Object):
+            if isinstance(geometry, mesh_object):
+                pass  # made with the ghost's material (_visualizer)
+            elif isinstance(geometry, mg.Object):
                 material = None
                 geometry.material.properties.update(GHOST_MATERIAL)
             elif material is not None and hasattr(material, "properties"):
@@ -300,14 +343,24 @@ def _ghost_viewer(viewer: Any) -> Any:
     return ghost
 
 
-def _local_corners(geometry: pin.GeometryModel) -> FloatArray:
-    """The 8 corners of each geometry's local bounding box (mesh scale applied), in [m].
+def _local_corners(
+    geometry: pin.GeometryModel, meshes: Mapping[str, VisualMesh] | None = None
+) -> FloatArray:
+    """The 8 corners of each geometry's local bounding box as drawn, in [m].
 
+    A converted mesh (``meshes``, by object name) is drawn from its own coordinates with the
+    URDF's scale in the node's transform: its box times the scale. Any other geometry's box is
+    coal's, which holds its true size already (coal loads a mesh with the scale applied).
     A geometry without a bounding box (a plane, say) counts as its origin.
     """
     signs = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
     out = np.zeros((len(geometry.geometryObjects), 8, 3))
     for index, obj in enumerate(geometry.geometryObjects):
+        mesh = None if meshes is None else meshes.get(obj.name)
+        if mesh is not None:
+            low, high = mesh.bounds
+            out[index] = (low + signs * (high - low)) * np.asarray(obj.meshScale, dtype=float)
+            continue
         try:
             obj.geometry.computeLocalAABB()
             low = np.asarray(obj.geometry.aabb_local.min_, dtype=float)
@@ -315,7 +368,7 @@ def _local_corners(geometry: pin.GeometryModel) -> FloatArray:
         except (AttributeError, RuntimeError):  # pragma: no cover - no bounding box
             continue
         if np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high >= low):
-            out[index] = (low + signs * (high - low)) * np.asarray(obj.meshScale, dtype=float)
+            out[index] = low + signs * (high - low)
     return out
 
 

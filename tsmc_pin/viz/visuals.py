@@ -20,6 +20,7 @@ from ..descriptions.visuals import viewer_urdf, visual_files
 from ..errors import MeshError, ModelError, UrdfError
 from ..models.paper_model import PaperModel
 from ..models.pinocchio_model import PinocchioModel
+from .meshes import MeshSource
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -28,7 +29,6 @@ if TYPE_CHECKING:
     from ..descriptions.visuals import VisualFiles
     from ..models.base import DynamicsModel
     from ..models.pinocchio_model import PinocchioModel
-    from .meshes import MeshSource
 
 logger = logging.getLogger(__name__)
 
@@ -99,8 +99,6 @@ class VisualGeometry:
 
     def sources(self) -> dict[str, MeshSource]:
         """The checked bytes of each mesh, by ``meshPath``, for :mod:`tsmc_pin.viz.meshes`."""
-        from .meshes import MeshSource
-
         return {
             path: MeshSource.from_checked(self.files.meshes[uri], uri)
             for path, uri in self.uris.items()
