@@ -80,13 +80,15 @@ def test_collada_keeps_each_material_its_texture_and_node_transform() -> None:
     )
 
 
-def test_collada_unit_is_applied_unless_asked_not_to() -> None:
+def test_collada_unit_is_applied_unless_asked_not_to(monkeypatch) -> None:
     cm = collada([(box_quads(), "r")], {"r": RED}, unit=0.01, up_axis="Y_UP").encode()
     mesh = convert(MeshSource("cm.dae", "dae", cm))
     assert mesh.unit == pytest.approx(0.01)
     np.testing.assert_allclose(mesh.bounds, [[-0.03, -0.03, 0], [0.03, 0.03, 0.3]], atol=1e-6)
     raw = convert(MeshSource("cm.dae", "dae", cm), collada_units=False)  # what coal loads
     np.testing.assert_allclose(raw.bounds, [[-3, -3, 0], [3, 3, 30]], atol=1e-4)
+    monkeypatch.setattr(meshes, "COLLADA_UNITS", False)  # the session-wide switch
+    np.testing.assert_allclose(convert(MeshSource("cm.dae", "dae", cm)).bounds, raw.bounds)
     assert meshes.collada_unit(b"<COLLADA><asset><unit meter='-2'/></asset></COLLADA>") == 1.0
 
 

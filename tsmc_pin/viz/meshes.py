@@ -19,7 +19,7 @@ loader is involved, so the page and the live viewer draw the same thing.
 
 Conventions (docs/viewer.md, *Units and colours*):
 
-* Collada ``<unit meter>`` is applied (:data:`COLLADA_UNITS`), as RViz, Gazebo and MoveIt do:
+* Collada ``<unit meter>`` is applied (:data:`COLLADA_UNITS`), as RViz and Gazebo do:
   the tools a description's author checks it in. Pinocchio (coal) ignores it; each converted
   mesh's box is compared with the one Pinocchio loaded (:func:`check_bounds`) and a
   disagreement is logged as a warning. ``<up_axis>`` is not applied (nor by RViz, coal or
@@ -72,7 +72,7 @@ __all__ = [
 #: trimesh's file type for each checked format (:data:`tsmc_pin.descriptions.mesh_files.FORMATS`).
 FILE_TYPES = {"stl": "stl", "obj": "obj", "dae": "dae", "gltf": "gltf", "glb": "glb"}
 
-#: Apply a Collada file's ``<unit meter>`` (RViz, Gazebo and MoveIt do; coal does not).
+#: Apply a Collada file's ``<unit meter>`` (RViz and Gazebo do; coal does not).
 COLLADA_UNITS = True
 
 #: Largest texture edge embedded, in [px]; a larger image is scaled down.
