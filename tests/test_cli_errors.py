@@ -54,14 +54,23 @@ def _assert_one_error_line(stderr: str, pattern: str | None = None) -> str:
     return lines[0]
 
 
-#: URDFs that ``inspect`` can read and report on: it lists them, says on stdout why tsmc-pin
-#: cannot simulate them, and exits 1 ("a check failed") instead of 2.
-INSPECT_REPORTS = {
-    "no_inertia",
-    "massless_last_joint",
-    "unlocked_mimic",
-    *(name for name in REFUSALS if "mesh_" in name or name.startswith("texture_")),
+#: URDFs ``inspect`` cannot read at all (it exits 2 on them, like every command).
+UNREADABLE = {
+    "billion_laughs",
+    "external_entity",
+    "parameter_entity",
+    "undefined_entity",
+    "not_xml",
+    "truncated_xml",
+    "not_utf8",
+    "empty",
+    "whitespace",
+    "wrong_root_element",
 }
+
+#: URDFs that ``inspect`` can read and report on: it lists them, says on stdout why tsmc-pin
+#: cannot simulate them (every problem), and exits 1 ("a check failed") instead of 2.
+INSPECT_REPORTS = set(REFUSALS) - UNREADABLE
 
 
 @pytest.mark.parametrize("command", COMMANDS)

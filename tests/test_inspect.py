@@ -40,16 +40,20 @@ def test_scara_prismatic_and_relative_meshes() -> None:
     assert all(m.uri.startswith("meshes/") for m in report.meshes)
 
 
-def test_gripper_mimic_is_reported_with_what_to_lock() -> None:
+def test_gripper_mimic_follows_its_master_and_can_be_locked() -> None:
     path = PACKAGE / "panda_like_hand.urdf"
     report = inspect_urdf(path)
-    assert not report.loadable and not report.ok
+    assert report.loadable and report.ok
     assert report.counts["mimic"] == 1 and (report.nq, report.nv) == (9, 9)
-    assert "panda_finger_joint2" in report.problem
-    assert "--lock panda_finger_joint1=" in report.hint
+    assert (report.loaded_nq, report.loaded_nv) == (8, 8)  # the mimic joint is no DOF
+    mimic = next(j for j in report.joints if j.name == "panda_finger_joint2")
+    assert mimic.mimic == "panda_finger_joint1"
     locked = inspect_urdf(path, locked_joints={"panda_finger_joint1": 0.01})
     assert locked.ok and (locked.loaded_nq, locked.loaded_nv) == (7, 7)
     assert locked.locked_joints == {"panda_finger_joint1": 0.01, "panda_finger_joint2": 0.01}
+    alone = inspect_urdf(path, locked_joints={"panda_finger_joint2": 0.01})
+    assert not alone.loadable and "panda_finger_joint2" in alone.problem
+    assert "--lock panda_finger_joint1=" in alone.hint
 
 
 def _with_missing_mesh(tmp_path: Path) -> Path:
@@ -85,7 +89,7 @@ def test_cli_prints_the_tables_and_writes_json(
 
 def test_cli_lock_and_exit_status(capsys: pytest.CaptureFixture[str]) -> None:
     urdf = str(PACKAGE / "panda_like_hand.urdf")
-    assert main(["inspect", "--urdf", urdf]) == 1
+    assert main(["inspect", "--urdf", urdf, "--lock", "panda_finger_joint2=0.02"]) == 1
     assert "cannot simulate it" in capsys.readouterr().out
     assert main(["inspect", "--urdf", urdf, "--lock", "panda_finger_joint1=0.02"]) == 0
     assert "panda_finger_joint2=0.02 locked" in capsys.readouterr().out
@@ -103,7 +107,7 @@ def test_cli_missing_mesh_exits_one_with_a_hint(
     assert "2 missing or refused" in printed and "--package-dir" in printed
 
 
-def test_cli_refuses_unreadable_urdfs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_refuses_unreadable_urdfs_and_lists_broken_ones(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["inspect", "--urdf", str(tmp_path / "none.urdf")]) == 2
     assert "no such file" in capsys.readouterr().err
     floating = tmp_path / "floating.urdf"
@@ -114,5 +118,6 @@ def test_cli_refuses_unreadable_urdfs(tmp_path: Path, capsys: pytest.CaptureFixt
             '<child link="base_link"/></joint><link name="base_link">',
         )
     )
-    assert main(["inspect", "--urdf", str(floating)]) == 2
-    assert "fixed-base" in capsys.readouterr().err
+    assert main(["inspect", "--urdf", str(floating)]) == 1  # read, listed, not loadable
+    printed = capsys.readouterr().out
+    assert "fixed-base" in printed and "base_link" in printed

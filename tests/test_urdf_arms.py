@@ -121,13 +121,13 @@ def test_prismatic_quill_carries_the_weight() -> None:
     np.testing.assert_allclose(g[[0, 1, 3]], 0.0, atol=1e-12)
 
 
-def test_hand_needs_its_gripper_locked() -> None:
+def test_hand_locks_its_gripper_with_its_mimic_joint() -> None:
     path = PACKAGE / "urdf" / "panda_like_hand.urdf"
-    with pytest.raises(tp.UrdfError, match="mimics 'panda_finger_joint1'") as err:
-        tp.PinocchioModel.from_urdf(path)
-    assert "--lock panda_finger_joint1=" in err.value.hint
-    with pytest.raises(tp.UrdfError, match=r"is locked while .panda_finger_joint1. moves"):
+    free = tp.PinocchioModel.from_urdf(path)  # the mimic finger follows the master finger
+    assert (free.nq, free.nv) == (8, 8) and free.joint_names[-1] == "panda_finger_joint1"
+    with pytest.raises(tp.UrdfError, match=r"is locked while .panda_finger_joint1. moves") as err:
         tp.PinocchioModel.from_urdf(path, locked_joints={"panda_finger_joint2": 0.01})
+    assert "--lock panda_finger_joint1=" in err.value.hint
     with pytest.raises(tp.UrdfError, match=r"puts it at 0\.02"):
         tp.PinocchioModel.from_urdf(
             path, locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.03}
@@ -233,7 +233,7 @@ def test_simulate_cli_on_the_gripper_arm(
     from tsmc_pin.cli import main
 
     urdf = str(PACKAGE / "urdf" / "panda_like_hand.urdf")
-    assert main(["simulate", "--urdf", urdf]) == 2
+    assert main(["simulate", "--urdf", urdf, "--lock", "panda_finger_joint2=0.01"]) == 2
     assert "--lock panda_finger_joint1=" in capsys.readouterr().err
     out = tmp_path / "run.json"
     args = [
@@ -284,8 +284,8 @@ def test_verify_cli_locks_the_gripper(capsys: pytest.CaptureFixture[str]) -> Non
     from tsmc_pin.cli import main
 
     urdf = str(PACKAGE / "urdf" / "panda_like_hand.urdf")
-    assert main(["verify", "--urdf", urdf, "--samples", "20"]) == 2
-    assert "mimics" in capsys.readouterr().err
+    assert main(["verify", "--urdf", urdf, "--samples", "20"]) == 0  # the mimic finger follows
+    assert "mimic" in capsys.readouterr().out
     assert (
         main(["verify", "--urdf", urdf, "--samples", "20", "--lock", "panda_finger_joint1=0.02"])
         == 0

@@ -54,7 +54,7 @@ REFUSALS: dict[str, str] = {
     "planar_joint": "joint 'j1' is planar",
     "unknown_joint_type": "joint 'j1' has type 'spherical'",
     "only_fixed_joints": "no moving joint",
-    "unlocked_mimic": "joint 'j2' mimics 'j1'",
+    "mimic_carries_master": "joint 'j1' mimics 'j2', which it carries",
     "revolute_without_limit": "joint 'j1' is revolute but has no <limit>",
     "no_inertia": "joint 'j1' moves no mass or inertia: the mass matrix is singular",
     "massless_last_joint": "joint 'j2' moves no mass or inertia",
@@ -93,9 +93,9 @@ VISUAL_WARNINGS: dict[str, str] = {
 }
 VISUAL = HOSTILE / "visual"
 
-#: Cases yourdfpy may accept: it builds kinematics only, so a singular mass matrix and an
-#: unlocked mimic joint (yourdfpy handles mimics) are fine there.
-KINEMATICS_OK = {"no_inertia", "massless_last_joint", "unlocked_mimic"}
+#: Cases yourdfpy may accept: it builds kinematics only, so a singular mass matrix and a mimic
+#: joint Pinocchio cannot build (yourdfpy handles mimics) are fine there.
+KINEMATICS_OK = {"no_inertia", "massless_last_joint", "mimic_carries_master"}
 
 BASE_ARM = """<?xml version="1.0"?>
 <robot name="arm">
@@ -553,7 +553,8 @@ def _robot_data_share() -> Path | None:
 
 #: Why a real URDF may be refused: none of these is the checks being too strict.
 REAL_REFUSALS = (
-    "mimics",  # lock the gripper
+    "which is not a joint",  # Alex's hands: mimic joints of joints that do not exist
+    "moves no mass",  # Romeo's hands: massless fingers (lock LHand and RHand)
     "no moving joint",  # a drone body
     "<robot> element has no name",  # urdfdom refuses it too
     "is not positive semi-definite",  # a moving link with a negative principal moment

@@ -460,20 +460,16 @@ def test_page_labels_are_data(tmp_path: Path) -> None:
 # The kinematic model is the dynamics model's own: locks and mimic joints follow.
 
 
-def test_the_viewer_moves_a_joint_pinocchio_moves_from_another(tmp_path: Path, monkeypatch) -> None:
+def test_the_viewer_moves_a_joint_pinocchio_moves_from_another(tmp_path: Path) -> None:
     import pinocchio as pin
-
-    from tsmc_pin import descriptions
 
     urdf = write_arm(tmp_path, [("a.stl", {"a.stl": stl()}), ("b.stl", {"b.stl": stl()})])
     text = urdf.read_text()
     head, tail = text.split('<joint name="j2"', 1)
     tail = tail.replace("</joint>", '<mimic joint="j1" multiplier="-2" offset="0.1"/></joint>', 1)
     urdf.write_text(head + '<joint name="j2"' + tail)
-    model = tp.PinocchioModel(pin.buildModelFromUrdf(str(urdf), mimic=True), urdf_path=urdf)
-    assert model.nq == 1
-    # Until the descriptions take mimic joints (issue 11, item 4), only their check refuses.
-    monkeypatch.setattr(descriptions, "check_urdf_tree", lambda *args: None)
+    model = tp.PinocchioModel.from_file(urdf)  # j2 a mimic joint: no degree of freedom
+    assert model.nq == 1 and model.mimic is not None
     kinematic, geometry = viz.visual_model(model)
     assert kinematic.nq == 1
     data, placements = kinematic.createData(), geometry.createData()

@@ -32,6 +32,7 @@ from .errors import (
     TsmcPinError,
     UnreachableTarget,
     UrdfError,
+    UrdfProblems,
 )
 from .experiments.paper import PAPER_IAE, PaperScenario, paper_scenario
 from .experiments.verification import VerificationReport, verify
@@ -122,6 +123,7 @@ __all__ = [
     "TsmcPinError",
     "UnreachableTarget",
     "UrdfError",
+    "UrdfProblems",
     "VerificationReport",
     "ViewerError",
     "ViewerStyle",

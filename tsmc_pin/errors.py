@@ -12,7 +12,8 @@ The hierarchy::
 
     TsmcPinError
     ├── UrdfError(path, reason, hint)            (also ValueError)
-    │   └── MeshError(path, reason, hint, mesh, status)
+    │   ├── MeshError(path, reason, hint, mesh, status)
+    │   └── UrdfProblems(path, problems)         (several UrdfErrors of one file at once)
     ├── ModelError(reason, hint)                 (also ValueError)
     ├── ParameterError(name, value, allowed, hint)   (also ValueError)
     │   ├── InvalidGainError
@@ -91,6 +92,30 @@ class MeshError(UrdfError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason, self.hint, self.mesh, self.status))
+
+
+class UrdfProblems(UrdfError):
+    """Several problems of one description, reported together in one line.
+
+    Attributes:
+        problems: The problems, each a :class:`UrdfError`, in the order the checks report
+            them (the file's order); ``reason`` lists the first :data:`SHOWN` of them.
+    """
+
+    #: How many problems the one-line message spells out; the rest are counted.
+    SHOWN = 5
+
+    def __init__(self, path: str | Path, problems: Sequence[UrdfError]) -> None:
+        self.problems = tuple(problems)
+        shown = "; ".join(p.reason for p in self.problems[: self.SHOWN])
+        more = len(self.problems) - self.SHOWN
+        if more > 0:
+            shown += f"; and {more} more (tsmc-pin inspect lists them all)"
+        hints = list(dict.fromkeys(p.hint for p in self.problems if p.hint))
+        super().__init__(path, f"{len(self.problems)} problems: {shown}", "; ".join(hints) or None)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.problems))
 
 
 class ModelError(TsmcPinError, ValueError):

@@ -1,17 +1,19 @@
 """What is in a URDF: joints, links, degrees of freedom, meshes, and whether tsmc_pin can load it.
 
-:func:`inspect_urdf` reads the file with the toolkit's hardened parser and its checks, then
-yourdfpy (joints and links as written), Pinocchio (degrees of freedom: a continuous joint has
-nq = 2, nv = 1) and the mesh resolver (:mod:`tsmc_pin.descriptions.visuals`). Unlike loading a
-model, it reports problems instead of raising (a mimic joint not locked), lists every mesh and
-texture file that is missing, outside the allowed folders, broken or too large for the viewer
-(the dynamics do not need them: a model loads without them), and says what to do about them.
+:func:`inspect_urdf` reads the file with the toolkit's hardened parser and lists its joints and
+links as written (from the parsed tree, so that a broken tree is still listed), its degrees of
+freedom (a continuous joint has nq = 2, nv = 1; a mimic joint none of its own) and every mesh
+and texture file (:mod:`tsmc_pin.descriptions.visuals`). Unlike loading a model, it reports
+problems instead of raising: every problem the loader would refuse, in the order every command
+reports them (:func:`tsmc_pin.descriptions.loading.description_problems`), the mesh and texture
+files that are missing, outside the allowed folders, broken or too large for the viewer (the
+dynamics do not need them), and notes (placeholder inertials, zero effort limits). Only a file
+that cannot be read at all raises.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,10 +22,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .descriptions.checks import check_urdf_tree
+from .descriptions.checks import placeholder_inertials
+from .descriptions.loading import description_problems
 from .descriptions.visuals import MeshReference, quiet_mesh_warnings, references_in_tree
-from .descriptions.xml import canonical_text, parse_urdf_xml, read_urdf_text
-from .errors import TsmcPinError, UrdfError
+from .descriptions.xml import parse_urdf_xml, read_urdf_text
+from .errors import TsmcPinError
 from .models.pinocchio_model import PinocchioModel
 
 if TYPE_CHECKING:
@@ -99,8 +102,12 @@ class Inspection:
         loaded_nq: nq of the model tsmc_pin loads (after locking), or None.
         loaded_nv: nv of that model, or None.
         end_effector: Its end-effector frame, or None.
-        problem: Why tsmc_pin cannot load it as asked, or None.
+        problem: Why tsmc_pin cannot load it as asked (every problem, in one line), or None.
         hint: How to fix that, when known.
+        problems: Each problem as ``{"reason": ..., "hint": ...}``, in the order every
+            command reports them.
+        notes: Things that do not stop loading but deserve a look (placeholder inertials,
+            zero effort limits).
     """
 
     urdf: str
@@ -118,6 +125,8 @@ class Inspection:
     end_effector: str | None = None
     problem: str | None = None
     hint: str | None = None
+    problems: list[dict[str, str | None]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def loadable(self) -> bool:
@@ -177,6 +186,8 @@ class Inspection:
             "end_effector": self.end_effector,
             "problem": self.problem,
             "hint": self.hint,
+            "problems": [dict(p) for p in self.problems],
+            "notes": list(self.notes),
         }
 
 
@@ -185,7 +196,7 @@ def inspect_urdf(
     package_dirs: Sequence[str | Path] | None = None,
     locked_joints: Mapping[str, float] | None = None,
 ) -> Inspection:
-    """Read a URDF and report its joints, links, degrees of freedom and meshes.
+    """Read a URDF and report its joints, links, degrees of freedom, meshes and problems.
 
     Args:
         urdf: The URDF file.
@@ -193,96 +204,133 @@ def inspect_urdf(
         locked_joints: Joints to lock when checking that the toolkit can load it.
 
     Raises:
-        UrdfError: If the file cannot be read at all: missing, not XML, hostile content, a
-            broken tree or a floating base (problems of meshes, mimic joints and locks are
-            reported in the result instead).
+        UrdfError: Only if the file cannot be read at all: missing, too large, not UTF-8,
+            not XML, with entities, or not a ``<robot>`` (every other problem is reported in
+            the result).
     """
-    import pinocchio as pin
-    import yourdfpy
-
     path, text = read_urdf_text(urdf)
     root = parse_urdf_xml(path, text)
-    every_joint = frozenset(str(j.get("name")) for j in root.iter("joint"))
-    check_urdf_tree(path, root, every_joint)  # mimic joints are reported, not refused
-    checked = canonical_text(root)
-    try:
-        robot = yourdfpy.URDF.load(
-            io.BytesIO(checked.encode("utf-8")),
-            filename_handler=lambda name: name,
-            load_meshes=False,
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-        )
-    except Exception as err:  # yourdfpy raises bare exceptions of many kinds
-        raise UrdfError(path, f"yourdfpy cannot read it: {' '.join(str(err).split())}") from None
-    joints = [_joint_info(joint) for joint in robot.robot.joints]
+    joints = [_joint_info(joint) for joint in root if joint.tag == "joint"]
     mesh_refs = references_in_tree(path, root, package_dirs, contents=True)
     per_link: dict[str, int] = {}
     for ref in mesh_refs:
         if ref.element in ("visual", "collision"):
             per_link[ref.link] = per_link.get(ref.link, 0) + 1
-    links = [_link_info(link, per_link.get(link.name, 0)) for link in robot.robot.links]
+    links = [_link_info(link, per_link) for link in root if link.tag == "link"]
     counts = {kind: sum(j.type == kind for j in joints) for kind in JOINT_TYPES}
-    counts["mimic"] = sum(j.mimic is not None for j in joints)
-    full = pin.buildModelFromXML(checked)
+    locks, _, tree_problems = description_problems(path, root, locked_joints)
+    problems: list[TsmcPinError] = list(tree_problems)
+    counts["mimic"] = sum(j.mimic is not None and j.type != "fixed" for j in joints)
     children = {j.child for j in joints}
     root_link = next((link.name for link in links if link.name not in children), "")
+    moving = [j for j in joints if j.type in ("revolute", "continuous", "prismatic")]
     report = Inspection(
         urdf=str(path),
-        robot=str(robot.robot.name),
+        robot=str(root.get("name") or ""),
         root_link=root_link,
         joints=joints,
         links=links,
         counts=counts,
-        nq=int(full.nq),
-        nv=int(full.nv),
+        nq=sum(2 if j.type == "continuous" else 1 for j in moving),
+        nv=len(moving),
         meshes=mesh_refs,
-        locked_joints=dict(locked_joints or {}),
+        locked_joints=locks,
+        notes=_notes(root, joints),
     )
-    try:
-        with quiet_mesh_warnings():  # the report lists them: no warnings on top
-            model = PinocchioModel.from_urdf(path, package_dirs, locked_joints)
-    except TsmcPinError as err:
-        report.problem = getattr(err, "reason", None) or str(err)
-        report.hint = err.hint
-        return report
-    report.locked_joints = dict(model.locked_joints)
-    report.loaded_nq, report.loaded_nv = model.nq, model.nv
-    report.end_effector = model.end_effector_frame()
+    if not problems:
+        try:
+            with quiet_mesh_warnings():  # the report lists them: no warnings on top
+                model = PinocchioModel.from_urdf(path, package_dirs, locked_joints)
+        except TsmcPinError as err:
+            problems = [err]
+        else:
+            report.locked_joints = dict(model.locked_joints)
+            report.loaded_nq, report.loaded_nv = model.nq, model.nv
+            report.end_effector = model.end_effector_frame()
+    report.problems = [
+        {"reason": getattr(p, "reason", None) or str(p), "hint": p.hint} for p in problems
+    ]
+    if problems:
+        reasons = [str(p["reason"]) for p in report.problems]
+        report.problem = (
+            reasons[0] if len(reasons) == 1 else (f"{len(reasons)} problems: " + "; ".join(reasons))
+        )
+        hints = list(dict.fromkeys(str(p["hint"]) for p in report.problems if p["hint"]))
+        report.hint = "; ".join(hints) or None
     return report
 
 
-def _optional(value: Any) -> float | None:
-    if value is None:
+def _notes(root: Any, joints: list[JointInfo]) -> list[str]:
+    notes = []
+    placeholder = placeholder_inertials(root)
+    if placeholder:
+        notes.append(placeholder)
+    zero = [j.name for j in joints if j.effort == 0.0 and j.type != "fixed"]
+    if zero:
+        notes.append(
+            f'a zero effort limit (effort="0") on {", ".join(repr(n) for n in zero)}: no usable '
+            "torque limit (--torque-limit urdf refuses it; give the motors' torques)"
+        )
+    return notes
+
+
+def _number(element: Any, attribute: str) -> float | None:
+    """A finite number of the parsed tree, or None (missing or not a number: the problems
+    list says why)."""
+    if element is None or element.get(attribute) is None:
         return None
-    number = float(value)
-    return number if np.isfinite(number) else None
+    try:
+        value = float(str(element.get(attribute)))
+    except ValueError:
+        return None
+    return value if np.isfinite(value) else None
+
+
+def _limit(limit: Any, attribute: str) -> float | None:
+    """A position limit: URDF's default 0 when it is not written."""
+    return 0.0 if limit.get(attribute) is None else _number(limit, attribute)
+
+
+def _numbers(element: Any, attribute: str, count: int) -> tuple[float, ...] | None:
+    if element is None or element.get(attribute) is None:
+        return None
+    try:
+        values = tuple(float(token) for token in str(element.get(attribute)).split())
+    except ValueError:
+        return None
+    return values if len(values) == count and all(np.isfinite(values)) else None
 
 
 def _joint_info(joint: Any) -> JointInfo:
-    limit = joint.limit
+    kind = str(joint.get("type") or "")
+    limit = joint.find("limit")
     axis = None
-    if joint.type != "fixed" and joint.axis is not None:
-        axis = tuple(float(a) for a in joint.axis)
+    if kind not in ("fixed", "floating", "planar"):
+        axis = _numbers(joint.find("axis"), "xyz", 3) or (1.0, 0.0, 0.0)  # URDF's default
+        norm = float(np.linalg.norm(axis))
+        axis = tuple(a / norm for a in axis) if norm > 0 else axis
+    parent, child = joint.find("parent"), joint.find("child")
+    ranged = limit is not None and kind in ("revolute", "prismatic")
+    mimic = joint.find("mimic")
     return JointInfo(
-        name=str(joint.name),
-        type=str(joint.type),
-        parent=str(joint.parent),
-        child=str(joint.child),
+        name=str(joint.get("name") or ""),
+        type=kind,
+        parent=str(parent.get("link") if parent is not None else ""),
+        child=str(child.get("link") if child is not None else ""),
         axis=axis,  # type: ignore[arg-type]
-        lower=_optional(limit.lower) if limit is not None and joint.type != "continuous" else None,
-        upper=_optional(limit.upper) if limit is not None and joint.type != "continuous" else None,
-        effort=_optional(limit.effort) if limit is not None else None,
-        velocity=_optional(limit.velocity) if limit is not None else None,
-        mimic=None if joint.mimic is None else str(joint.mimic.joint),
+        lower=_limit(limit, "lower") if ranged else None,
+        upper=_limit(limit, "upper") if ranged else None,
+        effort=_number(limit, "effort"),
+        velocity=_number(limit, "velocity"),
+        mimic=None if mimic is None else str(mimic.get("joint") or ""),
     )
 
 
-def _link_info(link: Any, meshes: int) -> LinkInfo:
-    inertial = link.inertial
-    if inertial is None or inertial.mass is None:
-        return LinkInfo(str(link.name), None, None, meshes)
-    origin = np.eye(4) if inertial.origin is None else np.asarray(inertial.origin)
-    com = tuple(float(c) for c in origin[:3, 3])
-    return LinkInfo(str(link.name), float(inertial.mass), com, meshes)  # type: ignore[arg-type]
+def _link_info(link: Any, meshes: Mapping[str, int]) -> LinkInfo:
+    name = str(link.get("name") or "")
+    inertial = link.find("inertial")
+    mass = None if inertial is None else _number(inertial.find("mass"), "value")
+    if mass is None:
+        return LinkInfo(name, None, None, meshes.get(name, 0))
+    com = _numbers(inertial.find("origin"), "xyz", 3) or (0.0, 0.0, 0.0)
+    return LinkInfo(name, mass, com, meshes.get(name, 0))  # type: ignore[arg-type]

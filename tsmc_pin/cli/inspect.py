@@ -21,8 +21,8 @@ def register(subparsers: Any) -> None:
         "freedom (a continuous joint has nq = 2, nv = 1), the mesh and texture files that are "
         "missing, outside the allowed folders, broken or too large for the viewer (the "
         "dynamics do not need them), and whether tsmc-pin can simulate it (and if not, why "
-        "and what to do). Exit status 1 when such a file is listed or the arm cannot be "
-        "loaded as asked.",
+        "and what to do: every problem at once). Exit status 1 when such a file is listed or the "
+        "arm cannot be loaded as asked, 2 only when the file cannot be read at all.",
     )
     add_urdf_arguments(parser, required=True)
     add_lock_argument(parser)
@@ -87,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
             [(link.name, link.mass, _axis(link.com), link.meshes) for link in report.links],
         )
     )
-    print(f"\nDegrees of freedom of the URDF: nq = {report.nq}, nv = {report.nv}")
+    print(
+        f"\nDegrees of freedom of the URDF: nq = {report.nq}, nv = {report.nv}"
+        + (f" ({counts['mimic']} of them mimic joints, which follow their master)" if mimic else "")
+    )
     meshes = [m for m in report.meshes if m.element != "texture"]
     textures = [m for m in report.meshes if m.element == "texture"]
     problems = report.mesh_problems
@@ -123,9 +126,16 @@ def run(args: argparse.Namespace) -> int:
             + f"; end-effector frame {report.end_effector!r}"
         )
     else:
-        print(f"tsmc-pin cannot simulate it as asked: {printable(report.problem)}")
-        if report.hint:
-            print(f"  hint: {printable(report.hint)}")
+        count = len(report.problems)
+        print(
+            "tsmc-pin cannot simulate it as asked" + (f" ({count} problems):" if count > 1 else ":")
+        )
+        for problem in report.problems:
+            print(f"  - {printable(str(problem['reason']))}")
+            if problem["hint"]:
+                print(f"    hint: {printable(str(problem['hint']))}")
+    for note in report.notes:
+        print(f"note: {printable(note)}")
     if args.json:
         write_json(outputs["--json"], report.to_dict())
         print(f"\nreport written to {describe(outputs['--json'])}")

@@ -7,8 +7,8 @@ zero joint axis, and crashes the process (stack overflow) on very deep chains; P
 :func:`check_urdf_tree` refuses, naming what is wrong: a ``<robot>`` without a name, empty or
 duplicate link and joint names, a joint without one existing parent and child, more than one
 root, a cycle, a link with two parents, more than :data:`MAX_LINKS` links or :data:`MAX_DOF`
-degrees of freedom, a joint type other than :data:`SUPPORTED_JOINT_TYPES`, an unlocked mimic
-joint; and every number that is not finite, of the wrong count (``xyz`` has 3), a negative
+degrees of freedom, a joint type other than :data:`SUPPORTED_JOINT_TYPES`;
+and every number that is not finite, of the wrong count (``xyz`` has 3), a negative
 mass, an inertia tensor that is not positive semi-definite on a moving link (a
 triangle-inequality violation, common in real URDFs, is logged as a warning), a zero axis,
 limits with ``lower > upper`` or a negative effort or velocity, a negative geometry size.
@@ -19,11 +19,11 @@ from __future__ import annotations
 import logging
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from ..errors import UrdfError
+from ..errors import UrdfError, UrdfProblems
 
 if TYPE_CHECKING:
     from lxml import etree
@@ -91,78 +91,138 @@ def check_urdf_tree(
     """Refuse URDF content the toolkit does not support, with a message that says why.
 
     Checks the names, the kinematic tree, the joint types and every number (see the module
-    docstring).
+    docstring) and reports every problem found at once (:func:`urdf_problems`).
 
     Args:
         path: The URDF, for messages.
         root: The parsed ``<robot>`` element.
-        locked: Names of joints that will be locked (a locked mimic joint is fine).
+        locked: Unused (mimic joints are checked with the locks by
+            :func:`tsmc_pin.descriptions.loading.description_problems`); kept for callers.
 
     Raises:
-        UrdfError: Naming the link, joint or attribute that is wrong.
+        UrdfError: Naming the link, joint or attribute that is wrong; with several problems,
+            a :class:`~tsmc_pin.errors.UrdfProblems` listing them in the order of
+            :func:`urdf_problems`.
     """
+    del locked
+    raise_problems(path, urdf_problems(path, root))
+
+
+def raise_problems(path: str | Path, problems: Sequence[UrdfError]) -> None:
+    """Raise the one problem, or all of them as one :class:`~tsmc_pin.errors.UrdfProblems`.
+
+    Raises:
+        UrdfError: If ``problems`` is not empty.
+    """
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise UrdfProblems(path, problems)
+
+
+def urdf_problems(path: str | Path, root: etree._Element) -> list[UrdfError]:
+    """Every problem of the checks of :func:`check_urdf_tree`, in a fixed order.
+
+    The order is the file's: the ``<robot>`` name, the link and joint names, then each joint
+    (type, parent and child, numbers) in file order, the shape of the tree, the degrees of
+    freedom, each link's numbers in file order, the materials. A problem that makes later
+    checks meaningless (no link, too many links) ends the list.
+    """
+    problems: list[UrdfError] = []
+
+    def attempt(check: Any, *args: Any) -> Any:
+        try:
+            return check(*args)
+        except UrdfError as err:
+            problems.append(err)
+            return None
+
     if not (root.get("name") or "").strip():
-        raise UrdfError(path, 'the <robot> element has no name (write <robot name="...">)')
+        problems.append(
+            UrdfError(path, 'the <robot> element has no name (write <robot name="...">)')
+        )
     links = [el for el in root if el.tag == "link"]
     joints = [el for el in root if el.tag == "joint"]
-    link_names = _unique_names(path, links, "link")
-    _unique_names(path, joints, "joint")
+    link_names = _unique_names(path, links, "link", problems)
+    _unique_names(path, joints, "joint", problems)
     if not links:
-        raise UrdfError(path, "the URDF has no <link>")
+        problems.append(UrdfError(path, "the URDF has no <link>"))
+        return problems
     if len(links) > MAX_LINKS:
-        raise UrdfError(
-            path, f"the URDF has {len(links)} links, more than the limit of {MAX_LINKS}"
+        problems.append(
+            UrdfError(path, f"the URDF has {len(links)} links, more than the limit of {MAX_LINKS}")
         )
+        return problems
     dof = 0
     parent_of: dict[str, tuple[str, str]] = {}  # child link -> (parent link, joint)
     kinds: dict[str, str] = {}  # joint -> type
+    complete = True  # every joint names an existing parent and child
     for joint in joints:
         name = joint.get("name", "")
-        kind = _joint_type(path, joint, locked)
-        dof += _JOINT_DOF[kind]
-        parent = _joint_link(path, joint, "parent", link_names)
-        child = _joint_link(path, joint, "child", link_names)
+        kind = attempt(_joint_type, path, joint)
+        parent = attempt(_joint_link, path, joint, "parent", link_names)
+        child = attempt(_joint_link, path, joint, "child", link_names)
+        if kind is not None:
+            dof += _JOINT_DOF[kind]
+            kinds[name] = kind
+            attempt(_check_joint_values, path, joint, kind)
+        if parent is None or child is None:
+            complete = False
+            continue
         if parent == child:
-            raise UrdfError(path, f"joint {name!r} connects link {parent!r} to itself")
+            problems.append(UrdfError(path, f"joint {name!r} connects link {parent!r} to itself"))
+            complete = False
+            continue
         if child in parent_of:
             other = parent_of[child][1]
-            raise UrdfError(
-                path,
-                f"link {child!r} has two parents: joints {other!r} and {name!r} both have it "
-                "as child (a URDF is a tree)",
+            problems.append(
+                UrdfError(
+                    path,
+                    f"link {child!r} has two parents: joints {other!r} and {name!r} both have "
+                    "it as child (a URDF is a tree)",
+                )
             )
+            complete = False
+            continue
         parent_of[child] = (parent, name)
-        kinds[name] = kind
-        _check_joint_values(path, joint, kind)
-    _check_tree_shape(path, link_names, parent_of)
-    if dof == 0:
-        raise UrdfError(path, "the URDF has no moving joint (every joint is fixed)")
+    if complete:
+        attempt(_check_tree_shape, path, link_names, parent_of)
+    if dof == 0 and len(kinds) == len(joints):
+        problems.append(UrdfError(path, "the URDF has no moving joint (every joint is fixed)"))
     if dof > MAX_DOF:
-        raise UrdfError(
-            path, f"the URDF has {dof} degrees of freedom, more than the limit of {MAX_DOF}"
+        problems.append(
+            UrdfError(
+                path, f"the URDF has {dof} degrees of freedom, more than the limit of {MAX_DOF}"
+            )
         )
     welded = _welded_to_root(link_names, parent_of, kinds)
     for link in links:
-        _check_link_values(path, link, moves=link.get("name") not in welded)
+        attempt(_check_link_values, path, link, link.get("name") not in welded)
     for material in (el for el in root if el.tag == "material"):
-        _check_numbers(path, material, f"material {material.get('name')!r}")
+        attempt(_check_numbers, path, material, f"material {material.get('name')!r}")
+    return problems
 
 
-def _unique_names(path: str | Path, elements: list[etree._Element], kind: str) -> list[str]:
+def _unique_names(
+    path: str | Path, elements: list[etree._Element], kind: str, problems: list[UrdfError]
+) -> list[str]:
     names: list[str] = []
     seen: set[str] = set()
     for index, element in enumerate(elements):
         name = element.get("name")
         if name is None or not name.strip():
-            raise UrdfError(path, f"{kind} number {index + 1} has no name")
+            problems.append(UrdfError(path, f"{kind} number {index + 1} has no name"))
+            continue
         if name in seen:
-            raise UrdfError(path, f"two {kind}s are named {name!r}; names must be unique")
+            reason = f"two {kind}s are named {name!r}; names must be unique"
+            problems.append(UrdfError(path, reason))
+            continue
         seen.add(name)
         names.append(name)
     return names
 
 
-def _joint_type(path: str | Path, joint: etree._Element, locked: frozenset[str]) -> str:
+def _joint_type(path: str | Path, joint: etree._Element) -> str:
     name = joint.get("name", "")
     kind = joint.get("type")
     if kind in ("floating", "planar"):
@@ -176,13 +236,7 @@ def _joint_type(path: str | Path, joint: etree._Element, locked: frozenset[str])
             path,
             f"joint {name!r} has type {kind!r}; supported: " + ", ".join(SUPPORTED_JOINT_TYPES),
         )
-    if joint.find("mimic") is not None and name not in locked:
-        raise UrdfError(
-            path,
-            f"joint {name!r} is a mimic joint, which tsmc_pin does not simulate",
-            hint=f"lock it: --lock {name}=0 (or locked_joints={{{name!r}: 0.0}})",
-        )
-    return kind
+    return str(kind)
 
 
 def _joint_link(path: str | Path, joint: etree._Element, role: str, links: list[str]) -> str:
@@ -264,7 +318,7 @@ def _welded_to_root(
     welded: set[str] = set()
     for name in link_names:
         chain = [name]
-        while chain[-1] in parent_of and kinds[parent_of[chain[-1]][1]] == "fixed":
+        while chain[-1] in parent_of and kinds.get(parent_of[chain[-1]][1]) == "fixed":
             chain.append(parent_of[chain[-1]][0])
         if chain[-1] not in parent_of:  # reached the root through fixed joints only
             welded.update(chain)
@@ -373,3 +427,55 @@ def _numbers(
             raise UrdfError(path, f"{label} is not finite (it overflows a float)")
         values.append(value)
     return values
+
+
+#: Fewest moving links with one mass and one inertia that look like placeholder values.
+PLACEHOLDER_LINKS = 3
+
+
+def placeholder_inertials(root: etree._Element) -> str | None:
+    """A warning when every moving link has the same mass and the same inertia tensor.
+
+    Some manufacturers' descriptions (several KUKA ones) fill every ``<inertial>`` with one
+    placeholder (``mass 1``, a unit or tiny tensor): such an arm loads, but its dynamics are
+    not the arm's. Needs :data:`PLACEHOLDER_LINKS` moving links with inertials or more.
+
+    Returns:
+        The warning, or None.
+    """
+    links = [el for el in root if el.tag == "link"]
+    kinds: dict[str, str] = {}
+    parent_of: dict[str, tuple[str, str]] = {}
+    for joint in (el for el in root if el.tag == "joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            return None
+        kinds[str(joint.get("name"))] = str(joint.get("type"))
+        parent_of[str(child.get("link"))] = (str(parent.get("link")), str(joint.get("name")))
+    welded = _welded_to_root([str(link.get("name")) for link in links], parent_of, kinds)
+    values = set()
+    count = 0
+    for link in links:
+        inertial = link.find("inertial")
+        if link.get("name") in welded or inertial is None:
+            continue
+        mass, inertia = inertial.find("mass"), inertial.find("inertia")
+        if mass is None or inertia is None:
+            return None
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        try:
+            values.add(
+                (float(mass.get("value", "nan")), *(float(inertia.get(k, "nan")) for k in keys))
+            )
+        except ValueError:
+            return None
+        count += 1
+    if count < PLACEHOLDER_LINKS or len(values) != 1:
+        return None
+    mass, ixx, ixy, ixz, iyy, iyz, izz = values.pop()
+    return (
+        f"every moving link ({count}) has mass {mass:g} kg and the same inertia (ixx {ixx:g}, "
+        f"iyy {iyy:g}, izz {izz:g}, ixy {ixy:g}, ixz {ixz:g}, iyz {iyz:g} kg m^2): these look "
+        "like placeholder values, not the arm's; its dynamics, the controller's model and the "
+        "simulated plant will not be the real arm's"
+    )

@@ -13,13 +13,14 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import sys
 import tempfile
 import threading
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from ..errors import UrdfError
 
@@ -30,10 +31,19 @@ if TYPE_CHECKING:
 import pinocchio as pin
 
 from ._text import one_line
-from .checks import check_urdf_tree
+from .checks import check_urdf_tree, placeholder_inertials, raise_problems, urdf_problems
 from .folders import _unique, lexical_path
 from .mesh_files import store
-from .visuals import check_meshes, visual_files
+from .mimic import (
+    Mimic,
+    complete_mimic_locks,
+    flatten_mimic_chains,
+    free_mimics,
+    mimic_build_problems,
+    mimic_joints,
+    prepare_mimics,
+)
+from .visuals import check_meshes, visual_files, warn_once
 from .xml import canonical_text, parse_urdf_xml, read_urdf_text
 
 logger = logging.getLogger(__name__)
@@ -64,17 +74,47 @@ class LoadedDescription:
     """A checked description, built as Pinocchio's model.
 
     Attributes:
-        model: The whole model as described (nothing locked yet).
+        model: The whole model as described (nothing locked yet); each moving mimic joint a
+            Pinocchio mimic joint (no degree of freedom of its own).
         path: The description file (absolute, lexical).
         package_dirs: The folders the user named for ``package://`` files.
         locked_joints: The joints to lock, name -> position in [rad] or [m]: the ones asked
             for, with each mimic joint of a locked master added at its position.
+        unmimicked: With moving mimic joints, the same tree with each of them a joint of its
+            own (what the coupling ``q_full = Q q + c`` maps to); None without.
     """
 
     model: pin.Model
     path: Path
     package_dirs: tuple[Path, ...]
     locked_joints: dict[str, float]
+    unmimicked: pin.Model | None = None
+
+
+def description_problems(
+    path: Path, root: etree._Element, locked_joints: Mapping[str, float] | None = None
+) -> tuple[dict[str, float], dict[str, Mimic], list[UrdfError]]:
+    """Every problem of a parsed URDF loaded with these locks, in the one order all commands
+    report them: the tree checks (:func:`~tsmc_pin.descriptions.checks.urdf_problems`), the
+    locked names, the mimic joints, the locks of mimic joints, what Pinocchio cannot build.
+
+    Returns:
+        The locks with the mimic joints of locked masters added, the mimic joints, and the
+        problems (empty when the description loads).
+    """
+    problems = urdf_problems(path, root)
+    names = {joint.get("name") for joint in root.iter("joint")}
+    for name in locked_joints or {}:
+        if name not in names:
+            problems.append(
+                UrdfError(path, f"cannot lock {name!r}: the URDF has no joint of that name")
+            )
+    mimics, found = mimic_joints(path, root)
+    problems += found
+    locks, found = complete_mimic_locks(path, mimics, locked_joints)
+    problems += found
+    problems += mimic_build_problems(path, root, free_mimics(mimics, locks))
+    return locks, mimics, problems
 
 
 def load_description(
@@ -86,7 +126,9 @@ def load_description(
 
     The dynamics come from the inertials: no mesh is read. Mesh and texture files that are
     missing or outside the allowed folders are logged as warnings, never refused
-    (:func:`~tsmc_pin.descriptions.visuals.check_meshes`).
+    (:func:`~tsmc_pin.descriptions.visuals.check_meshes`). A mimic joint whose master moves
+    follows it: the model is built with Pinocchio's mimic joints
+    (``buildModelFromXML(..., mimic=True)``), and the same tree without them is built too.
 
     Args:
         path: The URDF file.
@@ -96,98 +138,71 @@ def load_description(
 
     Raises:
         UrdfError: If the file is refused (see :mod:`tsmc_pin.descriptions`), a locked name is
-            not a joint, a mimic joint moves (its master is not locked), or urdfdom refuses it.
+            not a joint, a mimic joint is locked while its master moves, or urdfdom refuses
+            it; every problem at once (:func:`description_problems`).
     """
     urdf_path, text = read_urdf_text(path)
     root = parse_urdf_xml(urdf_path, text)
-    if locked_joints:
-        _check_locked_names(urdf_path, root, locked_joints)
-    locks = complete_mimic_locks(urdf_path, root, locked_joints)
-    check_urdf_tree(urdf_path, root, frozenset(locks))
+    locks, mimics, problems = description_problems(urdf_path, root, locked_joints)
+    raise_problems(urdf_path, problems)
     check_meshes(urdf_path, root, package_dirs)
+    placeholder = placeholder_inertials(root)
+    if placeholder:
+        warn_once(urdf_path, placeholder)
+    moving, renamed = prepare_mimics(root, mimics, locks)
+    checked = canonical_text(root)
+    model = build_model(urdf_path, checked, mimic=moving, renamed=renamed)
+    unmimicked = build_model(urdf_path, checked, renamed=renamed) if moving else None
+    dirs = tuple(_unique([lexical_path(d) for d in package_dirs or ()]))
+    logger.debug("read %s: %d joints", urdf_path, model.njoints - 1)
+    return LoadedDescription(model, urdf_path, dirs, locks, unmimicked)
+
+
+def build_model(
+    path: Path, text: str, *, mimic: bool = False, renamed: Mapping[str, str] | None = None
+) -> pin.Model:
+    """Pinocchio's model of checked URDF text; urdfdom's errors become a UrdfError.
+
+    Args:
+        path: The description, for messages.
+        text: The checked URDF text.
+        mimic: Build mimic joints as Pinocchio's mimic joints.
+        renamed: The temporary joint names the text uses (original -> temporary, see
+            :func:`~tsmc_pin.descriptions.mimic.prepare_mimics`): the model's joint and
+            frame names are given back their original names.
+
+    Raises:
+        UrdfError: If urdfdom reports an error or Pinocchio cannot build the model.
+    """
     with native_stderr() as messages:
         try:
-            model = pin.buildModelFromXML(canonical_text(root))
+            model = (
+                pin.buildModelFromXML(text, mimic=True) if mimic else pin.buildModelFromXML(text)
+            )
         except (RuntimeError, ValueError) as err:
             model = None
-            failure = one_line(str(err)) or type(err).__name__
+            failure = pinocchio_reason(str(err)) or type(err).__name__
     errors = [m for m in messages if m.startswith("Error:")]
     for message in messages:
         logger.debug("urdfdom: %s", message)
     if errors:  # urdfdom may report an error and still return a (wrong) model
         reason = one_line(errors[0].removeprefix("Error:"))
-        raise UrdfError(urdf_path, f"Pinocchio (urdfdom) refuses it: {reason}")
+        raise UrdfError(path, f"Pinocchio (urdfdom) refuses it: {reason}")
     if model is None:
-        raise UrdfError(urdf_path, f"Pinocchio cannot build a model: {failure}")
-    dirs = tuple(_unique([lexical_path(d) for d in package_dirs or ()]))
-    logger.debug("read %s: %d joints", urdf_path, model.njoints - 1)
-    return LoadedDescription(model, urdf_path, dirs, locks)
+        raise UrdfError(path, f"Pinocchio cannot build a model: {failure}")
+    if renamed:
+        original = {temporary: name for name, temporary in renamed.items()}
+        for index, name in enumerate(model.names):
+            model.names[index] = original.get(name, name)
+        for frame in model.frames:
+            frame.name = original.get(frame.name, frame.name)
+    return model
 
 
-def _check_locked_names(
-    path: Path, root: etree._Element, locked_joints: Mapping[str, float]
-) -> None:
-    names = {joint.get("name") for joint in root.iter("joint")}
-    for name in locked_joints:
-        if name not in names:
-            raise UrdfError(path, f"cannot lock {name!r}: the URDF has no joint of that name")
-
-
-def complete_mimic_locks(
-    path: Path, root: Any, locked_joints: Mapping[str, float] | None
-) -> dict[str, float]:
-    """Lock each mimic joint with its master, at ``multiplier * master + offset``.
-
-    Args:
-        path: The URDF, for messages.
-        root: Its parsed ``<robot>`` element.
-        locked_joints: The joints the user locks, name -> position in [rad] or [m].
-
-    Returns:
-        The locks with the mimic joints added (the input is not modified).
-
-    Raises:
-        UrdfError: If a mimic joint's master is not locked (naming what to lock), or a mimic
-            joint is locked at a value that disagrees with its master's.
-    """
-    mimics: dict[str, tuple[str, float, float]] = {}
-    for joint in root.iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is None:
-            continue
-        try:
-            multiplier = float(mimic.get("multiplier", "1"))
-            offset = float(mimic.get("offset", "0"))
-        except ValueError:
-            raise UrdfError(
-                path, f"joint {joint.get('name')!r}: mimic multiplier or offset is not a number"
-            ) from None
-        mimics[str(joint.get("name"))] = (str(mimic.get("joint")), multiplier, offset)
-    locks = dict(locked_joints or {})
-    for _ in range(len(mimics)):  # a chain of mimics settles in at most this many passes
-        for name, (master, multiplier, offset) in mimics.items():
-            if master in locks and name not in locks:
-                locks[name] = multiplier * float(locks[master]) + offset
-                logger.info("locked mimic joint %s at %g with %s", name, locks[name], master)
-    for name, (master, multiplier, offset) in mimics.items():
-        if master not in locks:
-            moving = f"is locked while {master!r} moves" if name in locks else "is not locked"
-            raise UrdfError(
-                path,
-                f"joint {name!r} mimics {master!r} and {moving}; tsmc_pin does not simulate "
-                "mimic joints",
-                hint=f"lock {master!r} and {name!r} follows it: --lock {master}=VALUE "
-                f"(or locked_joints={{{master!r}: VALUE}})",
-            )
-        expected = multiplier * float(locks[master]) + offset
-        if abs(float(locks[name]) - expected) > 1e-9 * max(1.0, abs(expected)):
-            raise UrdfError(
-                path,
-                f"joint {name!r} is locked at {float(locks[name]):g} but mimics {master!r} "
-                f"locked at {float(locks[master]):g}, which puts it at {expected:g}",
-                hint=f"leave {name!r} out of the locked joints; it follows {master!r}",
-            )
-    return locks
+def pinocchio_reason(text: str) -> str:
+    """Pinocchio's message without the source file, function and line it prints first."""
+    found = re.search(r"message:\s*(.*)", text, re.DOTALL)
+    return one_line(found.group(1) if found else text)
 
 
 def load_yourdfpy(
@@ -218,7 +233,8 @@ def load_yourdfpy(
 
     urdf_path, text = read_urdf_text(path)
     root = parse_urdf_xml(urdf_path, text)
-    check_urdf_tree(urdf_path, root, frozenset(j.get("name") for j in root.iter("joint")))
+    check_urdf_tree(urdf_path, root)
+    flatten_mimic_chains(root, mimic_joints(urdf_path, root)[0])
     meshes = {uri: str(path) for uri, path in check_meshes(urdf_path, root, package_dirs).items()}
     if load_meshes:
         checked = visual_files(urdf_path, root, package_dirs)

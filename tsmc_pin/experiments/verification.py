@@ -378,6 +378,15 @@ class TermScales:
     """
 
     def __init__(self, model: PinocchioModel) -> None:
+        # With mimic joints, the terms are the full tree's (each mimic joint a joint of its
+        # own, :mod:`tsmc_pin.models.mimic`) mapped through |S|, as τ = Sᵀ τ_full and
+        # M = Sᵀ M_full S are.
+        self._inner: TermScales | None = None
+        full = model.unmimicked()
+        if model.mimic is not None and full is not None:
+            self._inner = TermScales(full)
+            self._coupling = model.mimic
+            self._map = np.abs(model.mimic.velocities)
         m = model.model
         self.model = model
         self.bodies = m.njoints - 1
@@ -399,6 +408,9 @@ class TermScales:
 
     def at(self, q: FloatArray) -> None:
         """Set the configuration: the path lengths and the matrices A and B."""
+        if self._inner is not None:
+            self._inner.at(self._coupling.configuration(q))
+            return
         m, d = self.model.model, self.model.data
         pin.computeJointJacobians(m, d, q)  # also forward kinematics; world frame
         origin = np.array([d.oMi[k].translation for k in range(m.njoints)])
@@ -420,6 +432,10 @@ class TermScales:
 
     def torque(self, v: FloatArray, a: FloatArray, tau: FloatArray | None = None) -> FloatArray:
         """T_i, the terms of M(q) a + C(q, v) v + G(q) (plus |τ_i|), per joint."""
+        if self._inner is not None:
+            full = self._inner.torque(self._coupling.velocity(v), self._coupling.velocity(a))
+            terms = self._map.T @ full
+            return terms if tau is None else terms + np.abs(tau)
         speed_w, speed_v = self.a.T @ np.abs(v), self.b.T @ np.abs(v)
         accel_w, accel_v = self.a.T @ np.abs(a), self.b.T @ np.abs(a)
         torque = self.moment * (accel_w + 2.0 * speed_w**2) + self.mass * speed_v**2
@@ -429,6 +445,8 @@ class TermScales:
 
     def mass_matrix(self) -> FloatArray:
         """T^M, the terms of M(q)."""
+        if self._inner is not None:
+            return self._map.T @ self._inner.mass_matrix() @ self._map
         return (self.a * self.moment) @ self.a.T + (self.b * self.mass) @ self.b.T
 
     def derivatives(self, v: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -442,6 +460,9 @@ class TermScales:
         on arms mounted 1 to 1e5 m from the origin the errors grow linearly with the
         distance, as this scale does (one with R² would be 1e5 times looser at 1e5 m).
         """
+        if self._inner is not None:
+            d_full, p_full = self._inner.derivatives(self._coupling.velocity(v))
+            return self._map.T @ d_full @ self._map, self._map.T @ p_full @ self._map
         d_terms, p_terms = self._derivative_terms(self.b, v)
         d_out, p_out = self._derivative_terms(self.b + self.shift, v)
         d_in, p_in = self._derivative_terms(self.b - self.shift, v)
@@ -471,8 +492,14 @@ def mass_matrix_derivative(model: PinocchioModel, q: FloatArray, v: FloatArray) 
 
     Two RNEA derivatives give it (Christoffel's identity): with D = d(C(q, v) v)/dv at
     ``(q, v, a = 0)`` and P = d(M(q) v)/dq (plus the Hessian of the potential, which is
-    symmetric) at ``(q, 0, a = v)``, Ṁ = D - P + Pᵀ.
+    symmetric) at ``(q, 0, a = v)``, Ṁ = D - P + Pᵀ. With mimic joints (which Pinocchio's
+    derivatives refuse), Sᵀ Ṁ_full S of the tree without them.
     """
+    if model.mimic is not None:  # RNEA derivatives refuse mimic joints: Sᵀ Ṁ_full S
+        coupling, full = model.mimic, model.unmimicked()
+        assert full is not None
+        mdot = mass_matrix_derivative(full, coupling.configuration(q), coupling.velocity(v))
+        return coupling.project(mdot)
     zero = np.zeros(model.nv)
     d_cv = pin.computeRNEADerivatives(model.model, model.data, q, v, zero)[1].copy()
     p = pin.computeRNEADerivatives(model.model, model.data, q, zero, v)[0].copy()
@@ -502,6 +529,10 @@ class _Dynamics:
     gravity_terms: FloatArray
     velocity_terms: FloatArray  # T^D: of d(C v)/dv, and of C (its Christoffel form is half)
     mdot_terms: FloatArray
+    bias: FloatArray  # C v + G (RNEA)
+    # With mimic joints: M and C v + G of the tree without them, projected (Sᵀ M S, Sᵀ b).
+    mimic_mass: FloatArray | None = None
+    mimic_bias: FloatArray | None = None
 
 
 def _dynamics_at(
@@ -513,8 +544,16 @@ def _dynamics_at(
     gravity = model.gravity(q)
     accel = model.forward_dynamics(q, v, tau)
     back = model.inverse_dynamics(q, v, accel)
+    system, rhs = mass, tau - nle
+    mimic_mass = mimic_bias = None
+    full = model.unmimicked()
+    if model.mimic is not None and full is not None:  # the same, by hand: M = Sᵀ M_full S
+        qf, vf = model.mimic.configuration(q), model.mimic.velocity(v)
+        mimic_mass = model.mimic.project(full.mass_matrix(qf))
+        mimic_bias = model.mimic.project(full.nonlinear_effects(qf, vf))
+        system, rhs = mimic_mass, tau - mimic_bias
     try:  # one LU factorization for the solve and for |M⁻¹| (its columns solve M x = e_j)
-        solved = np.linalg.solve(mass, np.column_stack([tau - nle, np.eye(model.nv)]))
+        solved = np.linalg.solve(system, np.column_stack([rhs, np.eye(model.nv)]))
         via_crba, inverse_abs = solved[:, 0], np.abs(solved[:, 1:])
     except np.linalg.LinAlgError:
         logger.warning("M(q) is singular at q = %s", q)
@@ -544,6 +583,9 @@ def _dynamics_at(
         gravity_terms=scales.torque(zero, zero),
         velocity_terms=d_terms,
         mdot_terms=d_terms + p_terms + p_terms.T,
+        bias=nle,
+        mimic_mass=mimic_mass,
+        mimic_bias=mimic_bias,
     )
 
 
@@ -560,6 +602,18 @@ _NAMES = {
     "aba": "ABA = M⁻¹(τ - C q̇ - G) from CRBA and RNEA",
 }
 
+#: The names of the checks that differ on a model with mimic joints, whose forward dynamics are
+#: CRBA + Cholesky (ABA refuses mimic joints), cross-checked against the same tree without
+#: mimic joints with the coupling applied by hand (:mod:`tsmc_pin.models.mimic`).
+_MIMIC_NAMES = {
+    "II": "Property II: Ṁ - 2C skew-symmetric (Ṁ from RNEA derivatives, both Sᵀ(·)S of the "
+    "tree without mimic joints)",
+    "rnea": "RNEA(q, q̇, FD(q, q̇, τ)) = τ, FD = CRBA + Cholesky (mimic joints)",
+    "aba": "FD = (Sᵀ M S)⁻¹(τ - Sᵀ(C q̇ + G)) of the tree without mimic joints",
+    "mimicM": "mimic joints: M(q) (CRBA) = Sᵀ M S of the tree without them",
+    "mimicB": "mimic joints: C q̇ + G (RNEA) = Sᵀ (C q̇ + G) of the tree without them",
+}
+
 
 class _Checks:
     """The dynamics checks, accumulated sample by sample."""
@@ -569,7 +623,10 @@ class _Checks:
         self.closed = closed
         self.scales = TermScales(model)
         keys = ["M", "C", "G", "Cmat", "FD"] if closed is not None else []
-        self.worst = {key: _Worst() for key in [*keys, "sym", "II", "rnea", "aba"]}
+        self.mimic = model.mimic is not None
+        extra = ["mimicM", "mimicB"] if self.mimic else []
+        self.worst = {key: _Worst() for key in [*keys, "sym", "II", "rnea", "aba", *extra]}
+        self.names = {**_NAMES, **(_MIMIC_NAMES if self.mimic else {})}
         self.pd: tuple[float, float, float] | None = None  # (ratio, rounding bound, λ_min)
         self.eig_min = np.inf
         self.eig_max = 0.0
@@ -598,6 +655,9 @@ class _Checks:
         self.mdot_max = max(self.mdot_max, float(np.abs(s.mdot).max()))
         w["rnea"].add(s.back - s.tau, s.tau_terms, n)
         w["aba"].add(s.via_crba - s.accel, s.mass_inverse_abs @ s.tau_terms, n)
+        if s.mimic_mass is not None and s.mimic_bias is not None:
+            w["mimicM"].add(s.mass - s.mimic_mass, s.mass_terms, n)
+            w["mimicB"].add(s.bias - s.mimic_bias, s.coriolis_terms, n)
         if self.closed is not None:
             self._add_closed_form(self.closed, s)
 
@@ -639,15 +699,15 @@ class _Checks:
         self._entry[name] = [max(old[0], error), max(old[1], rel), max(old[2], abs(float(value)))]
 
     def results(self) -> list[Check]:
-        w = self.worst
-        checks = [w[key].check(_NAMES[key]) for key in ("M", "C", "G", "Cmat", "FD") if key in w]
-        checks.append(w["sym"].check(_NAMES["sym"]))
+        w, names = self.worst, self.names
+        checks = [w[key].check(names[key]) for key in ("M", "C", "G", "Cmat", "FD") if key in w]
+        checks.append(w["sym"].check(names["sym"]))
         # Held as "the rounding error of the eigenvalues (error) stays below λ_min (tolerance)"
         # at the sample nearest to failing; max_abs_error is how negative λ_min gets.
         ratio, margin, lam_min = self.pd if self.pd is not None else (np.inf, 0.0, 0.0)
         checks.append(
             Check(
-                _NAMES["pd"],
+                names["pd"],
                 max(0.0, -self.eig_min),
                 lam_min,
                 bool(ratio < 1.0),
@@ -658,15 +718,18 @@ class _Checks:
                 ratio,
             )
         )
-        checks.append(w["II"].check(_NAMES["II"], detail=f"max |Ṁ| = {self.mdot_max:.4g}"))
-        checks.append(w["rnea"].check(_NAMES["rnea"]))
+        checks.append(w["II"].check(names["II"], detail=f"max |Ṁ| = {self.mdot_max:.4g}"))
+        checks.append(w["rnea"].check(names["rnea"]))
         checks.append(
             w["aba"].check(
-                _NAMES["aba"],
+                names["aba"],
                 detail="tolerance through |M⁻¹| (largest condition number of M "
                 f"{self.condition:.3g})",
             )
         )
+        if self.mimic:
+            checks.append(w["mimicM"].check(names["mimicM"]))
+            checks.append(w["mimicB"].check(names["mimicB"]))
         return checks
 
     def entries(self) -> list[dict[str, Any]]:

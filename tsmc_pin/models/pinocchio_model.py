@@ -15,6 +15,7 @@ from .._validation import as_finite, as_vector
 from ..descriptions.loading import load_description
 from ..errors import ModelError, ParameterError, UrdfError
 from .base import DynamicsModel, FloatArray
+from .mimic import MIMIC, MimicCoupling, crba_forward_dynamics, has_mimic
 
 logger = logging.getLogger(__name__)
 
@@ -28,12 +29,21 @@ class PinocchioModel(DynamicsModel):
     (``coriolis`` two) on a private :class:`pinocchio.Data`, so a model is not thread-safe:
     give each thread its own copy (:meth:`copy`).
 
-    Build one with :meth:`from_urdf`, or wrap an existing :class:`pinocchio.Model`.
+    **Mimic joints** (a gripper's coupled fingers) follow their master and are no degree of
+    freedom: ``nv`` counts the masters only, :attr:`joint_names` names them, and
+    :attr:`body_names` still has every body. Pinocchio's ABA refuses mimic joints, so such a
+    model's forward dynamics are CRBA + RNEA + a Cholesky solve, and its Coriolis matrix is
+    ``Sᵀ C S`` of the same tree without mimic joints (:attr:`mimic`,
+    :mod:`tsmc_pin.models.mimic`); models without keep ABA.
+
+    Build one with :meth:`from_file`, or wrap an existing :class:`pinocchio.Model`.
 
     Attributes:
         model: The Pinocchio model (do not modify it in place; use :meth:`with_mass_scale`).
-        urdf_path: The URDF it was loaded from, if any (the viewer reads meshes through it).
+        urdf_path: The description it was loaded from, if any (the viewer reads meshes
+            through it).
         package_dirs: Folders searched for ``package://`` meshes.
+        mimic: With mimic joints, the coupling to the same tree without them; else None.
     """
 
     def __init__(
@@ -43,6 +53,7 @@ class PinocchioModel(DynamicsModel):
         urdf_path: Path | None = None,
         package_dirs: Sequence[Path] = (),
         locked_joints: Mapping[str, float] | None = None,
+        unmimicked: pin.Model | None = None,
     ) -> None:
         if model.nv == 0:
             raise ModelError("the model has no degree of freedom")
@@ -51,9 +62,21 @@ class PinocchioModel(DynamicsModel):
         self.urdf_path = urdf_path
         self.package_dirs = tuple(package_dirs)
         self.locked_joints = dict(locked_joints or {})
+        self.mimic: MimicCoupling | None = None
+        if has_mimic(model):
+            if unmimicked is None:
+                raise ModelError(
+                    "the model has mimic joints: give the same tree without them as "
+                    "unmimicked= (its Coriolis matrix comes from it)",
+                    hint="load it with PinocchioModel.from_file",
+                )
+            self.mimic = MimicCoupling.between(model, unmimicked)
+        self._full: PinocchioModel | None = None
         self.nq = int(model.nq)
         self.nv = int(model.nv)
-        self.joint_names = tuple(model.names[1:])
+        self.joint_names = tuple(
+            str(model.names[j]) for j in range(1, model.njoints) if model.joints[j].nv > 0
+        )
         self.body_names = tuple(_body_name(model, j) for j in range(1, model.njoints))
         self._zero_v = np.zeros(self.nv)
 
@@ -76,18 +99,24 @@ class PinocchioModel(DynamicsModel):
             locked_joints: Joints to freeze, as a mapping from joint name to position in
                 [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
 
-        Mimic joints are not simulated: lock the joint they mimic and they are locked with it,
-        at ``multiplier * position + offset`` (a gripper: ``{"finger_joint1": 0.02}``).
+        A mimic joint follows the joint it mimics (no degree of freedom of its own); lock
+        that joint and the mimic joint is locked with it, at ``multiplier * position +
+        offset`` (a gripper: ``{"finger_joint1": 0.02}``).
 
         Raises:
             UrdfError: If the file is missing, unreadable, not a URDF, or describes a model
                 the toolkit refuses (floating base, joints that move no mass, a mimic joint
-                whose master is not locked, ...).
+                locked while its master moves, ...).
             ParameterError: If a locked position is not finite or outside the joint's limits.
         """
         loaded = load_description(path, package_dirs, locked_joints)
         try:
-            model = cls(loaded.model, urdf_path=loaded.path, package_dirs=loaded.package_dirs)
+            model = cls(
+                loaded.model,
+                urdf_path=loaded.path,
+                package_dirs=loaded.package_dirs,
+                unmimicked=loaded.unmimicked,
+            )
             if loaded.locked_joints:
                 model = model.locked(loaded.locked_joints)
             model.check_loadable()
@@ -103,6 +132,7 @@ class PinocchioModel(DynamicsModel):
             urdf_path=self.urdf_path,
             package_dirs=self.package_dirs,
             locked_joints=self.locked_joints,
+            unmimicked=None if self.mimic is None else pin.Model(self.mimic.full),
         )
 
     # Dynamics: one Pinocchio algorithm per call.
@@ -120,9 +150,16 @@ class PinocchioModel(DynamicsModel):
         return pin.rnea(self.model, self.data, q, v, self._zero_v) - self.gravity(q)
 
     def coriolis_matrix(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        if self.mimic is not None:  # Pinocchio's is wrong with mimic joints: Sᵀ C_full S
+            coupling, full = self.mimic, self.unmimicked()
+            assert full is not None
+            matrix = full.coriolis_matrix(coupling.configuration(q), coupling.velocity(v))
+            return coupling.project(matrix)
         return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
 
     def forward_dynamics(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        if self.mimic is not None:  # ABA refuses mimic joints
+            return crba_forward_dynamics(self.model, self.data, q, v, tau)
         return pin.aba(self.model, self.data, q, v, tau)
 
     def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
@@ -130,10 +167,21 @@ class PinocchioModel(DynamicsModel):
 
     def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
         # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++.
+        # With mimic joints (which ABA refuses) CRBA + RNEA + Cholesky, bound the same way.
+        forward = pin.aba if self.mimic is None else crba_forward_dynamics
         return (
-            functools.partial(pin.aba, self.model, self.data),
+            functools.partial(forward, self.model, self.data),
             functools.partial(pin.rnea, self.model, self.data),
         )
+
+    def unmimicked(self) -> PinocchioModel | None:
+        """With mimic joints, the same tree with each of them a joint of its own (its
+        configuration is :attr:`mimic` ``.configuration(q)``); None without mimic joints."""
+        if self.mimic is None:
+            return None
+        if self._full is None:
+            self._full = PinocchioModel(self.mimic.full)
+        return self._full
 
     # Configuration space, on Pinocchio's Lie groups (continuous joints have nq = 2, nv = 1).
 
@@ -163,8 +211,12 @@ class PinocchioModel(DynamicsModel):
 
     @property
     def effort_limits(self) -> FloatArray:
+        """The URDF's ``effort`` per degree of freedom in [N m] or [N]: inf where the joint
+        has no ``<limit>``, 0 where it says ``effort="0"`` (a limit no motor can work with:
+        :func:`~tsmc_pin.defaults.torque_limits_from_urdf` refuses it)."""
         effort = np.array(self.model.effortLimit, dtype=np.float64)
-        effort[(effort <= 0) | (effort >= 1e300)] = np.inf
+        effort[effort >= 1e300] = np.inf
+        effort[effort < 0] = np.inf  # pragma: no cover - negative efforts are refused on load
         return effort
 
     @property
@@ -173,8 +225,9 @@ class PinocchioModel(DynamicsModel):
 
     @property
     def joint_types(self) -> tuple[str, ...]:
-        """Pinocchio's short name of each joint model (``JointModelRZ``, ``JointModelRUBX``...)."""
-        return tuple(joint.shortname() for joint in self.model.joints[1:])
+        """Pinocchio's short name of each joint model with a degree of freedom
+        (``JointModelRZ``, ``JointModelRUBX``...): mimic joints are left out."""
+        return tuple(joint.shortname() for joint in self.model.joints[1:] if joint.nv > 0)
 
     def with_mass_scale(
         self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False
@@ -182,18 +235,16 @@ class PinocchioModel(DynamicsModel):
         factors = as_vector("mass_scale", scale, len(self.body_names), broadcast=True)
         if np.any(factors <= 0):
             raise ParameterError("mass_scale", scale, "factors > 0")
-        perturbed = pin.Model(self.model)
-        for index, factor in enumerate(factors, start=1):
-            inertia = perturbed.inertias[index]
-            rotational = inertia.inertia * factor if scale_inertia else inertia.inertia
-            perturbed.inertias[index] = pin.Inertia(
-                inertia.mass * factor, inertia.lever.copy(), rotational.copy()
-            )
+        perturbed = _scaled_masses(self.model, factors, scale_inertia)
+        full = None
+        if self.mimic is not None:
+            full = _scaled_masses(self.mimic.full, factors, scale_inertia)
         return PinocchioModel(
             perturbed,
             urdf_path=self.urdf_path,
             package_dirs=self.package_dirs,
             locked_joints=self.locked_joints,
+            unmimicked=full,
         )
 
     # Kinematics.
@@ -299,9 +350,14 @@ class PinocchioModel(DynamicsModel):
     def locked(self, positions: Mapping[str, float]) -> PinocchioModel:
         """A reduced copy with the named joints frozen at the given positions.
 
+        A mimic joint is locked with its master, at ``multiplier * position + offset``.
+
         Raises:
-            ParameterError: If a name is not a joint of the model or a position not finite.
+            ParameterError: If a name is not a joint of the model, a position is not finite
+                or outside the joint's limits, a mimic joint is locked while its master
+                moves, or every joint would be locked.
         """
+        positions = {**positions, **self._mimic_locks(positions)}
         to_lock = []
         reference = pin.neutral(self.model)
         for name, value in positions.items():
@@ -324,21 +380,82 @@ class PinocchioModel(DynamicsModel):
             elif joint.nq == 2 and joint.nv == 1:  # continuous joint: (cos, sin)
                 reference[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
             to_lock.append(joint_id)
-        if len(to_lock) == self.model.njoints - 1:
+        moving = {j for j in range(1, self.model.njoints) if self.model.joints[j].nv > 0}
+        if moving <= set(to_lock):
             raise ParameterError(
                 "locked joints", sorted(positions), "leave at least one joint free"
             )
         reduced = pin.buildReducedModel(self.model, to_lock, reference)
+        full = None
+        if self.mimic is not None and has_mimic(reduced):
+            full_reference = self.mimic.configuration(reference)
+            for name in positions:
+                joint = self.mimic.full.joints[self.mimic.full.getJointId(name)]
+                if joint.nq == 1:
+                    full_reference[joint.idx_q] = float(positions[name])
+            full = pin.buildReducedModel(self.mimic.full, to_lock, full_reference)
         return PinocchioModel(
             reduced,
             urdf_path=self.urdf_path,
             package_dirs=self.package_dirs,
             locked_joints={**self.locked_joints, **positions},
+            unmimicked=full,
         )
+
+    def mimic_joints(self) -> dict[str, tuple[str, float, float]]:
+        """Each mimic joint of the model: name -> (master, multiplier, offset)."""
+        found = {}
+        for index in range(1, self.model.njoints):
+            joint = self.model.joints[index]
+            if joint.shortname() != MIMIC:
+                continue
+            master = next(
+                str(self.model.names[j])
+                for j in range(1, self.model.njoints)
+                if self.model.joints[j].nv > 0 and self.model.joints[j].idx_v == joint.idx_v
+            )
+            mimic = joint.extract()
+            name = str(self.model.names[index])
+            found[name] = (master, float(mimic.scaling), float(mimic.offset))
+        return found
+
+    def _mimic_locks(self, positions: Mapping[str, float]) -> dict[str, float]:
+        """The mimic joints to lock with the locked masters among ``positions``."""
+        added: dict[str, float] = {}
+        for name, (master, multiplier, offset) in self.mimic_joints().items():
+            if master in positions:
+                expected = multiplier * float(positions[master]) + offset
+                given = positions.get(name, expected)
+                if abs(float(given) - expected) > 1e-9 * max(1.0, abs(expected)):
+                    raise ParameterError(
+                        f"locked joint {name}",
+                        given,
+                        f"{expected:g}: it mimics {master!r} locked at {positions[master]:g}",
+                    )
+                added[name] = expected
+            elif name in positions:
+                raise ParameterError(
+                    f"locked joint {name}",
+                    positions[name],
+                    f"no lock: it mimics {master!r}, which moves (lock {master!r} instead)",
+                )
+        return added
 
 
 #: Patterns of end-effector frame names, most specific first (see ``end_effector_frame``).
 _END_EFFECTOR_NAMES = (r"tcp", r"tool0", r"end_?effector", r"eef", r"(^|_)ee($|_)", r"flange")
+
+
+def _scaled_masses(model: pin.Model, factors: FloatArray, scale_inertia: bool) -> pin.Model:
+    """A copy of ``model`` with the mass of body ``k`` (joint ``k + 1``) times ``factors[k]``."""
+    perturbed = pin.Model(model)
+    for index, factor in enumerate(factors, start=1):
+        inertia = perturbed.inertias[index]
+        rotational = inertia.inertia * factor if scale_inertia else inertia.inertia
+        perturbed.inertias[index] = pin.Inertia(
+            inertia.mass * factor, inertia.lever.copy(), rotational.copy()
+        )
+    return perturbed
 
 
 def _body_name(model: pin.Model, joint_id: int) -> str:

@@ -72,18 +72,26 @@ def torque_limits_from_urdf(model: DynamicsModel) -> FloatArray:
     """The URDF's ``effort`` limits, one per degree of freedom, in [N m] or [N].
 
     Raises:
-        ModelError: If a joint has no (or a zero) effort limit, naming the joints.
+        ModelError: If a joint has no effort limit, or a zero one (``effort="0"``: a motor
+            that can exert no torque is no limit to simulate with), naming the joints.
     """
     effort = np.asarray(model.effort_limits, dtype=np.float64)
-    missing = [
-        name
-        for name, value in zip(_dof_names(model), effort)
-        if not (np.isfinite(value) and value > 0)
-    ]
+    names = _dof_names(model)
+    missing = [name for name, value in zip(names, effort) if not np.isfinite(value)]
+    zero = [name for name, value in zip(names, effort) if np.isfinite(value) and value <= 0]
+    problems = []
     if missing:
+        problems.append(f"no effort limit in the URDF for {', '.join(missing)}")
+    if zero:
+        problems.append(
+            f'a zero effort limit (effort="0") in the URDF for {", ".join(zero)}, which is '
+            "no usable torque limit"
+        )
+    if problems:
         raise ModelError(
-            f"no effort limit (or a zero one) in the URDF for {', '.join(missing)}",
-            hint='give each joint <limit effort="..."/>, or pass the torque limits explicitly',
+            "; ".join(problems),
+            hint='give each joint <limit effort="..."/> with its motor\'s torque, or pass the '
+            "torque limits explicitly",
         )
     return effort.copy()
 

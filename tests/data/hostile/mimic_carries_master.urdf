@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- a mimic joint that is not locked -->
+<!-- a mimic joint on the path to its own master: Pinocchio cannot build it -->
 <robot name="hostile">
   <link name="base"/>
   <link name="l1">
@@ -15,6 +15,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="10" velocity="1"/>
+    <mimic joint="j2" multiplier="1" offset="0"/>
   </joint>
   <link name="l2">
     <inertial>
@@ -29,6 +30,5 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="10" velocity="1"/>
-    <mimic joint="j1" multiplier="1" offset="0"/>
   </joint>
 </robot>
