@@ -107,7 +107,9 @@ def test_cli_missing_mesh_exits_one_with_a_hint(
     assert "2 missing or refused" in printed and "--package-dir" in printed
 
 
-def test_cli_refuses_unreadable_urdfs_and_lists_broken_ones(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_refuses_unreadable_urdfs_and_lists_broken_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["inspect", "--urdf", str(tmp_path / "none.urdf")]) == 2
     assert "no such file" in capsys.readouterr().err
     floating = tmp_path / "floating.urdf"

@@ -19,10 +19,10 @@ import pinocchio as pin
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.references import arm as ref_arm
-from tsmc_pin.scenario import defaults
 from tsmc_pin.controllers import TSMC
 from tsmc_pin.models import mimic as mimic_module
+from tsmc_pin.references import arm as ref_arm
+from tsmc_pin.scenario import defaults
 from tsmc_pin.simulation import simulate
 
 verification = importlib.import_module("tsmc_pin.experiments.verification")

@@ -37,7 +37,7 @@ REFUSALS: dict[str, str] = {
     "not_utf8": r"not UTF-8 text \(byte \d+\)",
     "empty": "the file is empty",
     "whitespace": r"the file is empty \(only white space\)",
-    "wrong_root_element": "root element is <sdf>, a URDF needs <robot>",
+    "wrong_root_element": r"root element is <sdf>: tsmc_pin reads URDF \(<robot>\), xacro and MJCF",
     "unnamed_robot": "<robot> element has no name",
     "no_links": "has no <link>",
     "unnamed_link": "link number 2 has no name",
@@ -580,7 +580,11 @@ def test_real_urdfs_load_or_are_refused_for_a_real_reason() -> None:
     assert len(loaded) > 0.7 * len(robots)
 
 
-def test_a_xacro_file_is_refused_with_the_command_to_expand_it(tmp_path: Path) -> None:
+def test_a_xacro_file_without_the_xacro_package_says_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
     xacro = tmp_path / "arm.urdf.xacro"
     xacro.write_text(
         '<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">'
@@ -588,6 +592,8 @@ def test_a_xacro_file_is_refused_with_the_command_to_expand_it(tmp_path: Path) -
         '<xacro:macro name="link" params="n"><link name="${n}"/></xacro:macro>'
         '<xacro:link n="base"/></robot>'
     )
-    with pytest.raises(tp.UrdfError, match="xacro file") as raised:
+    monkeypatch.setitem(sys.modules, "xacro", None)  # as if not installed
+    with pytest.raises(tp.UrdfError, match="xacro package is not installed") as raised:
         tp.PinocchioModel.from_urdf(xacro)
-    assert raised.value.hint is not None and "xacro arm.urdf.xacro" in raised.value.hint
+    assert raised.value.hint is not None and "pip install xacro" in raised.value.hint
+    assert "xacro arm.urdf.xacro > robot.urdf" in raised.value.hint

@@ -24,8 +24,8 @@ import numpy as np
 
 from .descriptions.checks import placeholder_inertials
 from .descriptions.loading import description_problems
+from .descriptions.reading import read_urdf
 from .descriptions.visuals import MeshReference, quiet_mesh_warnings, references_in_tree
-from .descriptions.xml import parse_urdf_xml, read_urdf_text
 from .errors import TsmcPinError
 from .models.pinocchio_model import PinocchioModel
 
@@ -195,21 +195,23 @@ def inspect_urdf(
     urdf: str | Path,
     package_dirs: Sequence[str | Path] | None = None,
     locked_joints: Mapping[str, float] | None = None,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> Inspection:
-    """Read a URDF and report its joints, links, degrees of freedom, meshes and problems.
+    """Read a URDF (or xacro) and report its joints, links, degrees of freedom, meshes and
+    problems.
 
     Args:
-        urdf: The URDF file.
+        urdf: The URDF or xacro file.
         package_dirs: Folders that contain the packages of ``package://`` URIs.
         locked_joints: Joints to lock when checking that the toolkit can load it.
+        xacro_args: Values of a xacro file's ``<xacro:arg>``.
 
     Raises:
         UrdfError: Only if the file cannot be read at all: missing, too large, not UTF-8,
             not XML, with entities, or not a ``<robot>`` (every other problem is reported in
             the result).
     """
-    path, text = read_urdf_text(urdf)
-    root = parse_urdf_xml(path, text)
+    path, root = read_urdf(urdf, package_dirs, xacro_args)
     joints = [_joint_info(joint) for joint in root if joint.tag == "joint"]
     mesh_refs = references_in_tree(path, root, package_dirs, contents=True)
     per_link: dict[str, int] = {}
@@ -240,7 +242,7 @@ def inspect_urdf(
     if not problems:
         try:
             with quiet_mesh_warnings():  # the report lists them: no warnings on top
-                model = PinocchioModel.from_urdf(path, package_dirs, locked_joints)
+                model = PinocchioModel.from_file(path, package_dirs, locked_joints, xacro_args)
         except TsmcPinError as err:
             problems = [err]
         else:

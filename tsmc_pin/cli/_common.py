@@ -54,13 +54,17 @@ def finite_float(text: str) -> float:
 
 
 def add_urdf_arguments(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
-    """Add ``--urdf`` and ``--package-dir`` (repeatable)."""
+    """Add ``--urdf`` (alias ``--description``), ``--package-dir`` and ``--xacro-arg``
+    (repeatable); :func:`description_options` turns the last two into the loader's keywords."""
     parser.add_argument(
         "--urdf",
+        "--description",
+        dest="urdf",
         type=Path,
         required=required,
         metavar="PATH",
-        help="URDF of the arm" + ("" if required else " (default: the paper's 3-DOF arm)"),
+        help="description of the arm: URDF, xacro or MJCF, told apart by content"
+        + ("" if required else " (default: the paper's 3-DOF arm)"),
     )
     parser.add_argument(
         "--package-dir",
@@ -68,8 +72,33 @@ def add_urdf_arguments(parser: argparse.ArgumentParser, *, required: bool = Fals
         action="append",
         default=[],
         metavar="DIR",
-        help="folder that contains the packages of package:// URIs (repeatable)",
+        help="folder that contains the packages of package:// URIs and $(find PKG) (repeatable)",
     )
+    parser.add_argument(
+        "--xacro-arg",
+        type=xacro_assignment,
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="value of a xacro file's <xacro:arg> (repeatable)",
+    )
+
+
+def xacro_assignment(text: str) -> tuple[str, str]:
+    """argparse type of ``--xacro-arg NAME:=VALUE``: xacro's own syntax for its arguments."""
+    name, sep, value = text.partition(":=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME:=VALUE")
+    return name.strip(), value
+
+
+def description_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The description loader's keyword arguments (``package_dirs``, ``xacro_args``) from the
+    options of :func:`add_urdf_arguments`."""
+    return {
+        "package_dirs": list(getattr(args, "package_dir", None) or []) or None,
+        "xacro_args": dict(getattr(args, "xacro_arg", None) or []) or None,
+    }
 
 
 def vector(values: Sequence[float] | None) -> Any:

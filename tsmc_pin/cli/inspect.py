@@ -9,7 +9,13 @@ from .._text import printable
 from ..inspection import inspect_urdf
 from ..io import write_json
 from ..outputs import Output, describe
-from ._common import add_lock_argument, add_urdf_arguments, check_outputs, format_table
+from ._common import (
+    add_lock_argument,
+    add_urdf_arguments,
+    check_outputs,
+    description_options,
+    format_table,
+)
 
 
 def register(subparsers: Any) -> None:
@@ -43,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
         [Output.file("--json", args.json, suffixes=(".json",), stream=True)],
         inputs={"--urdf": args.urdf},
     )
-    report = inspect_urdf(args.urdf, args.package_dir, dict(args.lock) or None)
+    report = inspect_urdf(
+        args.urdf, locked_joints=dict(args.lock) or None, **description_options(args)
+    )
     counts = report.counts
     kinds = ", ".join(f"{counts[k]} {k}" for k in ("revolute", "continuous", "prismatic", "fixed"))
     mimic = f"; {counts['mimic']} mimic" if counts["mimic"] else ""

@@ -202,6 +202,7 @@ def _torque_limits(spec: list[str] | None, nv: int | None = None) -> Any:
 RUN_OPTION_DEFAULTS: dict[str, Any] = {
     "urdf": None,
     "package_dir": [],
+    "xacro_arg": [],
     "lock": [],
     "controller": "tsmc",
     "law": "derived",
@@ -248,6 +249,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         return Scenario(
             urdf=args.urdf,
             package_dirs=tuple(args.package_dir),
+            xacro_args=dict(args.xacro_arg),
             locked_joints=dict(args.lock),
             controller=args.controller,
             law=args.law,

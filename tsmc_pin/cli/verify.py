@@ -13,6 +13,7 @@ from ._common import (
     add_lock_argument,
     add_urdf_arguments,
     check_outputs,
+    description_options,
     format_table,
     nonnegative_int,
     positive_int,
@@ -66,10 +67,10 @@ def run(args: argparse.Namespace) -> int:
     )
     report = verify(
         args.urdf,
-        package_dirs=args.package_dir,
         locked_joints=dict(args.lock) or None,
         samples=args.samples,
         seed=args.seed,
+        **description_options(args),
     )
     print(
         f"Verification of {printable(report.urdf)}: {report.samples} random states, "

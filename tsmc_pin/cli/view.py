@@ -101,6 +101,7 @@ def default_scenario(args: argparse.Namespace) -> Scenario:
     return Scenario(
         urdf=args.urdf,
         package_dirs=tuple(args.package_dir),
+        xacro_args=dict(args.xacro_arg),
         locked_joints=dict(args.lock),
         reference=reference_table(args),
         preset="paper" if paper else "arm",

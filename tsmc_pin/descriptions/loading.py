@@ -18,9 +18,9 @@ import sys
 import tempfile
 import threading
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..errors import UrdfError
 
@@ -43,8 +43,9 @@ from .mimic import (
     mimic_joints,
     prepare_mimics,
 )
+from .reading import read_description, read_urdf
 from .visuals import check_meshes, visual_files, warn_once
-from .xml import canonical_text, parse_urdf_xml, read_urdf_text
+from .xml import canonical_text
 
 logger = logging.getLogger(__name__)
 
@@ -53,8 +54,9 @@ def check_urdf_file(
     path: str | Path,
     package_dirs: Sequence[str | Path] | None = None,
     locked: frozenset[str] = frozenset(),
+    xacro_args: Mapping[str, str] | None = None,
 ) -> tuple[Path, etree._Element, dict[str, Path]]:
-    """Read, parse and check a URDF file; the common front of every loader.
+    """Read, parse and check a URDF (or xacro) file; the common front of every URDF reader.
 
     Returns:
         The resolved path, the checked ``<robot>`` element and the resolved meshes.
@@ -62,8 +64,7 @@ def check_urdf_file(
     Raises:
         UrdfError: If anything is refused.
     """
-    urdf_path, text = read_urdf_text(path)
-    root = parse_urdf_xml(urdf_path, text)
+    urdf_path, root = read_urdf(path, package_dirs, xacro_args)
     check_urdf_tree(urdf_path, root, locked)
     meshes = check_meshes(urdf_path, root, package_dirs)
     return urdf_path, root, meshes
@@ -82,6 +83,11 @@ class LoadedDescription:
             for, with each mimic joint of a locked master added at its position.
         unmimicked: With moving mimic joints, the same tree with each of them a joint of its
             own (what the coupling ``q_full = Q q + c`` maps to); None without.
+        format: ``"urdf"``, ``"xacro"`` or ``"mjcf"``.
+        xacro_args: The values the xacro file was expanded with.
+        effort_limits: Effort limits per degree of freedom in [N m] or [N] that the
+            description gives elsewhere than on its joints (an MJCF file's actuators), or
+            None (they are the model's ``effortLimit``).
     """
 
     model: pin.Model
@@ -89,6 +95,9 @@ class LoadedDescription:
     package_dirs: tuple[Path, ...]
     locked_joints: dict[str, float]
     unmimicked: pin.Model | None = None
+    format: str = "urdf"
+    xacro_args: Mapping[str, str] = field(default_factory=dict)
+    effort_limits: Any = None
 
 
 def description_problems(
@@ -121,8 +130,13 @@ def load_description(
     path: str | Path,
     package_dirs: Sequence[str | Path] | None = None,
     locked_joints: Mapping[str, float] | None = None,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> LoadedDescription:
-    """Read, check and build a URDF as a :class:`pinocchio.Model`.
+    """Read, check and build a URDF, xacro or MJCF file as a :class:`pinocchio.Model`.
+
+    The format is told by content (:func:`~tsmc_pin.descriptions.reading.read_description`):
+    a xacro file is expanded and then read as a URDF; an MJCF file is read by
+    :func:`~tsmc_pin.descriptions.mjcf.load_mjcf`.
 
     The dynamics come from the inertials: no mesh is read. Mesh and texture files that are
     missing or outside the allowed folders are logged as warnings, never refused
@@ -135,14 +149,18 @@ def load_description(
         package_dirs: Folders that contain the packages named in ``package://`` URIs.
         locked_joints: Joints that will be locked (name -> position); a mimic joint whose
             master is locked is added, at ``multiplier * position + offset``.
+        xacro_args: Values of a xacro file's ``<xacro:arg>`` (name -> value).
 
     Raises:
         UrdfError: If the file is refused (see :mod:`tsmc_pin.descriptions`), a locked name is
             not a joint, a mimic joint is locked while its master moves, or urdfdom refuses
             it; every problem at once (:func:`description_problems`).
     """
-    urdf_path, text = read_urdf_text(path)
-    root = parse_urdf_xml(urdf_path, text)
+    urdf_path, root, found = read_description(path, package_dirs, xacro_args)
+    if found == "mjcf":
+        from .mjcf import load_mjcf
+
+        return load_mjcf(urdf_path, root, package_dirs, locked_joints)
     locks, mimics, problems = description_problems(urdf_path, root, locked_joints)
     raise_problems(urdf_path, problems)
     check_meshes(urdf_path, root, package_dirs)
@@ -155,7 +173,8 @@ def load_description(
     unmimicked = build_model(urdf_path, checked, renamed=renamed) if moving else None
     dirs = tuple(_unique([lexical_path(d) for d in package_dirs or ()]))
     logger.debug("read %s: %d joints", urdf_path, model.njoints - 1)
-    return LoadedDescription(model, urdf_path, dirs, locks, unmimicked)
+    args = dict(xacro_args or {}) if found == "xacro" else {}
+    return LoadedDescription(model, urdf_path, dirs, locks, unmimicked, found, args)
 
 
 def build_model(
@@ -210,6 +229,7 @@ def load_yourdfpy(
     package_dirs: Sequence[str | Path] | None = None,
     load_meshes: bool = False,
     build_scene_graph: bool = True,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> Any:  # a yourdfpy.URDF (yourdfpy ships no type hints)
     """Read a URDF with yourdfpy, after the same checks as :func:`load_description`.
 
@@ -231,8 +251,7 @@ def load_yourdfpy(
 
     import yourdfpy
 
-    urdf_path, text = read_urdf_text(path)
-    root = parse_urdf_xml(urdf_path, text)
+    urdf_path, root = read_urdf(path, package_dirs, xacro_args)
     check_urdf_tree(urdf_path, root)
     flatten_mimic_chains(root, mimic_joints(urdf_path, root)[0])
     meshes = {uri: str(path) for uri, path in check_meshes(urdf_path, root, package_dirs).items()}

@@ -31,7 +31,7 @@ import contextvars
 import dataclasses
 import logging
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, cast
@@ -47,7 +47,8 @@ if TYPE_CHECKING:
 
 from . import mesh_files
 from .folders import Located, MeshFolders, locate_mesh
-from .xml import canonical_text, parse_urdf_xml, read_urdf_text
+from .reading import read_urdf
+from .xml import canonical_text
 
 logger = logging.getLogger(__name__)
 
@@ -231,21 +232,22 @@ def mesh_references(
     package_dirs: Sequence[str | Path] | None = None,
     *,
     contents: bool = False,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> list[MeshReference]:
     """Every mesh and texture file of the URDF, resolved (one entry per element, file order).
 
     Args:
-        urdf: The URDF file.
+        urdf: The URDF (or xacro) file.
         package_dirs: Folders that contain packages (or are packages).
         contents: Also read and check each visual mesh and the files it names, as the
             viewer would (collision meshes and URDF textures are never read).
+        xacro_args: Values of a xacro file's ``<xacro:arg>``.
 
     Raises:
         UrdfError: If the URDF itself cannot be read or parsed (problems of its files are
             reported, not raised).
     """
-    path, text = read_urdf_text(urdf)
-    root = parse_urdf_xml(path, text)
+    path, root = read_urdf(urdf, package_dirs, xacro_args)
     return references_in_tree(path, root, package_dirs, contents=contents)
 
 

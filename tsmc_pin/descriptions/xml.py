@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..errors import UrdfError
 
@@ -24,6 +24,9 @@ from ._text import one_line
 from .folders import lexical_path
 
 logger = logging.getLogger(__name__)
+
+#: The namespace URIs of xacro elements found in the wild.
+XACRO_NAMESPACES = ("http://www.ros.org/wiki/xacro", "http://wiki.ros.org/xacro")
 
 #: Largest URDF file accepted, in bytes. Real arm descriptions are well under 1 MB.
 MAX_URDF_BYTES = 20 * 1024 * 1024
@@ -95,7 +98,42 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
 
     Raises:
         UrdfError: If the text is not well-formed XML, declares a DTD or entities, or its
-            root element is not ``<robot>``.
+            root element is not ``<robot>``, or it still has xacro elements.
+    """
+    root = parse_xml(path, text)
+    if root.tag != "robot":
+        raise UrdfError(path, f"the root element is <{root.tag}>, a URDF needs <robot>")
+    # Expanded URDFs often keep xmlns:xacro on <robot>; only xacro elements mean unexpanded.
+    if has_xacro_elements(root):
+        raise UrdfError(
+            path,
+            "this is a xacro file (it has xacro: elements), not a plain URDF",
+            hint=f"expand it first: xacro {Path(path).name} > robot.urdf",
+        )
+    return root
+
+
+def has_xacro_elements(root: Any) -> bool:
+    """True if an element of the tree is in a xacro namespace: the two URIs xacro files use,
+    or whatever the root binds to the prefix ``xacro`` (xacro itself goes by the prefix)."""
+    uris = set(XACRO_NAMESPACES)
+    bound = (getattr(root, "nsmap", None) or {}).get("xacro")
+    if bound:
+        uris.add(bound)
+    prefixes = tuple(f"{{{uri}}}" for uri in uris)
+    return any(isinstance(e.tag, str) and e.tag.startswith(prefixes) for e in root.iter())
+
+
+def parse_xml(path: str | Path, text: str, *, limit: int = 0) -> etree._Element:
+    """Parse description text (URDF, xacro, MJCF) with the hardened parser; any root element.
+
+    Args:
+        path: The file, for messages.
+        text: Its text.
+        limit: Most tags (0: :data:`MAX_XML_TAGS`).
+
+    Raises:
+        UrdfError: If the text is not well-formed XML or declares a DTD or entities.
     """
     from lxml import etree
 
@@ -106,9 +144,10 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
             hint="remove the <!DOCTYPE ...> block; tsmc_pin does not expand XML entities",
         )
     tags = text.count("<")
-    if tags > MAX_XML_TAGS:
+    most = limit or MAX_XML_TAGS
+    if tags > most:
         raise UrdfError(
-            path, f"the file has {tags} XML tags, more than the limit of {MAX_XML_TAGS} for a URDF"
+            path, f"the file has {tags} XML tags, more than the limit of {most} for a URDF"
         )
     parser = etree.XMLParser(
         resolve_entities=False,
@@ -128,21 +167,7 @@ def parse_urdf_xml(path: str | Path, text: str) -> etree._Element:
         raise UrdfError(path, "not XML: no root element")
     if root.getroottree().docinfo.doctype:  # pragma: no cover - refused above
         raise UrdfError(path, "the file declares a DOCTYPE, which a URDF never needs")
-    if root.tag != "robot":
-        raise UrdfError(path, f"the root element is <{root.tag}>, a URDF needs <robot>")
-    # Expanded URDFs often keep xmlns:xacro on <robot>; only xacro elements mean unexpanded.
-    xacro_tag = f"{{{_XACRO_NAMESPACE}}}"
-    if any(isinstance(e.tag, str) and e.tag.startswith(xacro_tag) for e in root.iter()):
-        raise UrdfError(
-            path,
-            "this is a xacro file (it has xacro: elements), not a plain URDF",
-            hint=f"expand it first: xacro {Path(path).name} > robot.urdf",
-        )
     return root
-
-
-#: The namespace of xacro macros; a URDF that still uses it must be expanded first.
-_XACRO_NAMESPACE = "http://www.ros.org/wiki/xacro"
 
 
 def canonical_text(root: etree._Element) -> str:

@@ -297,6 +297,7 @@ def verify(
     samples: int = 1000,
     seed: int = 0,
     params: PaperParameters | None = None,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> VerificationReport:
     """Run the checks and return the report.
 
@@ -313,6 +314,7 @@ def verify(
         samples: Number of random states.
         seed: Seed of the random states.
         params: Paper-arm parameters (Table I by default; must match the URDF).
+        xacro_args: Values of a xacro file's ``<xacro:arg>``.
 
     Raises:
         ParameterError: If ``samples`` is not a positive integer or ``seed`` negative.
@@ -326,7 +328,7 @@ def verify(
         raise ParameterError("seed", seed, "an integer >= 0")
     paper = urdf is None
     path = Path(PAPER_URDF if urdf is None else urdf)
-    model = PinocchioModel.from_urdf(path, package_dirs=package_dirs, locked_joints=locked_joints)
+    model = PinocchioModel.from_file(path, package_dirs, locked_joints, xacro_args)
     bounds.check(bounds.verification(int(samples), model.nq, model.nv))
     report = VerificationReport(urdf=str(path), samples=int(samples), seed=int(seed))
     q, v = sample_states(model, samples, seed)
@@ -338,7 +340,7 @@ def verify(
     report.checks.extend(checks.results())
     report.entries = checks.entries()
     report.bounds = checks.bounds()
-    report.checks.extend(_kinematics_checks(model, path, package_dirs, q, closed))
+    report.checks.extend(_kinematics_checks(model, path, package_dirs, q, closed, xacro_args))
     if paper:
         report.errata = find_errata(model, q, v, params)
     return report
@@ -807,8 +809,9 @@ def _kinematics_checks(
     package_dirs: Sequence[str | Path] | None,
     q: FloatArray,
     closed: PaperModel | None,
+    xacro_args: Mapping[str, str] | None = None,
 ) -> list[Check]:
-    robot = load_yourdfpy(path, package_dirs, build_scene_graph=False)
+    robot = load_yourdfpy(path, package_dirs, build_scene_graph=False, xacro_args=xacro_args)
     kinematics = _YourdfpyKinematics(robot)
     n = min(len(q), FK_SAMPLES)
     links = _Worst()

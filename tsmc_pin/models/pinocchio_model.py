@@ -40,9 +40,11 @@ class PinocchioModel(DynamicsModel):
 
     Attributes:
         model: The Pinocchio model (do not modify it in place; use :meth:`with_mass_scale`).
-        urdf_path: The description it was loaded from, if any (the viewer reads meshes
-            through it).
+        urdf_path: The description it was loaded from, if any (URDF, xacro or MJCF: the
+            viewer reads meshes through it).
         package_dirs: Folders searched for ``package://`` meshes.
+        description_format: ``"urdf"``, ``"xacro"`` or ``"mjcf"``.
+        xacro_args: The values a xacro file was expanded with.
         mimic: With mimic joints, the coupling to the same tree without them; else None.
     """
 
@@ -54,6 +56,8 @@ class PinocchioModel(DynamicsModel):
         package_dirs: Sequence[Path] = (),
         locked_joints: Mapping[str, float] | None = None,
         unmimicked: pin.Model | None = None,
+        description_format: str = "urdf",
+        xacro_args: Mapping[str, str] | None = None,
     ) -> None:
         if model.nv == 0:
             raise ModelError("the model has no degree of freedom")
@@ -62,6 +66,8 @@ class PinocchioModel(DynamicsModel):
         self.urdf_path = urdf_path
         self.package_dirs = tuple(package_dirs)
         self.locked_joints = dict(locked_joints or {})
+        self.description_format = description_format
+        self.xacro_args = dict(xacro_args or {})
         self.mimic: MimicCoupling | None = None
         if has_mimic(model):
             if unmimicked is None:
@@ -81,41 +87,52 @@ class PinocchioModel(DynamicsModel):
         self._zero_v = np.zeros(self.nv)
 
     @classmethod
-    def from_urdf(
+    def from_file(
         cls,
         path: str | Path,
         package_dirs: Sequence[str | Path] | None = None,
         locked_joints: Mapping[str, float] | None = None,
+        xacro_args: Mapping[str, str] | None = None,
     ) -> PinocchioModel:
-        """Load a fixed-base arm from a URDF file.
+        """Load a fixed-base arm from a URDF, xacro or MJCF file, told apart by content.
+
+        A ``<robot>`` file is a URDF; one with xacro elements (or named ``*.xacro``) is
+        expanded in-process with xacro first (:mod:`tsmc_pin.descriptions.xacro_files`); a
+        ``<mujoco>`` file is MJCF, compiled by MuJoCo when it is installed
+        (:mod:`tsmc_pin.descriptions.mjcf`).
 
         Args:
-            path: The URDF file.
+            path: The description file.
             package_dirs: Folders that contain the packages named in ``package://`` URIs
-                (the folder *containing* the package folder). The ROS package paths of the
-                environment and the URDF's own tree are searched too
-                (:class:`~tsmc_pin.descriptions.folders.MeshFolders`). Mesh files are not needed
-                for the dynamics: one that is missing or outside these folders is warned about.
+                and ``$(find PKG)`` (the folder *containing* the package folder). The ROS
+                package paths of the environment and the description's own tree are searched
+                too (:class:`~tsmc_pin.descriptions.folders.MeshFolders`). Mesh files are not
+                needed for a URDF's dynamics: one that is missing or outside these folders is
+                warned about.
             locked_joints: Joints to freeze, as a mapping from joint name to position in
                 [rad] or [m]; they are removed with :func:`pinocchio.buildReducedModel`.
+            xacro_args: Values of a xacro file's ``<xacro:arg>``, name -> value (the
+                ``NAME:=VALUE`` of the xacro command line).
 
         A mimic joint follows the joint it mimics (no degree of freedom of its own); lock
         that joint and the mimic joint is locked with it, at ``multiplier * position +
         offset`` (a gripper: ``{"finger_joint1": 0.02}``).
 
         Raises:
-            UrdfError: If the file is missing, unreadable, not a URDF, or describes a model
-                the toolkit refuses (floating base, joints that move no mass, a mimic joint
-                locked while its master moves, ...).
+            UrdfError: If the file is missing, unreadable, not a description, xacro fails on
+                it, or it describes a model the toolkit refuses (floating base, joints that
+                move no mass, a mimic joint locked while its master moves, ...).
             ParameterError: If a locked position is not finite or outside the joint's limits.
         """
-        loaded = load_description(path, package_dirs, locked_joints)
+        loaded = load_description(path, package_dirs, locked_joints, xacro_args)
         try:
             model = cls(
                 loaded.model,
                 urdf_path=loaded.path,
                 package_dirs=loaded.package_dirs,
                 unmimicked=loaded.unmimicked,
+                description_format=loaded.format,
+                xacro_args=loaded.xacro_args,
             )
             if loaded.locked_joints:
                 model = model.locked(loaded.locked_joints)
@@ -125,6 +142,18 @@ class PinocchioModel(DynamicsModel):
         logger.debug("loaded %s: nq=%d nv=%d", loaded.path, model.nq, model.nv)
         return model
 
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        package_dirs: Sequence[str | Path] | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+        xacro_args: Mapping[str, str] | None = None,
+    ) -> PinocchioModel:
+        """The same as :meth:`from_file` (any format, told apart by content), under the name
+        existing code uses."""
+        return cls.from_file(path, package_dirs, locked_joints, xacro_args)
+
     def copy(self) -> PinocchioModel:
         """An independent copy (own ``model`` and ``data``)."""
         return PinocchioModel(
@@ -133,6 +162,8 @@ class PinocchioModel(DynamicsModel):
             package_dirs=self.package_dirs,
             locked_joints=self.locked_joints,
             unmimicked=None if self.mimic is None else pin.Model(self.mimic.full),
+            description_format=self.description_format,
+            xacro_args=self.xacro_args,
         )
 
     # Dynamics: one Pinocchio algorithm per call.
@@ -245,6 +276,8 @@ class PinocchioModel(DynamicsModel):
             package_dirs=self.package_dirs,
             locked_joints=self.locked_joints,
             unmimicked=full,
+            description_format=self.description_format,
+            xacro_args=self.xacro_args,
         )
 
     # Kinematics.
@@ -400,6 +433,8 @@ class PinocchioModel(DynamicsModel):
             package_dirs=self.package_dirs,
             locked_joints={**self.locked_joints, **positions},
             unmimicked=full,
+            description_format=self.description_format,
+            xacro_args=self.xacro_args,
         )
 
     def mimic_joints(self) -> dict[str, tuple[str, float, float]]:

@@ -44,6 +44,7 @@ from .._validation import as_finite, check_range
 from ..controllers import controller_spec
 from ..controllers.base import Controller
 from ..descriptions.resources import PAPER_URDF
+from ..descriptions.xacro_files import check_xacro_args
 from ..errors import InvalidGainError, ParameterError, TsmcPinError
 from ..models import PaperModel, PinocchioModel
 from ..models.base import DynamicsModel
@@ -88,6 +89,7 @@ class Scenario:
     Attributes:
         urdf: The arm's description file; None for the paper's arm.
         package_dirs: Folders that contain the packages of ``package://`` files.
+        xacro_args: A xacro file's ``<xacro:arg>`` values, name -> value (``NAME:=VALUE``).
         locked_joints: Joints to lock, name -> position in [rad] or [m].
         controller: A registered controller (:data:`tsmc_pin.controllers.CONTROLLERS`).
         law: ``"derived"`` or ``"printed"`` (the TSM controllers); None: the controller's own.
@@ -122,6 +124,7 @@ class Scenario:
 
     urdf: str | Path | None = None
     package_dirs: tuple[str | Path, ...] = ()
+    xacro_args: Mapping[str, str] = field(default_factory=dict)
     locked_joints: Mapping[str, float] = field(default_factory=dict)
     controller: str = "tsmc"
     law: str | None = "derived"
@@ -180,6 +183,7 @@ class Scenario:
             isinstance(folder, (str, Path)) for folder in self.package_dirs
         ):
             raise ParameterError("package_dirs", self.package_dirs, "a list of folders")
+        object.__setattr__(self, "xacro_args", check_xacro_args(self.xacro_args))
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (checked again)."""
@@ -242,8 +246,11 @@ class Scenario:
         Raises:
             UrdfError: If the description is refused.
         """
-        return PinocchioModel.from_urdf(
-            self.description, list(self.package_dirs) or None, dict(self.locked_joints) or None
+        return PinocchioModel.from_file(
+            self.description,
+            list(self.package_dirs) or None,
+            dict(self.locked_joints) or None,
+            dict(self.xacro_args) or None,
         )
 
     def build(self, model: PinocchioModel | None = None) -> Run:

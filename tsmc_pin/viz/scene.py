@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import bounds
 from .._types import FloatArray
-from .meshes import VisualMesh, convert_geometry, meshcat_object, mesh_object_type
+from .meshes import VisualMesh, convert_geometry, mesh_object_type, meshcat_object
 from .server import import_meshcat
 from .style import CAMERA_FOV_DEG, ROOT, ViewerStyle
 from .trajectory import Trajectory, frame_count

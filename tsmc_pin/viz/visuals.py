@@ -13,8 +13,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..descriptions import check_urdf_tree, parse_urdf_xml, read_urdf_text
+from ..descriptions import check_urdf_tree
 from ..descriptions.mesh_files import store
+from ..descriptions.reading import read_urdf
 from ..descriptions.resources import PAPER_URDF
 from ..descriptions.visuals import viewer_urdf, visual_files
 from ..errors import MeshError, ModelError, UrdfError
@@ -71,10 +72,9 @@ def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
     if pmodel.urdf_path is None:
         raise ModelError(
             "the model was not loaded from a URDF: there is no geometry to draw",
-            hint="load it with PinocchioModel.from_urdf",
+            hint="load it with PinocchioModel.from_file",
         )
-    urdf_path, text = read_urdf_text(pmodel.urdf_path)
-    root = parse_urdf_xml(urdf_path, text)
+    urdf_path, root = read_urdf(pmodel.urdf_path, pmodel.package_dirs, pmodel.xacro_args)
     check_urdf_tree(urdf_path, root, frozenset(pmodel.locked_joints))
     return pmodel, urdf_path, root
 
