@@ -177,7 +177,7 @@ def expand_xacro(
         raise UrdfError(
             path,
             "this is a xacro file and the xacro package is not installed",
-            hint='pip install xacro (or pip install "tsmc_pin[xacro]"), or expand it first: '
+            hint="pip install xacro (a dependency of tsmc_pin), or expand it first: "
             f"xacro {path.name} > robot.urdf",
         ) from None
     given = check_xacro_args(xacro_args or {}, "xacro argument")
