@@ -10,15 +10,8 @@ knows nothing of it.
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import re
-import sys
-import tempfile
-import threading
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,6 +24,7 @@ if TYPE_CHECKING:
 import pinocchio as pin
 
 from ._text import one_line
+from .built import LoadedDescription, native_stderr, pinocchio_reason
 from .checks import check_urdf_tree, placeholder_inertials, raise_problems, urdf_problems
 from .folders import _unique, lexical_path
 from .mesh_files import store
@@ -43,6 +37,7 @@ from .mimic import (
     mimic_joints,
     prepare_mimics,
 )
+from .mjcf import load_mjcf
 from .reading import read_description, read_urdf
 from .visuals import check_meshes, visual_files, warn_once
 from .xml import canonical_text
@@ -68,36 +63,6 @@ def check_urdf_file(
     check_urdf_tree(urdf_path, root, locked)
     meshes = check_meshes(urdf_path, root, package_dirs)
     return urdf_path, root, meshes
-
-
-@dataclass(frozen=True, eq=False)
-class LoadedDescription:
-    """A checked description, built as Pinocchio's model.
-
-    Attributes:
-        model: The whole model as described (nothing locked yet); each moving mimic joint a
-            Pinocchio mimic joint (no degree of freedom of its own).
-        path: The description file (absolute, lexical).
-        package_dirs: The folders the user named for ``package://`` files.
-        locked_joints: The joints to lock, name -> position in [rad] or [m]: the ones asked
-            for, with each mimic joint of a locked master added at its position.
-        unmimicked: With moving mimic joints, the same tree with each of them a joint of its
-            own (what the coupling ``q_full = Q q + c`` maps to); None without.
-        format: ``"urdf"``, ``"xacro"`` or ``"mjcf"``.
-        xacro_args: The values the xacro file was expanded with.
-        effort_limits: Effort limits per degree of freedom in [N m] or [N] that the
-            description gives elsewhere than on its joints (an MJCF file's actuators), or
-            None (they are the model's ``effortLimit``).
-    """
-
-    model: pin.Model
-    path: Path
-    package_dirs: tuple[Path, ...]
-    locked_joints: dict[str, float]
-    unmimicked: pin.Model | None = None
-    format: str = "urdf"
-    xacro_args: Mapping[str, str] = field(default_factory=dict)
-    effort_limits: Any = None
 
 
 def description_problems(
@@ -158,8 +123,6 @@ def load_description(
     """
     urdf_path, root, found = read_description(path, package_dirs, xacro_args)
     if found == "mjcf":
-        from .mjcf import load_mjcf
-
         return load_mjcf(urdf_path, root, package_dirs, locked_joints)
     locks, mimics, problems = description_problems(urdf_path, root, locked_joints)
     raise_problems(urdf_path, problems)
@@ -218,12 +181,6 @@ def build_model(
     return model
 
 
-def pinocchio_reason(text: str) -> str:
-    """Pinocchio's message without the source file, function and line it prints first."""
-    found = re.search(r"message:\s*(.*)", text, re.DOTALL)
-    return one_line(found.group(1) if found else text)
-
-
 def load_yourdfpy(
     path: str | Path,
     package_dirs: Sequence[str | Path] | None = None,
@@ -275,37 +232,3 @@ def load_yourdfpy(
         raise
     except Exception as err:  # yourdfpy raises bare exceptions of many kinds
         raise UrdfError(urdf_path, f"yourdfpy cannot read it: {one_line(str(err))}") from None
-
-
-@contextlib.contextmanager
-def native_stderr() -> Iterator[list[str]]:
-    """Capture what C++ code writes to file descriptor 2 (urdfdom's error messages).
-
-    The lines are appended to the yielded list when the block ends. File descriptor 2 is
-    process-wide, so another thread's stderr output during the block is captured too, and
-    captures are serialized by a lock: two threads redirecting at once would otherwise restore
-    each other's temporary file as stderr.
-    """
-    lines: list[str] = []
-    with _STDERR_LOCK:
-        try:
-            saved = os.dup(2)
-        except OSError:  # pragma: no cover - no stderr at all
-            yield lines
-            return
-        try:
-            with tempfile.TemporaryFile() as capture:
-                sys.stderr.flush()
-                os.dup2(capture.fileno(), 2)
-                try:
-                    yield lines
-                finally:
-                    os.dup2(saved, 2)
-                    capture.seek(0)
-                    text = capture.read(1 << 20).decode("utf-8", errors="replace")
-                    lines.extend(line.strip() for line in text.splitlines() if line.strip())
-        finally:
-            os.close(saved)
-
-
-_STDERR_LOCK = threading.Lock()

@@ -72,6 +72,7 @@ largest absolute error, and the largest error relative to its term scale
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 from collections.abc import Mapping, Sequence
@@ -85,6 +86,8 @@ import pinocchio as pin
 from .. import bounds
 from ..controllers import reaching_law_residual
 from ..descriptions.loading import load_yourdfpy
+from ..descriptions.mjcf import compile_mjcf, read_mjcf
+from ..descriptions.reading import read_description
 from ..descriptions.resources import PAPER_URDF
 from ..errors import ParameterError
 from ..models.base import FloatArray
@@ -340,7 +343,10 @@ def verify(
     report.checks.extend(checks.results())
     report.entries = checks.entries()
     report.bounds = checks.bounds()
-    report.checks.extend(_kinematics_checks(model, path, package_dirs, q, closed, xacro_args))
+    if model.description_format == "mjcf":  # no URDF for yourdfpy: MuJoCo itself instead
+        report.checks.extend(_mujoco_checks(model, package_dirs, q, v, checks.scales))
+    else:
+        report.checks.extend(_kinematics_checks(model, path, package_dirs, q, closed, xacro_args))
     if paper:
         report.errata = find_errata(model, q, v, params)
     return report
@@ -368,7 +374,8 @@ class TermScales:
       but rounded (without it a light body on its revolute joint, carried fast by a prismatic
       joint, failed ABA vs CRBA: its joint's other terms are ~1e-5 of it);
     * the torque terms T_i = Σ_k A_ik N_k + B_ik F_k (+ |τ_i|): M q̈ + C q̇ + G = τ;
-    * the mass matrix terms T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ;
+    * the mass matrix terms T^M = A diag(Ī) Aᵀ + B diag(m) Bᵀ, plus the joints' armature on
+      the diagonal (and armature times |q̈| in T_i);
     * the RNEA derivatives: T^D = ∂T/∂|q̇| for d(C q̇)/dq̇, and for d(M q̇ + G)/dq a factor of
       4 per radian (axis, lever, inertia and gravity directions turn) and, per metre of a
       prismatic joint, the terms with one lever replaced by 1; both to first order in the
@@ -407,6 +414,8 @@ class TermScales:
         self.lever = np.array([np.linalg.norm(inertia.lever) for inertia in inertias])
         self.parent = np.array([m.parents[k] for k in range(1, m.njoints)])
         self.weight = self.mass * float(np.linalg.norm(m.gravity.linear))
+        # Rotor inertia on the diagonal of M (an MJCF joint's armature; URDFs have none).
+        self.armature = np.abs(np.asarray(m.armature, dtype=np.float64))
 
     def at(self, q: FloatArray) -> None:
         """Set the configuration: the path lengths and the matrices A and B."""
@@ -442,14 +451,15 @@ class TermScales:
         accel_w, accel_v = self.a.T @ np.abs(a), self.b.T @ np.abs(a)
         torque = self.moment * (accel_w + 2.0 * speed_w**2) + self.mass * speed_v**2
         force = self.mass * (accel_v + 2.0 * speed_w * speed_v) + self.weight
-        terms = self.a @ torque + self.b @ force
+        terms = self.a @ torque + self.b @ force + self.armature * np.abs(a)
         return terms if tau is None else terms + np.abs(tau)
 
     def mass_matrix(self) -> FloatArray:
         """T^M, the terms of M(q)."""
         if self._inner is not None:
             return self._map.T @ self._inner.mass_matrix() @ self._map
-        return (self.a * self.moment) @ self.a.T + (self.b * self.mass) @ self.b.T
+        terms = (self.a * self.moment) @ self.a.T + (self.b * self.mass) @ self.b.T
+        return terms + np.diag(self.armature)
 
     def derivatives(self, v: FloatArray) -> tuple[FloatArray, FloatArray]:
         """T^D (terms of d(C v)/dv at a = 0) and T^P (of d(M v + G)/dq at v = 0, a = v).
@@ -853,6 +863,78 @@ def _kinematics_checks(
             )
         )
     return checks
+
+
+def _mujoco_checks(
+    model: PinocchioModel,
+    package_dirs: Sequence[str | Path] | None,
+    q: FloatArray,
+    v: FloatArray,
+    scales: TermScales,
+) -> list[Check]:
+    """An MJCF arm against MuJoCo on the same file: M (``mj_fullM``, armature included) and
+    C q̇ + G (``qfrc_bias``) at every sample, and every body's placement at the first
+    :data:`FK_SAMPLES`. The Pinocchio model is written from MuJoCo's compiled model, so this
+    checks that writing (placements, axes, anchors, inertias) and both engines' algorithms.
+    MuJoCo's rounding follows the largest terms of M and of C q̇ + G (it works in world
+    coordinates), so each entry's term scale has the largest one added. Without MuJoCo
+    installed there is nothing to compare with, and no check."""
+    try:
+        import mujoco
+    except ImportError:
+        logger.warning("MuJoCo is not installed: the MJCF arm is not compared with it")
+        return []
+    assert model.urdf_path is not None
+    path, root, _ = read_description(model.urdf_path, package_dirs)
+    m = compile_mjcf(read_mjcf(path, root, package_dirs))
+    d = mujoco.MjData(m)
+    qpos = [int(m.joint(name).qposadr[0]) for name in model.joint_names]
+    dofs = [int(m.joint(name).dofadr[0]) for name in model.joint_names]
+    locked = {name: value for name, value in model.locked_joints.items()}
+    full = np.zeros((m.nv, m.nv))
+    n = model.nv
+    mass, bias, frames = _Worst(), _Worst(), _Worst()
+    bodies: list[str] = []
+    for name in model.frame_names:
+        with contextlib.suppress(KeyError):
+            m.body(name)
+            bodies.append(name)
+    size = float(np.sum(np.linalg.norm(m.body_pos, axis=1)))  # the arm's size, for FK
+    for k, (qi, vi) in enumerate(zip(q, v)):
+        x = model.tangent_coordinates(qi)
+        d.qpos[:] = m.qpos0
+        d.qvel[:] = 0.0
+        d.qpos[qpos] += x
+        d.qvel[dofs] = vi
+        for name, value in locked.items():
+            d.qpos[int(m.joint(name).qposadr[0])] += value
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        mujoco.mj_fullM(m, d, full)
+        scales.at(qi)
+        zero = np.zeros(n)
+        # MuJoCo sums in world coordinates about each tree's centre of mass, so its rounding
+        # follows the largest terms of M (of C q̇ + G), not each entry's own: terms + max.
+        m_terms, b_terms = scales.mass_matrix(), scales.torque(vi, zero)
+        m_terms = m_terms + np.max(np.diag(m_terms))
+        b_terms = b_terms + np.max(b_terms)
+        mass.add(full[np.ix_(dofs, dofs)] - model.mass_matrix(qi), m_terms, n)
+        bias.add(d.qfrc_bias[dofs] - model.nonlinear_effects(qi, vi), b_terms, n)
+        if k < FK_SAMPLES:
+            ours = model.frame_placements(qi)
+            for name in bodies:
+                body = m.body(name).id
+                error = np.abs(ours[name][:3, :3] - d.xmat[body].reshape(3, 3)).max()
+                moved = np.abs(ours[name][:3, 3] - d.xpos[body]).max()
+                frames.add(np.array([error, moved]), np.array([1.0, max(size, 1e-300)]), 4 * n)
+    return [
+        mass.check("MJCF: M(q) (CRBA) vs MuJoCo's mj_fullM on the same file"),
+        bias.check("MJCF: C(q,q̇)q̇ + G(q) (RNEA) vs MuJoCo's qfrc_bias"),
+        frames.check(
+            "FK: Pinocchio vs MuJoCo, every body placement",
+            detail=f"{min(len(q), FK_SAMPLES)} configurations, {len(bodies)} bodies",
+        ),
+    ]
 
 
 def _yourdfpy_configuration(model: PinocchioModel, robot: Any, q: FloatArray) -> dict[str, float]:
