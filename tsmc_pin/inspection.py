@@ -24,7 +24,7 @@ import numpy as np
 
 from .descriptions.checks import placeholder_inertials
 from .descriptions.loading import description_problems
-from .descriptions.reading import read_urdf
+from .descriptions.reading import read_description
 from .descriptions.visuals import MeshReference, quiet_mesh_warnings, references_in_tree
 from .errors import TsmcPinError
 from .models.pinocchio_model import PinocchioModel
@@ -108,6 +108,7 @@ class Inspection:
             command reports them.
         notes: Things that do not stop loading but deserve a look (placeholder inertials,
             zero effort limits).
+        format: ``"urdf"``, ``"xacro"`` or ``"mjcf"``.
     """
 
     urdf: str
@@ -127,6 +128,7 @@ class Inspection:
     hint: str | None = None
     problems: list[dict[str, str | None]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    format: str = "urdf"
 
     @property
     def loadable(self) -> bool:
@@ -188,6 +190,7 @@ class Inspection:
             "hint": self.hint,
             "problems": [dict(p) for p in self.problems],
             "notes": list(self.notes),
+            "format": self.format,
         }
 
 
@@ -197,8 +200,11 @@ def inspect_urdf(
     locked_joints: Mapping[str, float] | None = None,
     xacro_args: Mapping[str, str] | None = None,
 ) -> Inspection:
-    """Read a URDF (or xacro) and report its joints, links, degrees of freedom, meshes and
-    problems.
+    """Read a URDF (or xacro, or MJCF) and report its joints, links, degrees of freedom,
+    meshes and problems.
+
+    An MJCF file is reported as tsmc_pin loads it: the arm's joints and bodies as MuJoCo
+    compiled them (:mod:`tsmc_pin.descriptions.mjcf`), with their actuators' effort limits.
 
     Args:
         urdf: The URDF or xacro file.
@@ -211,7 +217,9 @@ def inspect_urdf(
             not XML, with entities, or not a ``<robot>`` (every other problem is reported in
             the result).
     """
-    path, root = read_urdf(urdf, package_dirs, xacro_args)
+    path, root, found = read_description(urdf, package_dirs, xacro_args)
+    if found == "mjcf":
+        return _inspect_mjcf(path, package_dirs, locked_joints)
     joints = [_joint_info(joint) for joint in root if joint.tag == "joint"]
     mesh_refs = references_in_tree(path, root, package_dirs, contents=True)
     per_link: dict[str, int] = {}
@@ -238,6 +246,7 @@ def inspect_urdf(
         meshes=mesh_refs,
         locked_joints=locks,
         notes=_notes(root, joints),
+        format=found,
     )
     if not problems:
         try:
@@ -336,3 +345,78 @@ def _link_info(link: Any, meshes: Mapping[str, int]) -> LinkInfo:
         return LinkInfo(name, None, None, meshes.get(name, 0))
     com = _numbers(inertial.find("origin"), "xyz", 3) or (0.0, 0.0, 0.0)
     return LinkInfo(name, mass, com, meshes.get(name, 0))  # type: ignore[arg-type]
+
+
+def _inspect_mjcf(
+    path: Path, package_dirs: Sequence[str | Path] | None, locked: Mapping[str, float] | None
+) -> Inspection:
+    """An MJCF arm as tsmc_pin loads it (MuJoCo's compiled model): its problem if it does not
+    load, else its joints, bodies and meshes."""
+    import pinocchio as pin
+
+    report = Inspection(str(path), path.stem, "world", [], [], dict.fromkeys(JOINT_TYPES, 0), 0, 0)
+    report.counts["mimic"] = 0
+    report.format = "mjcf"
+    try:
+        with quiet_mesh_warnings():
+            full = PinocchioModel.from_file(path, package_dirs)
+            model = full.locked(dict(locked)) if locked else full
+    except TsmcPinError as err:
+        reason = getattr(err, "reason", None) or str(err)
+        report.problems = [{"reason": reason, "hint": err.hint}]
+        report.problem, report.hint = reason, err.hint
+        return report
+    m = full.model
+    lower, upper = full.position_limits
+    efforts = full.effort_limits
+    for index in range(1, m.njoints):
+        joint = m.joints[index]
+        kind = "prismatic" if "Prismatic" in joint.shortname() else "revolute"
+        bounded = np.isfinite(lower[joint.idx_v]) and np.isfinite(upper[joint.idx_v])
+        if kind == "revolute" and not bounded:
+            kind = "continuous"
+        axis = tuple(float(a) for a in joint.extract().axis)
+        effort = float(efforts[joint.idx_v])
+        report.joints.append(
+            JointInfo(
+                name=str(m.names[index]),
+                type=kind,
+                parent=_body_of(m, int(m.parents[index])),
+                child=_body_of(m, index),
+                axis=axis,  # type: ignore[arg-type]
+                lower=float(lower[joint.idx_v]) if bounded else None,
+                upper=float(upper[joint.idx_v]) if bounded else None,
+                effort=effort if np.isfinite(effort) else None,
+                velocity=None,
+            )
+        )
+        report.counts[kind] += 1
+    for frame in m.frames:
+        if frame.type == pin.FrameType.BODY and frame.parentJoint > 0:
+            inertia = m.inertias[frame.parentJoint]
+            if _body_of(m, frame.parentJoint) == frame.name:
+                com = tuple(float(c) for c in inertia.lever)
+                report.links.append(LinkInfo(str(frame.name), float(inertia.mass), com, 0))  # type: ignore[arg-type]
+    report.nq, report.nv = int(full.nq), int(full.nv)
+    report.locked_joints = dict(model.locked_joints)
+    report.loaded_nq, report.loaded_nv = model.nq, model.nv
+    report.end_effector = model.end_effector_frame()
+    missing = [n for n, e in zip(full.joint_names, efforts) if not np.isfinite(e)]
+    if missing:
+        report.notes.append(
+            f"no actuator bounds the effort of {', '.join(repr(n) for n in missing)} "
+            "(--torque-limit urdf needs one per joint)"
+        )
+    return report
+
+
+def _body_of(model: Any, joint: int) -> str:
+    """The first body frame a joint moves (its MuJoCo body), or ``world``."""
+    import pinocchio as pin
+
+    if joint == 0:
+        return "world"
+    for frame in model.frames:
+        if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
+            return str(frame.name)
+    return str(model.names[joint])

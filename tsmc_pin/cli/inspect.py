@@ -55,7 +55,10 @@ def run(args: argparse.Namespace) -> int:
     counts = report.counts
     kinds = ", ".join(f"{counts[k]} {k}" for k in ("revolute", "continuous", "prismatic", "fixed"))
     mimic = f"; {counts['mimic']} mimic" if counts["mimic"] else ""
-    print(f"URDF {printable(report.urdf)}: robot {report.robot!r}, root link {report.root_link!r}")
+    label = {"mjcf": "MJCF", "xacro": "xacro"}.get(report.format, "URDF")
+    print(
+        f"{label} {printable(report.urdf)}: robot {report.robot!r}, root link {report.root_link!r}"
+    )
     print(f"\nJoints ({len(report.joints)}: {kinds}{mimic}):")
     print(
         format_table(

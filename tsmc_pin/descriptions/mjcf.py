@@ -53,6 +53,7 @@ from ._text import clip, one_line
 from .built import LoadedDescription, native_stderr, pinocchio_reason
 from .folders import MeshFolders, _unique, lexical_path
 from .mesh_files import LIMITS, read
+from .reading import read_description
 from .xml import canonical_text, parse_xml, read_urdf_text
 
 if TYPE_CHECKING:
@@ -579,3 +580,73 @@ def _pinocchio_reader(files: MjcfFiles) -> pin.Model:
                 ) from None
     finally:
         os.unlink(name)
+
+
+# The viewer's geometry.
+
+#: MuJoCo's geom groups its viewer shows by default (collision geoms usually sit in 3).
+VISIBLE_GROUPS = (0, 1, 2)
+
+
+def visual_geometry(
+    path: str | Path, package_dirs: Sequence[str | Path] | None = None
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The arm's model and its visible geoms (groups :data:`VISIBLE_GROUPS`), as MuJoCo
+    compiled them: primitives as coal shapes, meshes as coal BVH models of MuJoCo's own vertices
+    and faces (already checked and re-centred by MuJoCo), coloured as the file colours them.
+
+    Raises:
+        UrdfError: As :func:`load_mjcf`, and if MuJoCo is not installed (the geometry is
+            MuJoCo's).
+    """
+    import coal
+    import mujoco
+    import pinocchio as pin
+
+    file, root, _ = read_description(path, package_dirs)
+    m = compile_mjcf(read_mjcf(file, root, package_dirs))
+    model = pinocchio_from_mujoco(m, arm_joints(m))
+    model.name = str(root.get("model") or file.stem)
+    geometry = pin.GeometryModel()
+    frames = {str(f.name): i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
+    types = mujoco.mjtGeom
+    for g in range(m.ngeom):
+        body = m.body(int(m.geom_bodyid[g])).name
+        if body not in frames or int(m.geom_group[g]) not in VISIBLE_GROUPS:
+            continue
+        kind, size = int(m.geom_type[g]), m.geom_size[g]
+        if kind == types.mjGEOM_SPHERE:
+            shape = coal.Sphere(float(size[0]))
+        elif kind == types.mjGEOM_CAPSULE:
+            shape = coal.Capsule(float(size[0]), 2 * float(size[1]))
+        elif kind == types.mjGEOM_CYLINDER:
+            shape = coal.Cylinder(float(size[0]), 2 * float(size[1]))
+        elif kind == types.mjGEOM_BOX:
+            shape = coal.Box(*(2 * np.asarray(size, dtype=float)))
+        elif kind == types.mjGEOM_ELLIPSOID:
+            shape = coal.Ellipsoid(*np.asarray(size, dtype=float))
+        elif kind == types.mjGEOM_MESH:
+            mesh = int(m.geom_dataid[g])
+            first, count = int(m.mesh_vertadr[mesh]), int(m.mesh_vertnum[mesh])
+            face, faces = int(m.mesh_faceadr[mesh]), int(m.mesh_facenum[mesh])
+            shape = coal.BVHModelOBBRSS()
+            shape.beginModel(faces, count)
+            shape.addVertices(np.asarray(m.mesh_vert[first : first + count], dtype=float))
+            shape.addTriangles(np.asarray(m.mesh_face[face : face + faces], dtype=np.int64))
+            shape.endModel()
+        else:  # planes and height fields are the scene's, not the arm's
+            continue
+        frame = model.frames[frames[body]]
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, m.geom_quat[g])
+        place = frame.placement * pin.SE3(rotation.reshape(3, 3), m.geom_pos[g].copy())
+        name = m.geom(g).name or f"{body}_geom{g}"
+        obj = pin.GeometryObject(name, frame.parentJoint, frames[body], place, shape)
+        rgba = np.asarray(m.geom_rgba[g], dtype=float)
+        material = int(m.geom_matid[g])
+        if material >= 0 and np.allclose(rgba, [0.5, 0.5, 0.5, 1.0]):  # MuJoCo's default
+            rgba = np.asarray(m.mat_rgba[material], dtype=float)
+        obj.meshColor = rgba
+        obj.overrideMaterial = True  # the file's colour, on meshes too
+        geometry.addGeometryObject(obj)
+    return model, geometry

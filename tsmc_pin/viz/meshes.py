@@ -767,10 +767,11 @@ def convert_geometry(
 ) -> dict[str, VisualMesh]:
     """Convert every mesh of a visual geometry model whose file is among ``sources``.
 
-    Each file is converted once. A file trimesh cannot read is drawn from the triangles
-    Pinocchio (coal) loaded for it, without its colours; one neither gives triangles for is
-    left out. Each is logged as a warning, as is a converted mesh whose box disagrees with
-    Pinocchio's (:func:`check_bounds`).
+    Each file is converted once. An object with no file whose geometry holds triangles (an
+    MJCF arm's mesh, as MuJoCo compiled it) is drawn from them. A file trimesh cannot read is
+    drawn from the triangles Pinocchio (coal) loaded for it, without its colours; one neither
+    gives triangles for is left out. Each is logged as a warning, as is a converted mesh whose
+    box disagrees with Pinocchio's (:func:`check_bounds`).
 
     Args:
         geometry: Pinocchio's visual model (its objects' ``meshPath`` name the files).
@@ -787,6 +788,11 @@ def convert_geometry(
     out: dict[str, VisualMesh] = {}
     for obj in geometry.geometryObjects:
         path = str(obj.meshPath)
+        if not path:  # triangles built in memory (an MJCF mesh as MuJoCo compiled it)
+            built = from_coal(obj)
+            if built is not None:
+                out[obj.name] = built
+            continue
         if path not in sources:
             continue
         source = sources[path]

@@ -5,6 +5,7 @@ joints, and the checked meshes it was loaded from."""
 from __future__ import annotations
 
 import logging
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,9 +16,10 @@ import numpy.typing as npt
 
 from ..descriptions import check_urdf_tree
 from ..descriptions.mesh_files import store
+from ..descriptions.mjcf import visual_geometry
 from ..descriptions.reading import read_urdf
 from ..descriptions.resources import PAPER_URDF
-from ..descriptions.visuals import viewer_urdf, visual_files
+from ..descriptions.visuals import VisualFiles, viewer_urdf, visual_files
 from ..errors import MeshError, ModelError, UrdfError
 from ..models.paper_model import PaperModel
 from ..models.pinocchio_model import PinocchioModel
@@ -61,8 +63,19 @@ def check_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Vis
         MeshError: If a visual mesh is broken or the meshes exceed ``limits``.
     """
 
+    pmodel = as_pinocchio(model)
+    if pmodel.description_format == "mjcf":  # MuJoCo's checked and compiled geometry
+        _mjcf_visuals(pmodel)
+        return VisualFiles()
     pmodel, urdf_path, root = _urdf_of(model)
     return visual_files(urdf_path, root, pmodel.package_dirs, limits)
+
+
+def _mjcf_visuals(pmodel: PinocchioModel) -> tuple[pin.Model, pin.GeometryModel]:
+    """An MJCF arm's model and visible geoms, as MuJoCo compiled them
+    (:func:`~tsmc_pin.descriptions.mjcf.visual_geometry`)."""
+    assert pmodel.urdf_path is not None
+    return visual_geometry(pmodel.urdf_path, pmodel.package_dirs)
 
 
 def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
@@ -123,6 +136,10 @@ def load_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Visu
     """
     import pinocchio as pin
 
+    if as_pinocchio(model).description_format == "mjcf":
+        pmodel = as_pinocchio(model)
+        full, geometry = _locked(*_mjcf_visuals(pmodel), pmodel)
+        return VisualGeometry(full, geometry, VisualFiles(), {})
     pmodel, urdf_path, root = _urdf_of(model)
     files = visual_files(urdf_path, root, pmodel.package_dirs, limits)
     text = viewer_urdf(root, files)
@@ -150,6 +167,33 @@ def visual_model(
     """
     visuals = load_visuals(model, limits)
     return visuals.model, visuals.geometry
+
+
+def _locked(
+    full: pin.Model, geometry: pin.GeometryModel, pmodel: PinocchioModel
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """An MJCF arm's viewer model and geometry with ``pmodel``'s joints locked, checked
+    against it (a URDF's geometry is built on the dynamics model itself instead)."""
+    import pinocchio as pin
+
+    if pmodel.locked_joints:
+        reference = pin.neutral(full)
+        to_lock = []
+        for name, value in pmodel.locked_joints.items():
+            joint_id = full.getJointId(name)
+            joint = full.joints[joint_id]
+            if joint.nq == 2 and joint.nv == 1:
+                reference[joint.idx_q : joint.idx_q + 2] = (math.cos(value), math.sin(value))
+            elif joint.nq == 1:
+                reference[joint.idx_q] = value
+            to_lock.append(joint_id)
+        full, (geometry,) = pin.buildReducedModel(full, [geometry], to_lock, reference)
+    if tuple(full.names) != tuple(pmodel.model.names) or full.nq != pmodel.nq:
+        raise ModelError(  # pragma: no cover - both come from the same file
+            "the MJCF file's geometry does not match the model's joints",
+            hint="was the model modified after loading?",
+        )
+    return full, geometry
 
 
 def _name_the_mesh_assimp_refuses(urdf_path: Path, visuals: VisualFiles) -> None:
