@@ -418,6 +418,7 @@ def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
     wanted = set(joints)
     parent_joint = {0: 0}  # MuJoCo body -> the Pinocchio joint it moves with
     in_joint = {0: pin.SE3.Identity()}  # the body's frame in that joint's frame
+    body_frame = {0: 0}  # MuJoCo body -> its Pinocchio frame (the universe's for the world)
     for b in range(1, m.nbody):
         parent = int(m.body_parentid[b])
         if parent not in parent_joint:  # below a body left out
@@ -431,6 +432,7 @@ def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
         if count and not set(names) & wanted:
             continue  # another tree (an object of the scene)
         frame_in_joint = pose
+        previous = body_frame[parent]
         for i in range(count):
             j = first + i
             kind = int(m.jnt_type[j])
@@ -452,6 +454,7 @@ def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
                 else pin.JointModelPrismaticUnaligned(axis)
             )
             jid = model.addJoint(jid, joint_model, placement, names[i])
+            previous = model.addJointFrame(jid, previous)
             dof, iv, iq = int(m.jnt_dofadr[j]), model.joints[jid].idx_v, model.joints[jid].idx_q
             limit = efforts.get(j, math.inf)
             if math.isfinite(limit):  # else Pinocchio's "no limit" (the largest float)
@@ -471,7 +474,7 @@ def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
         inertia = pin.Inertia(float(m.body_mass[b]), m.body_ipos[b].copy(), tensor)
         if jid:
             model.appendBodyToJoint(jid, frame_in_joint.act(inertia), pin.SE3.Identity())
-        model.addFrame(pin.Frame(m.body(b).name, jid, frame_in_joint, pin.FrameType.BODY))
+        body_frame[b] = model.addBodyFrame(m.body(b).name, jid, frame_in_joint, previous)
         parent_joint[b] = jid
         in_joint[b] = frame_in_joint
     return model
@@ -531,6 +534,8 @@ def pinocchio_exact_reason(root: Any) -> str | None:
     """
     if _inertia_from_geometry(root):
         return 'its compiler computes every inertia from the geometry (inertiafromgeom="true")'
+    settings = [c.get("inertiafromgeom") for c in root.iter("compiler") if c.get("inertiafromgeom")]
+    never = bool(settings) and settings[-1] == "false"  # a body without <inertial> is massless
     for option in root.iter("option"):
         gravity = option.get("gravity")
         if gravity is not None and [float(x) for x in gravity.split()] != [0.0, 0.0, -9.81]:
@@ -541,7 +546,7 @@ def pinocchio_exact_reason(root: Any) -> str | None:
             a.find("joint") is not None or a.find("freejoint") is not None
             for a in [body, *body.iterancestors("body")]
         )
-        if moves and body.find("inertial") is None:
+        if moves and body.find("inertial") is None and not never:
             return (
                 f"body {body.get('name') or '(unnamed)'!r} has no <inertial>: MuJoCo computes its "
                 "inertia from its geometry, Pinocchio's reader does not"
@@ -567,6 +572,12 @@ def _pinocchio_reader(files: MjcfFiles) -> pin.Model:
         for geom in [g for g in files.root.iter("geom") if g.get("mesh") == element.get("name")]:
             geom.getparent().remove(geom)
         element.getparent().remove(element)
+    from lxml import etree
+
+    for body in files.root.iter("body"):  # inertiafromgeom="false": massless, as MuJoCo has it
+        if body.find("inertial") is None:
+            inertial = etree.Element("inertial", pos="0 0 0", mass="0", diaginertia="0 0 0")
+            body.insert(0, inertial)
     fd, name = tempfile.mkstemp(suffix=".xml", prefix="tsmc-pin-mjcf-")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as stream:
