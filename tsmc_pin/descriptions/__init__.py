@@ -1,10 +1,15 @@
 """Description files: read, checked and loaded into Pinocchio's own model.
 
-A description (today a URDF) is untrusted input: the file, and every file it or its meshes
-name. This package is the only code that opens them:
+A description (a URDF, a xacro file or an MJCF file) is untrusted input: the file, and every
+file it or its meshes name. This package is the only code that opens them:
 
+* :mod:`.reading` is the front door: it tells the formats apart by content;
 * :mod:`.xml` reads a regular, size-capped, UTF-8 file and parses it with a hardened XML
   parser (no DTD, no entities, no network, a tag limit);
+* :mod:`.xacro_files` expands xacro in-process with its file access, package lookup,
+  environment and expression evaluator replaced; :mod:`.mjcf` hands MuJoCo an MJCF file with
+  every file it names checked and in memory, and writes Pinocchio's model from MuJoCo's;
+* :mod:`.mimic` resolves mimic joints (chains, locks, what Pinocchio can build);
 * :mod:`.checks` refuses content the toolkit does not support (the tree, the joint types,
   every number) with a message naming what is wrong;
 * :mod:`.folders` decides where a file the description names may be read from (the user's
@@ -16,12 +21,19 @@ name. This package is the only code that opens them:
 * :mod:`.resources` holds the shipped descriptions (:data:`PAPER_URDF`).
 
 It returns Pinocchio's objects and knows nothing of the toolkit's models:
-:meth:`tsmc_pin.PinocchioModel.from_urdf` is built on :func:`load_description`.
+:meth:`tsmc_pin.PinocchioModel.from_file` is built on :func:`load_description`.
 """
 
 from .checks import MAX_DOF, MAX_LINKS, SUPPORTED_JOINT_TYPES, check_urdf_tree
 from .folders import Located, MeshFolders, lexical_path, locate_mesh, resolve_mesh_path
-from .loading import LoadedDescription, check_urdf_file, load_description, load_yourdfpy
+from .loading import (
+    LoadedDescription,
+    check_urdf_file,
+    description_problems,
+    load_description,
+    load_yourdfpy,
+)
+from .reading import read_description, read_urdf
 from .resources import PAPER_URDF, urdf_dir
 from .visuals import MeshReference, mesh_references, missing_meshes, visual_files
 from .xml import MAX_URDF_BYTES, MAX_XML_TAGS, canonical_text, parse_urdf_xml, read_urdf_text
@@ -40,6 +52,7 @@ __all__ = [
     "canonical_text",
     "check_urdf_file",
     "check_urdf_tree",
+    "description_problems",
     "lexical_path",
     "load_description",
     "load_yourdfpy",
@@ -47,6 +60,8 @@ __all__ = [
     "mesh_references",
     "missing_meshes",
     "parse_urdf_xml",
+    "read_description",
+    "read_urdf",
     "read_urdf_text",
     "resolve_mesh_path",
     "urdf_dir",
