@@ -66,6 +66,14 @@ NAMED_NUMBERS = _fragment(
     "a table of name = number", type="object", additionalProperties={"type": "number"}
 )
 
+#: name = value, a string (or a number or boolean, written as text), e.g. ``xacro_args =
+#: { arm_id = "fr3", hand = true }``.
+NAMED_VALUES = _fragment(
+    "a table of name = string",
+    type="object",
+    additionalProperties={"type": ["string", "number", "boolean"]},
+)
+
 
 def one_of(expected: str, *fragments: dict[str, Any]) -> dict[str, Any]:
     """A field that takes any of ``fragments`` (their own phrases are replaced by ``expected``)."""

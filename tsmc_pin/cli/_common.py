@@ -16,6 +16,7 @@ from typing import Any
 
 from .._text import printable
 from ..controllers import all_gains, controller_spec, controllers_with_gain
+from ..descriptions.xacro_files import check_xacro_args
 from ..errors import ParameterError
 from ..outputs import check_outputs as check
 
@@ -89,7 +90,11 @@ def xacro_assignment(text: str) -> tuple[str, str]:
     name, sep, value = text.partition(":=")
     if not sep or not name.strip():
         raise argparse.ArgumentTypeError(f"{text!r} is not NAME:=VALUE")
-    return name.strip(), value
+    try:
+        ((name, value),) = check_xacro_args({name.strip(): value}).items()
+    except ParameterError as err:
+        raise argparse.ArgumentTypeError(f"{printable(text)!r}: expected {err.allowed}") from None
+    return name, value
 
 
 def description_options(args: argparse.Namespace) -> dict[str, Any]:

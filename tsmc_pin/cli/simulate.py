@@ -177,7 +177,7 @@ def register(subparsers: Any) -> None:
 
 #: How the messages name the scenario's fields that are options of their own here (the
 #: others keep the names the library gives them, as the API's messages do).
-OPTION_NAMES: dict[str, str] = {"controller_model": "--model"}
+OPTION_NAMES: dict[str, str] = {"controller_model": "--model", "xacro_args": "--xacro-arg"}
 
 
 def _mass_scale(spec: list[str] | None) -> Any:

@@ -108,7 +108,7 @@ def check_xacro_args(values: Any, name: str = "xacro_args") -> dict[str, str]:
     for key, value in values.items():
         if not isinstance(key, str) or not XACRO_ARG_NAME.fullmatch(key):
             raise ParameterError(
-                f"{name} name", key, "an identifier of letters, digits, '_', '.' or '-'"
+                name, key, "argument names of letters, digits, '_', '.' or '-' (at most 200)"
             )
         if isinstance(value, bool):
             text = "true" if value else "false"
@@ -117,12 +117,12 @@ def check_xacro_args(values: Any, name: str = "xacro_args") -> dict[str, str]:
         elif isinstance(value, str):
             text = value
         else:
-            raise ParameterError(f"{name} {key}", value, "a string (or a number or boolean)")
+            raise ParameterError(name, {key: value}, "values that are strings (or numbers)")
         if len(text) > MAX_XACRO_ARG_CHARS or any(ord(c) < 32 or ord(c) == 127 for c in text):
             raise ParameterError(
-                f"{name} {key}",
-                text,
-                f"at most {MAX_XACRO_ARG_CHARS} characters, no control characters",
+                name,
+                {key: text},
+                f"values of at most {MAX_XACRO_ARG_CHARS} characters, no control characters",
             )
         checked[key] = text
     return checked
@@ -180,7 +180,7 @@ def expand_xacro(
             hint="pip install xacro (a dependency of tsmc_pin), or expand it first: "
             f"xacro {path.name} > robot.urdf",
         ) from None
-    given = check_xacro_args(xacro_args or {}, "xacro argument")
+    given = check_xacro_args(xacro_args or {})
     args = _Arguments(given)
     folders = MeshFolders.of(path.parent, package_dirs)
     budget = _Budget()

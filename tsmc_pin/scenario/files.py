@@ -5,6 +5,7 @@ A user's experiment on their own arm is one file they can commit::
     [model]
     urdf = "demo_arm_description/urdf/panda_like_hand.urdf"   # relative to this file
     package_dirs = []                  # folders holding the packages of package:// meshes
+    # xacro_args = { arm_id = "fr3" }  # a .xacro file's <xacro:arg> values (NAME:=VALUE)
     locked_joints = { panda_finger_joint1 = 0.02 }            # mimic joints follow
 
     [controller]
@@ -60,6 +61,7 @@ TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
     "model": {
         "urdf": ("urdf", schema.PATH),
         "package_dirs": ("package_dirs", schema.PATHS),
+        "xacro_args": ("xacro_args", schema.NAMED_VALUES),
         "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
     },
     "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},

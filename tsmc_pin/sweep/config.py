@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import schema
 from ..controllers import all_gains, controller_spec
+from ..descriptions.xacro_files import check_xacro_args
 from ..errors import ParameterError
 from ..io import read_toml
 from ..outputs import check_file_name
@@ -46,6 +47,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
     "model": {
         "urdf": ("urdf", schema.PATH),
         "package_dirs": ("package_dirs", schema.PATHS),
+        "xacro_args": ("xacro_args", schema.NAMED_VALUES),
         "controller_model": ("controller_model", schema.STRING),
         "scale_inertia": ("scale_inertia", schema.BOOLEAN),
     },
@@ -127,6 +129,7 @@ class SweepConfig:
             plain file name (see :func:`tsmc_pin.outputs.check_file_name`).
         urdf: URDF of the arm, or None for the paper's 3-DOF arm.
         package_dirs: Folders holding the packages of ``package://`` URIs.
+        xacro_args: A xacro file's ``<xacro:arg>`` values, name -> value (``NAME:=VALUE``).
         controller: A registered controller (:data:`tsmc_pin.controllers.CONTROLLERS`:
             ``"tsmc"``, ``"tsmc-discontinuous"``, ``"ctc"``).
         controller_model: ``"pinocchio"`` (any arm) or ``"closed-form"`` (eq. 19; paper arm only)
@@ -173,6 +176,7 @@ class SweepConfig:
     name: str = "sweep"
     urdf: str | None = None
     package_dirs: tuple[str, ...] = ()
+    xacro_args: Mapping[str, str] = field(default_factory=dict)
     controller: str = "tsmc"
     controller_model: str = "pinocchio"
     law: str = "derived"
@@ -260,6 +264,7 @@ class SweepConfig:
             _interval("disturbance_omega", self.disturbance_omega, low=0.0),
         )
         set_(self, "package_dirs", tuple(str(p) for p in self.package_dirs))
+        set_(self, "xacro_args", check_xacro_args(self.xacro_args))
         if self.urdf is not None:
             set_(self, "urdf", str(self.urdf))
         self.scenario().resolved_controller_model()  # the checks a run shares with simulate
@@ -276,6 +281,7 @@ class SweepConfig:
         return Scenario(
             urdf=self.urdf,
             package_dirs=self.package_dirs,
+            xacro_args=self.xacro_args,
             controller=self.controller,
             law=self.law,
             gains=dict(self.gains),  # unset: the preset's (paper or arm defaults)
@@ -389,7 +395,8 @@ class SweepConfig:
         """Read a configuration from a TOML file.
 
         The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories),
-        ``[model]`` (urdf, package_dirs, controller_model, scale_inertia), ``[controller]``
+        ``[model]`` (urdf, package_dirs, xacro_args, controller_model, scale_inertia),
+        ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
         omega, phase; or a ``kind`` and its parameters, see ``docs/references.md``) and
