@@ -345,10 +345,10 @@ def run(args: argparse.Namespace) -> int:
 
     setup = build_run(args)
     plant, controller = setup.plant, setup.controller
-    check_html_visuals(args.html, plant)
+    visuals = check_html_visuals(args.html, plant)
     kwargs = setup.kwargs
     if args.html is not None:  # the replay's size, before the run
-        check_replay(plant, kwargs["duration"])
+        check_replay(plant, kwargs["duration"], visuals=visuals)
     outputs = check_run_outputs(args, getattr(plant, "urdf_path", None))
     where = printable(args.config or args.urdf or "the paper arm")
     print(
@@ -373,7 +373,7 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         if args.html and err.result is not None and len(err.result.t) > 1:
-            write_html(args.html, err.result, plant)
+            write_html(args.html, err.result, plant, visuals)
         raise
     except RunInterrupted as stop:  # Ctrl-C or SIGTERM: save what was done, exit 130 or 143
         if args.save and stop.result is not None:
@@ -416,7 +416,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         paths = plot_result(result, args.plots)
         print(f"figures written: {', '.join(printable(p) for p in paths)}")
-    write_html(args.html, result, plant)
+    write_html(args.html, result, plant, visuals)
     if args.json:
         write_json(
             outputs["--json"],

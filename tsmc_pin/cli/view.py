@@ -159,15 +159,18 @@ def run(args: argparse.Namespace) -> int:
         )
     table = reference_table(args)  # a bad option is refused before the arm is loaded
     model = load_model(args)
-    viz.check_visuals(model)  # a broken or oversized mesh is refused before the run
+    # The meshes are checked and loaded once, here: a broken or oversized one is refused
+    # before the run, and the scene is drawn from these.
+    visuals = viz.load_visuals(model)
+    replay = {"fps": args.fps, "speed": args.speed, "visuals": visuals}
     if args.result is not None:
         result = Result.load(args.result)
         _check_result(result, model, args.result)
-        viz.check_replay(model, result.duration, fps=args.fps, speed=args.speed)
+        viz.check_replay(model, result.duration, **replay)
         where = printable(args.result)
     else:
         setup = default_setup(args, model)
-        viz.check_replay(model, setup.options.duration, fps=args.fps, speed=args.speed)
+        viz.check_replay(model, setup.options.duration, **replay)
         where = "the default run" if table is None else f"the {table['kind']} reference"
         print(f"Simulating {where} on {printable(args.urdf or 'the paper arm')}...", flush=True)
         result = setup.simulate(progress=1.0)
@@ -175,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
     options = {"fps": args.fps, "speed": args.speed}
 
     if target is not None:
-        export = viz.export_trajectory_html(model, trajectory, target, **options)
+        export = viz.export_trajectory_html(model, trajectory, target, visuals=visuals, **options)
         print(
             f"replay of {where} ({export.duration:g} s, {export.frames} frames) written to "
             f"{printable(export.path)} ({export.size / 1e6:.2f} MB)"
@@ -191,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
 
     previous = signal.signal(signal.SIGTERM, stop)
     try:
-        with viz.LiveViewer(model, zmq_url=args.zmq_url) as live:
+        with viz.LiveViewer(model, zmq_url=args.zmq_url, visuals=visuals) as live:
             live.show(trajectory, **options)
             server = live.server
             owner = f"Meshcat server (pid {server.pid})" if server else "Meshcat server"
@@ -226,24 +229,30 @@ def add_html_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def check_html_visuals(path: Path | None, model: Any) -> None:
+def check_html_visuals(path: Path | None, model: Any) -> viz.VisualGeometry | None:
     """Before a run whose replay goes to ``path`` (if given): refuse now what the page would
     refuse (a broken mesh, meshes beyond the bounds), and warn about what it will not draw.
 
+    Returns:
+        The loaded visuals, for :func:`write_html` and :func:`tsmc_pin.viz.check_replay`
+        (so the meshes are checked once), or None without ``path``.
+
     Raises:
-        MeshError: If a visual mesh of ``model``'s URDF is refused.
+        MeshError: If a visual mesh of ``model``'s description is refused.
     """
-    if path is not None:
-        viz.check_visuals(model)
+    return viz.load_visuals(model) if path is not None else None
 
 
-def write_html(path: Path | None, result: Any, model: Any) -> None:
+def write_html(
+    path: Path | None, result: Any, model: Any, visuals: viz.VisualGeometry | None = None
+) -> None:
     """Write ``result``'s replay to ``path`` (if given) and print where it went.
 
     Args:
         path: The ``--html`` argument, or None to do nothing.
         result: The :class:`~tsmc_pin.Result` of the run.
         model: The arm it ran on (the plant, or any model of the same URDF and locks).
+        visuals: Its visual geometry, as :func:`check_html_visuals` loaded it (else loaded).
 
     Raises:
         OutputError: If ``path`` is a folder, lacks ``.html``, or cannot be written.
@@ -251,7 +260,7 @@ def write_html(path: Path | None, result: Any, model: Any) -> None:
     if path is None:
         return
 
-    export = viz.export_result_html(result, model, viz.check_output_path(path))
+    export = viz.export_result_html(result, model, viz.check_output_path(path), visuals=visuals)
     print(
         f"replay ({export.duration:g} s, {export.frames} frames) written to "
         f"{printable(export.path)} ({export.size / 1e6:.2f} MB)"

@@ -38,7 +38,13 @@ from .scene import ArmScene, camera_pose, set_camera
 from .server import LOOPBACK, MeshcatServer, ViewerError
 from .style import CAMERA_FOV_DEG, ROOT, ViewerStyle
 from .trajectory import Trajectory, check_replay, frame_count
-from .visuals import check_visuals, visual_model
+from .visuals import (
+    VisualGeometry,
+    check_visuals,
+    load_visuals,
+    moving_visual_count,
+    visual_model,
+)
 
 __all__ = [
     "CAMERA_FOV_DEG",
@@ -51,6 +57,7 @@ __all__ = [
     "Trajectory",
     "ViewerError",
     "ViewerStyle",
+    "VisualGeometry",
     "camera_pose",
     "check_output_path",
     "check_replay",
@@ -59,6 +66,8 @@ __all__ = [
     "export_result_html",
     "export_trajectory_html",
     "frame_count",
+    "load_visuals",
+    "moving_visual_count",
     "record_scene",
     "set_camera",
     "visual_model",

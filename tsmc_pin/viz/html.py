@@ -14,7 +14,7 @@ from .scene import ArmScene
 from .server import import_meshcat
 from .style import ViewerStyle
 from .trajectory import Trajectory
-from .visuals import as_pinocchio
+from .visuals import VisualGeometry, as_pinocchio
 
 if TYPE_CHECKING:
     from ..models.base import DynamicsModel
@@ -52,6 +52,7 @@ def record_scene(
     speed: float = 1.0,
     loop: bool = True,
     style: ViewerStyle | None = None,
+    visuals: VisualGeometry | None = None,
 ) -> tuple[Any, ArmScene, Trajectory]:
     """Record the scene of a trajectory offline.
 
@@ -66,6 +67,7 @@ def record_scene(
         meshcat.Visualizer(window=recorder),
         reference=trajectory.q_ref is not None,
         style=style,
+        visuals=visuals,
     )
     frames = scene.show_trajectory(trajectory, fps=fps, speed=speed, loop=loop)
     return recorder, scene, frames
@@ -86,6 +88,7 @@ def export_html(
     controls: bool = True,
     tool: FloatArray | None = None,
     tool_ref: FloatArray | None = None,
+    visuals: VisualGeometry | None = None,
 ) -> HtmlExport:
     """Write a recorded replay as one self-contained HTML file.
 
@@ -108,6 +111,8 @@ def export_html(
         tool: For a task-space reference, the actual path of its frame [m], ``(N, 3)``:
             drawn instead of the end effector's path (with ``tool_ref``).
         tool_ref: The desired path of the frame, ``(N, 3)``.
+        visuals: The arm's visual geometry, if already loaded
+            (:func:`~tsmc_pin.viz.visuals.load_visuals`): its meshes are not checked again.
 
     Raises:
         ParameterError: If the arrays have wrong shapes or values.
@@ -116,7 +121,7 @@ def export_html(
 
     trajectory = Trajectory(t, q, q_ref, tool, tool_ref)
     recorder, scene, frames = record_scene(
-        model, trajectory, fps=fps, speed=speed, loop=loop, style=style
+        model, trajectory, fps=fps, speed=speed, loop=loop, style=style, visuals=visuals
     )
     name = _model_name(model)
     speed_text = "" if speed == 1 else f", speed x{speed:g}"

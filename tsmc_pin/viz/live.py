@@ -11,6 +11,7 @@ from .scene import ArmScene
 from .server import MeshcatServer, connect
 from .style import ROOT, ViewerStyle
 from .trajectory import Trajectory
+from .visuals import VisualGeometry
 
 if TYPE_CHECKING:
     from ..models.base import DynamicsModel
@@ -29,6 +30,8 @@ class LiveViewer:
         zmq_url: Address of a running Meshcat server to attach to.
         reference: Draw the ghost arm.
         style: Colours and camera placement.
+        visuals: The arm's visual geometry, if already loaded
+            (:func:`~tsmc_pin.viz.visuals.load_visuals`).
 
     Raises:
         ViewerError: If the server cannot be started or reached.
@@ -41,13 +44,16 @@ class LiveViewer:
         zmq_url: str | None = None,
         reference: bool = True,
         style: ViewerStyle | None = None,
+        visuals: VisualGeometry | None = None,
     ) -> None:
 
         self.server = MeshcatServer() if zmq_url is None else None
         try:
             self.viewer = connect(zmq_url or self.server.zmq_url)  # type: ignore[union-attr]
             self.viewer[ROOT].delete()
-            self.scene = ArmScene(model, self.viewer, reference=reference, style=style)
+            self.scene = ArmScene(
+                model, self.viewer, reference=reference, style=style, visuals=visuals
+            )
         except BaseException:
             self.close()
             raise

@@ -14,11 +14,12 @@ import numpy as np
 
 from .. import bounds
 from .._types import FloatArray
+from ..errors import ModelError
 from .meshes import VisualMesh, convert_geometry, mesh_object_type, meshcat_object
 from .server import import_meshcat
 from .style import CAMERA_FOV_DEG, ROOT, ViewerStyle
 from .trajectory import Trajectory, frame_count
-from .visuals import as_pinocchio, load_visuals
+from .visuals import VisualGeometry, as_pinocchio, load_visuals
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -40,6 +41,8 @@ class ArmScene:
             :class:`~tsmc_pin.viz.page.SceneRecorder`).
         reference: Also draw the ghost arm.
         style: Colours and camera placement.
+        visuals: The arm's visual geometry, if the caller has loaded it already
+            (:func:`~tsmc_pin.viz.visuals.load_visuals`: its meshes are then not checked again).
     """
 
     def __init__(
@@ -49,6 +52,7 @@ class ArmScene:
         *,
         reference: bool = True,
         style: ViewerStyle | None = None,
+        visuals: VisualGeometry | None = None,
     ) -> None:
         import pinocchio as pin
 
@@ -57,7 +61,14 @@ class ArmScene:
         self.style = style or ViewerStyle()
         self.viewer = viewer
         pmodel = as_pinocchio(model)
-        visuals = load_visuals(pmodel)
+        if visuals is None:
+            visuals = load_visuals(pmodel)
+        elif visuals.model.nq != pmodel.nq or visuals.model.nv != pmodel.nv:
+            raise ModelError(
+                f"the visuals given are of an arm with nq = {visuals.model.nq}, this one has "
+                f"nq = {pmodel.nq}",
+                hint="load them from this model: tsmc_pin.viz.load_visuals(model)",
+            )
         self.model, geometry = visuals.model, visuals.geometry
         self.end_effector = pmodel.end_effector_frame()
         self._ee_id = self.model.getFrameId(self.end_effector)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import bounds
 from ..errors import ModelError, ParameterError
-from .visuals import visual_model
+from .visuals import VisualGeometry, moving_visual_count
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -174,13 +174,20 @@ def frame_count(duration: float, fps: float, speed: float = 1.0) -> int:
 
 
 def check_replay(
-    model: DynamicsModel, duration: float, *, fps: float = 30.0, speed: float = 1.0
+    model: DynamicsModel,
+    duration: float,
+    *,
+    fps: float = 30.0,
+    speed: float = 1.0,
+    visuals: VisualGeometry | None = None,
 ) -> Any:
     """Refuse a replay too large for the limits of :mod:`tsmc_pin.bounds`, before a run.
 
     :meth:`ArmScene.show_trajectory` checks every replay; the command line calls this first,
     so that ``view --fps 240 --speed 0.001`` or ``simulate --duration 5000 --html`` is refused
-    before anything is simulated.
+    before anything is simulated. The objects animated are counted in ``visuals`` when the
+    caller has loaded them (:func:`~tsmc_pin.viz.visuals.load_visuals`), else in the
+    description, without loading a mesh (:func:`~tsmc_pin.viz.visuals.moving_visual_count`).
 
     Returns:
         The :class:`~tsmc_pin.bounds.Estimate`.
@@ -191,6 +198,5 @@ def check_replay(
     """
 
     frames = frame_count(duration, fps, speed)
-    _, geometry = visual_model(model)
-    moving = sum(1 for obj in geometry.geometryObjects if obj.parentJoint != 0)
+    moving = moving_visual_count(model, visuals)
     return bounds.check(bounds.replay(frames, 2 * moving))  # the arm and its ghost

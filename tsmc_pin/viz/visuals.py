@@ -78,6 +78,35 @@ def _mjcf_visuals(pmodel: PinocchioModel) -> tuple[pin.Model, pin.GeometryModel]
     return visual_geometry(pmodel.urdf_path, pmodel.package_dirs)
 
 
+def moving_visual_count(model: DynamicsModel, visuals: VisualGeometry | None = None) -> int:
+    """How many visual objects move with the arm (what a replay animates, per arm drawn).
+
+    From ``visuals`` when they are loaded already; otherwise from the description without
+    reading a mesh: each ``<visual>`` of a link that a moving joint carries in ``model`` (one
+    object each, as Pinocchio makes them; locked joints carry nothing). An MJCF arm's visible
+    geoms are counted in MuJoCo's compiled model, which :func:`load_visuals` makes.
+
+    Raises:
+        ModelError: If the model has no description to read the visuals from.
+        UrdfError: If the description is refused.
+        MeshError: For an MJCF file whose meshes MuJoCo needs and that are refused.
+    """
+    if visuals is None and as_pinocchio(model).description_format == "mjcf":
+        visuals = load_visuals(model)
+    if visuals is not None:
+        return sum(1 for obj in visuals.geometry.geometryObjects if obj.parentJoint != 0)
+    pmodel, _, root = _urdf_of(model)
+    kinematic = pmodel.model
+    count = 0
+    for link in root.iter("link"):
+        name = link.get("name")
+        if not name or not kinematic.existFrame(name):
+            continue
+        if kinematic.frames[kinematic.getFrameId(name)].parentJoint != 0:
+            count += sum(1 for child in link if child.tag == "visual")
+    return count
+
+
 def _urdf_of(model: DynamicsModel) -> tuple[PinocchioModel, Path, Any]:
     """The Pinocchio model to draw ``model`` with, its URDF and the checked ``<robot>``."""
 
