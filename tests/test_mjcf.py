@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _required import missing, require
 from lxml import etree
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = require("mujoco")
 
 EXAMPLES = tp.urdf_dir() / "examples"
 PACKAGE = EXAMPLES / "demo_arm_description"
@@ -178,7 +179,7 @@ def _mujoco_terms(path: Path, model: tp.PinocchioModel, q: np.ndarray, v: np.nda
 def _gymnasium(name: str) -> Path:
     spec = importlib.util.find_spec("gymnasium")
     if spec is None or spec.origin is None:
-        pytest.skip("gymnasium is not installed")
+        missing("gymnasium is not installed")
     return Path(spec.origin).parent / "envs" / "mujoco" / "assets" / name
 
 

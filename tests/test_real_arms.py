@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 import pytest
+from _required import require
 from test_xacro import make_package
 
 import tsmc_pin as tp
@@ -24,7 +25,7 @@ from tsmc_pin.scenario import load_scenario
 from tsmc_pin.sweep import SweepConfig
 from tsmc_pin.viz import visuals as visuals_module
 
-pytest.importorskip("xacro")
+require("xacro")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "urdf" / "examples"
 PANDA_LIKE = EXAMPLES / "demo_arm_description" / "urdf" / "panda_like_hand.urdf"
@@ -166,7 +167,7 @@ def test_every_command_with_urdf_takes_xacro_arg(
 def test_an_mjcf_arm_in_a_scenario_file_and_on_view(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pytest.importorskip("mujoco")
+    require("mujoco")
     from test_mjcf import PACKAGE, PANDA_URDF, urdf_to_mjcf
 
     arm = tmp_path / "mjcf" / "panda_like.xml"

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _required import missing, require
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
 
-pytest.importorskip("xacro")
+require("xacro")
 
 LINK_MACRO = """<robot xmlns:xacro="http://www.ros.org/wiki/xacro">
   <xacro:macro name="arm_link" params="name mass length">
@@ -317,7 +318,7 @@ TROSSEN = ["px100", "rx150", "wx250s", "vx300s"]
 def test_real_xacro_arms_load_with_their_mimic_grippers(name: str) -> None:
     root = _rtb_xacro()
     if root is None:
-        pytest.skip("rtb-data is not installed")
+        missing("rtb-data is not installed")
     path = root / "trossen_descriptions" / "urdf" / f"{name}.urdf.xacro"
     model = tp.PinocchioModel.from_file(path, [root])
     assert model.mimic is not None  # the gripper's second finger follows the first
@@ -330,7 +331,7 @@ def test_kuka_xacros_with_placeholder_inertials_load_and_warn(
 ) -> None:
     root = _rtb_xacro()
     if root is None:
-        pytest.skip("rtb-data is not installed")
+        missing("rtb-data is not installed")
     kuka = root / "kuka_description"
     packages = tmp_path / "packages"  # rtb-data's folders are not named like the packages
     packages.mkdir()
