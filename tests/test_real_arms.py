@@ -269,3 +269,27 @@ def test_visuals_of_another_arm_are_refused(tmp_path: Path) -> None:
     t, q = [0.0, 0.1], [panda.neutral()] * 2
     with pytest.raises(tp.ModelError, match="the visuals given are of an arm with nq = 3"):
         viz.export_html(panda, t, q, tmp_path / "x.html", visuals=viz.load_visuals(paper))
+
+
+def test_links_named_with_a_slash_stay_inside_the_arms_node(tmp_path: Path) -> None:
+    # ROS links often carry a tf prefix ("px100/base_link", or "/base_link" when it is empty):
+    # meshcat splits paths on "/", and a leading one put the object at the scene's root.
+    text = PANDA_LIKE.read_text(encoding="utf-8")
+    arm = tmp_path / "prefixed.urdf"
+    for link in ("panda_link0", "panda_link3", "panda_hand"):
+        text = text.replace(f'"{link}"', f'"/{link}"').replace(f'link="{link}"', f'link="/{link}"')
+    text = text.replace('"panda_link5"', '"arm/panda_link5"')
+    arm.write_text(text, encoding="utf-8")
+    model = tp.PinocchioModel.from_file(arm, [PANDA_LIKE.parents[2]])
+    visuals = viz.load_visuals(model)
+    names = [obj.name for obj in visuals.geometry.geometryObjects]
+    assert all("/" not in name for name in names) and len(set(names)) == len(names)
+    assert "panda_link0_0" in names and "arm_panda_link5_0" in names
+    q = [model.neutral()] * 2
+    recorder, _, _ = viz.record_scene(model, viz.Trajectory([0.0, 0.1], q, q), visuals=visuals)
+    drawn = [label.split()[1] for label in recorder.labels if label.startswith("set_object")]
+    arm = [path for path in drawn if path.startswith("/meshcat/tsmc_pin/arm/visuals/")]
+    ghost = [path for path in drawn if path.startswith("/meshcat/tsmc_pin/reference/visuals/")]
+    fixed = sum(obj.parentJoint == 0 for obj in visuals.geometry.geometryObjects)
+    assert (len(arm), len(ghost)) == (len(names), len(names) - fixed)
+    assert all(path.startswith("/meshcat/tsmc_pin/") and "//" not in path for path in drawn)

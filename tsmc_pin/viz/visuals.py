@@ -168,7 +168,7 @@ def load_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Visu
     if as_pinocchio(model).description_format == "mjcf":
         pmodel = as_pinocchio(model)
         full, geometry = _locked(*_mjcf_visuals(pmodel), pmodel)
-        return VisualGeometry(full, geometry, VisualFiles(), {})
+        return VisualGeometry(full, _node_names(geometry), VisualFiles(), {})
     pmodel, urdf_path, root = _urdf_of(model)
     files = visual_files(urdf_path, root, pmodel.package_dirs, limits)
     text = viewer_urdf(root, files)
@@ -180,7 +180,27 @@ def load_visuals(model: DynamicsModel, limits: MeshLimits | None = None) -> Visu
         reason = " ".join(str(err).split()) or type(err).__name__
         raise UrdfError(urdf_path, f"cannot load the visual geometry: {reason}") from None
     uris = {str(store(mesh)): uri for uri, mesh in files.meshes.items()}
-    return VisualGeometry(kinematic, geometry, files, uris)
+    return VisualGeometry(kinematic, _node_names(geometry), files, uris)
+
+
+def _node_names(geometry: pin.GeometryModel) -> pin.GeometryModel:
+    """``geometry`` with each object named so that it is one node of a meshcat path.
+
+    Pinocchio names a visual after its link (``{link}_{k}``), and ROS links often carry a
+    ``/`` (a tf prefix: ``px100/base_link``; an empty one gives ``/base_link``). Meshcat splits
+    paths on ``/``, and a name starting with one puts the object at the root of the scene,
+    outside the arm's node: not framed, not shifted, not the arm's. Each ``/`` becomes ``_``
+    (a clash gets a number)."""
+    taken: set[str] = set()
+    for obj in geometry.geometryObjects:
+        name = str(obj.name).replace("/", "_").strip("_") or "visual"
+        unique, k = name, 1
+        while unique in taken:
+            unique, k = f"{name}_{k}", k + 1
+        taken.add(unique)
+        if unique != obj.name:
+            obj.name = unique
+    return geometry
 
 
 def visual_model(
