@@ -293,3 +293,20 @@ def test_links_named_with_a_slash_stay_inside_the_arms_node(tmp_path: Path) -> N
     fixed = sum(obj.parentJoint == 0 for obj in visuals.geometry.geometryObjects)
     assert (len(arm), len(ghost)) == (len(names), len(names) - fixed)
     assert all(path.startswith("/meshcat/tsmc_pin/") and "//" not in path for path in drawn)
+
+
+def test_xacro_args_given_to_a_plain_urdf_or_mjcf_file_are_warned_about(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level("WARNING", logger="tsmc_pin"):
+        assert tp.PinocchioModel.from_file(PANDA_LIKE, xacro_args={"dof": "2"}).nv == 8
+    assert "a plain URDF, not xacro: the xacro arguments are not used" in caplog.text
+    require("mujoco")
+    from test_mjcf import _write, chain
+
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="tsmc_pin"):
+        assert (
+            tp.PinocchioModel.from_file(_write(tmp_path, chain(2)), xacro_args={"a": "1"}).nv == 2
+        )
+    assert "an MJCF file, not xacro: the xacro arguments are not used" in caplog.text

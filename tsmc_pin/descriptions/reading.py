@@ -51,6 +51,8 @@ def read_description(
     file, text = read_urdf_text(path)
     root = parse_xml(file, text)
     if root.tag == "mujoco":
+        if xacro_args:
+            logger.warning("%s: an MJCF file, not xacro: the xacro arguments are not used", file)
         return file, root, "mjcf"
     if root.tag == "robot" and is_xacro(file, root):
         expanded = expand_xacro(file, text, package_dirs, xacro_args)
