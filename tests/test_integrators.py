@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin.models.base import bind_dynamics
+from tsmc_pin.models.base import bind_forward
 from tsmc_pin.simulation import ModelPlant, Plant, SimulationOptions
 from tsmc_pin.simulation.integrators import INTEGRATOR_CLASSES, RK4, SemiImplicitEuler
 
@@ -24,7 +24,7 @@ def wrist():
 
 
 def _stepper(model, integrator, group=False):
-    forward = bind_dynamics(model._dynamics_kernels()[0])
+    forward = bind_forward(model._dynamics_kernels()[0])
     integrate = model.integrate if (group or model.nq != model.nv) else None
     return integrator.stepper(forward, 1e-3, model.nq, model.nv, integrate)
 
@@ -88,7 +88,7 @@ def test_global_error_shrinks_with_the_integrators_order(arm, integrator, order)
     x0, u = _state(arm, rng), np.array([1.0, -0.5, 0.2])
 
     def end_state(dt, steps):
-        forward = bind_dynamics(arm._dynamics_kernels()[0])
+        forward = bind_forward(arm._dynamics_kernels()[0])
         stepper = integrator.stepper(forward, dt, arm.nq, arm.nv)
         stepper.x[:] = x0
         out = np.empty_like(x0)

@@ -26,6 +26,7 @@ from tsmc_pin.controllers import (
     TerminalSlidingMode,
 )
 from tsmc_pin.errors import SimulationDiverged
+from tsmc_pin.models.base import bind_forward
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.simulation import SimulationOptions
 
@@ -368,8 +369,22 @@ def test_closed_form_is_still_picklable_and_copyable():
 
 
 def test_pinocchio_kernels_are_aba_and_rnea(pinocchio_arm):
+    # The simulator's ABA is in the world convention (cheaper, and abaInParallel's, so a
+    # lockstep batch computes its bits); forward_dynamics keeps Pinocchio's default (local),
+    # whose rounding does not grow with the distance from the world origin (verify checks it).
+    import pinocchio as pin
+
     forward, inverse = pinocchio_arm._dynamics_kernels()
     rng = np.random.default_rng(63)
     q, v, tau = rng.uniform(-1, 1, (3, 3))
-    np.testing.assert_array_equal(forward(q, v, tau), pinocchio_arm.forward_dynamics(q, v, tau))
+    model, data = pinocchio_arm.model, pinocchio_arm.data
+    world = pin.aba(model, data, q, v, tau, pin.Convention.WORLD)
+    np.testing.assert_array_equal(forward(q, v, tau), world)
+    np.testing.assert_array_equal(
+        pinocchio_arm.forward_dynamics(q, v, tau), pin.aba(model, data, q, v, tau)
+    )
+    np.testing.assert_allclose(world, pinocchio_arm.forward_dynamics(q, v, tau), rtol=1e-13)
     np.testing.assert_array_equal(inverse(q, v, tau), pinocchio_arm.inverse_dynamics(q, v, tau))
+    function, bound_model, bound_data, option = bind_forward(forward)
+    assert function is pin.aba and option == pin.Convention.WORLD
+    assert bound_model is model and bound_data is data

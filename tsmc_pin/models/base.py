@@ -187,3 +187,32 @@ def bind_dynamics(
         return dynamics(q, v, u)
 
     return call, None, None
+
+
+def bind_forward(
+    dynamics: Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+) -> tuple[Callable[..., FloatArray], Any, Any, Any]:
+    """``(function, model, data, option)`` with
+    ``function(model, data, q, v, u, option) == dynamics(q, v, u)``: the forward dynamics of a
+    stepper's hot loop.
+
+    A ``functools.partial(pin.aba, model, data, convention=c)`` (see
+    :meth:`PinocchioModel._dynamics_kernels`) is unwrapped into ``(pin.aba, model, data, c)``,
+    so the stepper calls Pinocchio's C++ directly with the convention as a positional argument
+    (a keyword costs more than the call saves); a partial without keywords as
+    :func:`bind_dynamics` does (the option is then ignored); anything else is wrapped.
+    """
+    if (
+        isinstance(dynamics, functools.partial)
+        and len(dynamics.args) == 2
+        and set(dynamics.keywords) == {"convention"}
+    ):
+        return dynamics.func, dynamics.args[0], dynamics.args[1], dynamics.keywords["convention"]
+    function, model, data = bind_dynamics(dynamics)
+
+    def call(
+        model: Any, data: Any, q: FloatArray, v: FloatArray, u: FloatArray, option: Any
+    ) -> FloatArray:
+        return function(model, data, q, v, u)
+
+    return call, model, data, None

@@ -19,13 +19,20 @@ from .mimic import MIMIC, MimicCoupling, crba_forward_dynamics, has_mimic
 
 logger = logging.getLogger(__name__)
 
+#: The convention of every ABA call (``forward_dynamics``, the simulator's plant, the lockstep
+#: batch): ``WORLD`` does 11-12 % less work per call than Pinocchio's default ``LOCAL`` and is
+#: the one ``pin.abaInParallel`` uses, so a batch on a shared plant computes the same numbers
+#: as a single run. The two differ by rounding only (~1e-15 relative; docs/performance.md).
+ABA_CONVENTION = pin.Convention.WORLD
+
 
 class PinocchioModel(DynamicsModel):
     """Rigid-body dynamics from Pinocchio's algorithms on a :class:`pinocchio.Model`.
 
     ``mass_matrix`` is CRBA, ``nonlinear_effects`` and ``gravity`` are RNEA (Pinocchio's
     ``nonLinearEffects`` and ``computeGeneralizedGravity``), ``coriolis_matrix`` is
-    ``computeCoriolisMatrix`` and ``forward_dynamics`` is ABA. Each method calls one algorithm
+    ``computeCoriolisMatrix`` and ``forward_dynamics`` is ABA in the world convention
+    (:data:`ABA_CONVENTION`). Each method calls one algorithm
     (``coriolis`` two) on a private :class:`pinocchio.Data`, so a model is not thread-safe:
     give each thread its own copy (:meth:`copy`).
 
@@ -197,11 +204,16 @@ class PinocchioModel(DynamicsModel):
         return pin.rnea(self.model, self.data, q, v, a)
 
     def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
-        # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++.
-        # With mimic joints (which ABA refuses) CRBA + RNEA + Cholesky, bound the same way.
-        forward = pin.aba if self.mimic is None else crba_forward_dynamics
+        # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++
+        # (models.base.bind_forward passes the convention positionally). With mimic joints
+        # (which ABA refuses) CRBA + RNEA + Cholesky, bound the same way.
+        forward: Any = functools.partial(
+            pin.aba, self.model, self.data, convention=ABA_CONVENTION
+        )
+        if self.mimic is not None:
+            forward = functools.partial(crba_forward_dynamics, self.model, self.data)
         return (
-            functools.partial(forward, self.model, self.data),
+            forward,
             functools.partial(pin.rnea, self.model, self.data),
         )
 

@@ -32,9 +32,10 @@ import numpy as np
 
 from ..models.base import FloatArray
 
-#: ``(function, model, data)`` with ``function(model, data, q, v, u) -> a``: the plant's forward
-#: dynamics (ABA) with its two bound arguments apart (see ``models.base.bind_dynamics``).
-Forward = tuple[Callable[..., FloatArray], Any, Any]
+#: ``(function, model, data, option)`` with ``function(model, data, q, v, u, option) -> a``: the
+#: plant's forward dynamics (ABA and its convention) with its bound arguments apart (see
+#: ``models.base.bind_forward``).
+Forward = tuple[Callable[..., FloatArray], Any, Any, Any]
 #: ``integrate(q, dq) -> q'``: the configuration reached along a tangent vector.
 Integrate = Callable[[FloatArray, FloatArray], FloatArray]
 #: ``control(j, q, v) -> u``: the input at fraction ``j`` of the step, from a stage's state.
@@ -80,7 +81,7 @@ class Integrator(ABC):
         """A :class:`Stepper` for ``forward`` at step ``dt``.
 
         Args:
-            forward: The plant's forward dynamics as ``(function, model, data)`` (no checks;
+            forward: The plant's forward dynamics as ``(function, model, data, option)`` (no checks;
                 called :attr:`stages` times a step).
             dt: The step in [s].
             nq: Size of the configuration.
@@ -130,38 +131,38 @@ def _rk4_vector(forward: Forward, dt: float, n: int, weights: FloatArray) -> Ste
     half, full = np.full(two, 0.5 * dt), np.full(two, dt)
     slope = np.empty(two)
     add, multiply, dot = np.add, np.multiply, np.dot
-    aba, model, data = forward
+    aba, model, data, option = forward
 
     def step(
         x_next: FloatArray, u1: FloatArray, u2: FloatArray | None = None, u4: Any = None
     ) -> None:
         if u2 is None:  # one input held over the whole step
             u2 = u4 = u1
-        a1[...] = aba(model, data, q1, v1, u1)
+        a1[...] = aba(model, data, q1, v1, u1, option)
         multiply(k1, half, slope)
         add(x, slope, x2)
-        a2[...] = aba(model, data, q2, v2, u2)
+        a2[...] = aba(model, data, q2, v2, u2, option)
         multiply(k2, half, slope)
         add(x, slope, x3)
-        a3[...] = aba(model, data, q3, v3, u2)
+        a3[...] = aba(model, data, q3, v3, u2, option)
         multiply(k3, full, slope)
         add(x, slope, x4)
-        a4[...] = aba(model, data, q4, v4, u4)
+        a4[...] = aba(model, data, q4, v4, u4, option)
         x_copy[...] = x
         dot(weights, slopes, x_next)
         x[...] = x_next
 
     def controlled(x_next: FloatArray, control: StageControl) -> None:
-        a1[...] = aba(model, data, q1, v1, control(0, q1, v1))
+        a1[...] = aba(model, data, q1, v1, control(0, q1, v1), option)
         multiply(k1, half, slope)
         add(x, slope, x2)
-        a2[...] = aba(model, data, q2, v2, control(1, q2, v2))
+        a2[...] = aba(model, data, q2, v2, control(1, q2, v2), option)
         multiply(k2, half, slope)
         add(x, slope, x3)
-        a3[...] = aba(model, data, q3, v3, control(1, q3, v3))
+        a3[...] = aba(model, data, q3, v3, control(1, q3, v3), option)
         multiply(k3, full, slope)
         add(x, slope, x4)
-        a4[...] = aba(model, data, q4, v4, control(2, q4, v4))
+        a4[...] = aba(model, data, q4, v4, control(2, q4, v4), option)
         x_copy[...] = x
         dot(weights, slopes, x_next)
         x[...] = x_next
@@ -181,22 +182,22 @@ def _rk4_group(
     slope = np.empty(2 * nv)
     h, h2 = dt, 0.5 * dt
     dot = np.dot
-    aba, model, data = forward
+    aba, model, data, option = forward
 
     def run(
         x_next: FloatArray, inputs: Callable[[int, FloatArray, FloatArray], FloatArray]
     ) -> None:
         v1[...] = v
-        a1[...] = aba(model, data, q, v, inputs(0, q, v))
+        a1[...] = aba(model, data, q, v, inputs(0, q, v), option)
         v2[...] = v + h2 * a1
         q2 = integrate(q, h2 * v)
-        a2[...] = aba(model, data, q2, v2, inputs(1, q2, v2))
+        a2[...] = aba(model, data, q2, v2, inputs(1, q2, v2), option)
         v3[...] = v + h2 * a2
         q3 = integrate(q, h2 * v2)
-        a3[...] = aba(model, data, q3, v3, inputs(1, q3, v3))
+        a3[...] = aba(model, data, q3, v3, inputs(1, q3, v3), option)
         v4[...] = v + h * a3
         q4 = integrate(q, h * v3)
-        a4[...] = aba(model, data, q4, v4, inputs(2, q4, v4))
+        a4[...] = aba(model, data, q4, v4, inputs(2, q4, v4), option)
         dot(weights, slopes, slope)
         x_next[:nq] = integrate(q, slope[:nv])
         x_next[nq:] = v + slope[nv:]
@@ -226,16 +227,16 @@ class SemiImplicitEuler(Integrator):
         q, v = x[:nq], x[nq:]
         advance = np.add if integrate is None else integrate
         h = dt
-        aba, model, data = forward
+        aba, model, data, option = forward
 
         def run(x_next: FloatArray, control: StageControl) -> None:
-            v_next = v + h * aba(model, data, q, v, control(0, q, v))
+            v_next = v + h * aba(model, data, q, v, control(0, q, v), option)
             x_next[:nq] = advance(q, h * v_next)
             x_next[nq:] = v_next
             x[...] = x_next
 
         def step(x_next: FloatArray, u1: FloatArray) -> None:
-            v_next = v + h * aba(model, data, q, v, u1)
+            v_next = v + h * aba(model, data, q, v, u1, option)
             x_next[:nq] = advance(q, h * v_next)
             x_next[nq:] = v_next
             x[...] = x_next

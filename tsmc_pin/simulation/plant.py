@@ -15,7 +15,7 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 from ..errors import ModelError, ParameterError
-from ..models.base import DynamicsModel, bind_dynamics
+from ..models.base import DynamicsModel, bind_forward
 from .integrators import INTEGRATOR_CLASSES, Stepper
 from .options import SimulationOptions
 
@@ -74,7 +74,7 @@ class ModelPlant(Plant):
 
     def stepper(self, options: SimulationOptions) -> Stepper:
         model = self.model
-        forward = bind_dynamics(model._dynamics_kernels()[0])
+        forward = bind_forward(model._dynamics_kernels()[0])
         integrate = None if model.nq == model.nv else model.integrate
         integrator = options.integrator_class()
         return integrator.stepper(forward, options.dt, model.nq, model.nv, integrate)
