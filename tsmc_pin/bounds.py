@@ -61,6 +61,11 @@ MIN_DEFAULT_MEMORY = 1 << 30
 DEFAULT_TIME = 24 * 3600.0
 #: Memory of one worker process of a sweep (its imports and models), in bytes.
 WORKER_BYTES = 100 << 20
+#: Memory of one sample of a lockstep batch besides its arrays (its ``pinocchio.Model``, its
+#: member record), and per degree of freedom (the model's joints, the stacked model's), in
+#: bytes: measured as the growth of the resident memory per sample (docs/performance.md).
+LOCKSTEP_SAMPLE_BYTES = 16 << 10
+LOCKSTEP_DOF_BYTES = 8 << 10
 #: Memory any request brings in besides its arrays (models, caches, the viewer's page), in
 #: bytes: measured 21-22 MiB for ``verify`` and for a replay.
 BASE_BYTES = 32 << 20
@@ -235,6 +240,53 @@ def sweep(
         memory,
         runs * one.time / parallel,
         f"{runs} runs of {steps} steps of {nv} DOF {where}",
+    )
+
+
+def lockstep_bytes_per_sample(steps: int, nq: int, nv: int, keep_trajectories: bool) -> float:
+    """Memory one sample of a lockstep batch keeps while the batch runs, in bytes: its plant
+    model (and its share of the stacked models), the law's and the stepper's rows, the
+    blocks of states, torques, noise and disturbance, and with ``keep_trajectories`` its
+    histories (see the module docstring)."""
+    per_sample = LOCKSTEP_SAMPLE_BYTES + LOCKSTEP_DOF_BYTES * nv + 8.0 * 2000 * nv
+    if keep_trajectories:
+        per_sample += 8.0 * (steps + 1) * (7 * nv + 1)
+    return per_sample
+
+
+def lockstep_fixed_bytes(nv: int) -> float:
+    """Memory of a lockstep batch whatever its size, in bytes: the two Pinocchio Datas of its
+    stacked models (four ``d^3`` tensors each, ``d`` up to 48 DOF) and the nominal model's."""
+    dofs = max(nv, 48)
+    return 2 * 32.0 * dofs**3 + (4 << 20)
+
+
+def lockstep(
+    count: int,
+    size: int,
+    steps: int,
+    nq: int,
+    nv: int,
+    *,
+    keep_trajectories: bool = False,
+    continuous: bool = False,
+) -> Estimate:
+    """``count`` simulations run in lockstep batches of ``size``, one batch at a time."""
+    size = max(1, min(size, count))
+    memory = (
+        BASE_BYTES
+        + lockstep_fixed_bytes(nv)
+        + size * lockstep_bytes_per_sample(steps, nq, nv, keep_trajectories)
+        + count * 1024.0
+    )
+    if keep_trajectories:  # the finished samples' trajectories are returned
+        memory += count * 8.0 * (steps + 1) * (4 * nv + 1)
+    seconds = count * steps * 0.5 * simulation_seconds_per_step(nv, continuous=continuous)
+    return Estimate(
+        "this batch of simulations",
+        memory,
+        seconds,
+        f"{count} runs of {steps} steps of {nv} DOF in batches of {size}",
     )
 
 

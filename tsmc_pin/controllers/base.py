@@ -35,7 +35,7 @@ After each call of :meth:`Controller.torque`, :attr:`Controller.s` holds the sli
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, cast
 
@@ -236,6 +236,10 @@ class InverseDynamicsController(Controller):
                 f"{cls.__name__} overrides _torque of an InverseDynamicsController: write its "
                 "acceleration law in _bind instead (or subclass Controller for another law)"
             )
+        if "_bind" in cls.__dict__ and "_bind_rows" not in cls.__dict__:
+            # A law of its own has no law on rows unless it writes one: its batches run
+            # serially rather than with the parent's law.
+            cls._bind_rows = InverseDynamicsController._bind_rows  # type: ignore[method-assign]
 
     def __init__(self, model: DynamicsModel) -> None:
         super().__init__(model)
@@ -253,6 +257,22 @@ class InverseDynamicsController(Controller):
 
     def _sliding(self, error: FloatArray) -> FloatArray | None:
         """The sliding variable for errors ``(rows, 2 nv)``, as the law computes it, or None."""
+        return None
+
+    def _bind_rows(
+        self, controllers: Sequence[InverseDynamicsController], jit: bool | None = False
+    ) -> BoundLaw | None:
+        """The acceleration law for a batch of samples in lockstep, or None if it has none.
+
+        Row ``i`` has the gains of ``controllers[i]`` (controllers of this class on this
+        controller's model, with its options; :func:`stacked_gains` checks that) and computes
+        the numbers ``controllers[i]._bind(jit)`` computes, bit for bit: the arrays are
+        ``(rows, nv)`` (``error`` ``(rows, 2 nv)``), the reference acceleration given to
+        ``acceleration(a_ref)`` is one row ``(nv,)`` shared by all. The built-in laws write
+        :meth:`_bind` and this method with one function on arrays of either shape; a
+        subclass that writes its own :meth:`_bind` has none unless it writes this too (its
+        samples are then simulated one by one, see :mod:`tsmc_pin.simulation.lockstep`).
+        """
         return None
 
     def kernel(self, jit: bool | None = None) -> Kernel | None:
@@ -337,6 +357,37 @@ class InverseDynamicsController(Controller):
         state = self.__dict__.copy()
         state["_numpy_law"] = state["_public"] = None
         return state
+
+
+def stacked_gains(
+    controllers: Sequence[InverseDynamicsController],
+    names: Sequence[str],
+    options: Sequence[str] = (),
+) -> dict[str, FloatArray]:
+    """The attributes ``names`` of every controller stacked as ``(rows, ...)`` arrays.
+
+    Raises:
+        ModelError: If the controllers are not all of one class on one model object with
+            the same ``options`` (attributes that select the law, such as ``law``).
+    """
+    first = controllers[0]
+    for other in controllers[1:]:
+        if type(other) is not type(first) or other.model is not first.model:
+            raise ModelError(
+                "the controllers of a batch must be of one class on one model: got "
+                f"{type(first).__name__} on {first.model!r} and {type(other).__name__} on "
+                f"{other.model!r}"
+            )
+        for option in options:
+            if getattr(other, option) != getattr(first, option):
+                raise ModelError(
+                    f"the controllers of a batch must share their {option}: got "
+                    f"{getattr(first, option)!r} and {getattr(other, option)!r}"
+                )
+    return {
+        name: np.ascontiguousarray(np.stack([getattr(c, name) for c in controllers]))
+        for name in names
+    }
 
 
 def gain_to_json(value: FloatArray) -> float | list[float]:

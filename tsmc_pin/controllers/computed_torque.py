@@ -10,13 +10,14 @@ not finite-time, convergence; per joint critically damped when :math:`K_d = 2\sq
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from .. import _jit
 from ..models.base import DynamicsModel, FloatArray
-from .base import BoundLaw, InverseDynamicsController, gain_to_json
+from .base import BoundLaw, InverseDynamicsController, gain_to_json, stacked_gains
 from .registry import ControllerSpec, GainSpec
 from .tsmc import Gain
 
@@ -44,20 +45,33 @@ class ComputedTorque(InverseDynamicsController):
         self.kp = KP.check(kp, model.nv)
         self.kd = KD.check(kd, model.nv)
 
+    #: The attributes the law reads, per joint (stacked per sample in a batch).
+    _gains = ("kp", "kd")
+
     def _bind(self, jit: bool | None = False) -> BoundLaw:
+        return self._law(self.kp, self.kd, None, jit)
+
+    def _bind_rows(
+        self, controllers: Sequence[InverseDynamicsController], jit: bool | None = False
+    ) -> BoundLaw | None:
+        gains = stacked_gains(controllers, self._gains)
+        return self._law(gains["kp"], gains["kd"], len(controllers), jit)
+
+    def _law(self, kp: FloatArray, kd: FloatArray, rows: int | None, jit: bool | None) -> BoundLaw:
+        """The law on one row (gains ``(n,)``) or on ``rows`` rows (gains ``(rows, n)``)."""
         n = self.model.nv
-        kp, kd = self.kp, self.kd
-        error, acc = np.zeros(2 * n), np.empty(n)
+        lead = () if rows is None else (rows,)
+        error, acc = np.zeros((*lead, 2 * n)), np.empty((*lead, n))
         if _jit.enabled(jit):
-            law = _jit.laws()["ctc"]  # type: ignore[index]
+            law = _jit.laws()["ctc" if rows is None else "ctc_rows"]  # type: ignore[index]
 
             def compiled(a_ref: FloatArray) -> FloatArray:
                 law(error, a_ref, kp, kd, acc)
                 return acc
 
             return BoundLaw(error, compiled, acc, compiled=True)
-        e, de = error[:n], error[n:]
-        p_term, d_term = np.empty(n), np.empty(n)
+        e, de = error[..., :n], error[..., n:]
+        p_term, d_term = np.empty((*lead, n)), np.empty((*lead, n))
         subtract, multiply = np.subtract, np.multiply
 
         def acceleration(a_ref: FloatArray) -> FloatArray:

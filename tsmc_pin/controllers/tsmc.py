@@ -50,7 +50,7 @@ import numpy as np
 from .. import _jit
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
-from .base import BoundLaw, InverseDynamicsController, gain_to_json
+from .base import BoundLaw, InverseDynamicsController, gain_to_json, stacked_gains
 from .registry import ControllerSpec, GainSpec
 
 Law = Literal["derived", "printed"]
@@ -137,31 +137,46 @@ class TerminalSlidingMode(InverseDynamicsController):
         de = error[:, n:]
         return error[:, :n] + self.beta * np.copysign(np.abs(de) ** self.gamma, de)
 
+    #: The attributes the TSM laws read, per joint (stacked per sample in a batch).
+    _surface_gains: tuple[str, ...] = ("beta", "gamma", "_two_minus_gamma", "_inv_beta_gamma")
+
+    def _own_gains(self, names: Sequence[str]) -> dict[str, FloatArray]:
+        return {name: getattr(self, name) for name in names}
+
     def _surface(
         self,
+        gains: dict[str, FloatArray],
+        rows: int | None = None,
         s: FloatArray | None = None,
         powers: FloatArray | None = None,
         factors: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray, Callable[[], None]]:
-        """The first half of every TSM law on one row, written once for all of them.
+        """The first half of every TSM law, written once for all of them.
 
-        Returns ``(error, s, powers, surface)``: ``surface()`` reads ``error = (e, ė)``,
-        computes both powers of |ė| (γ and 2 − γ) in one call on the ``(2, n)`` array
-        ``powers`` (ė is kept twice for it), signs them (only the first for the printed law),
-        scales the two rows by ``factors`` (default ``(β, 1)``: ``powers[0]`` becomes
-        β sig(ė)^γ, ``powers[1]`` sig(ė)^(2−γ), or |ė|^(2−γ) when printed) and writes
-        ``s = e + β sig(ė)^γ``. ``s`` and ``powers`` may be views into a caller's array; the
-        arrays are reused between calls.
+        On one row (``rows`` None: arrays ``(n,)``, the gains this controller's) or on
+        ``rows`` rows of samples (arrays ``(rows, n)``, the gains stacked per row: the same
+        operations on every element). Returns ``(error, s, powers, surface)``:
+        ``surface()`` reads ``error = (e, ė)``, computes both powers of |ė| (γ and 2 − γ) in
+        one call on the ``(..., 2, n)`` array ``powers`` (ė is kept twice for it), signs them
+        (only the first for the printed law), scales the two rows by ``factors`` (default
+        ``(β, 1)``: ``powers[..., 0, :]`` becomes β sig(ė)^γ, ``powers[..., 1, :]``
+        sig(ė)^(2−γ), or |ė|^(2−γ) when printed) and writes ``s = e + β sig(ė)^γ``. ``s``
+        and ``powers`` may be views into a caller's array; the arrays are reused between
+        calls.
         """
         n = self.model.nv
-        exponents = np.vstack([self.gamma, self._two_minus_gamma])
+        lead = () if rows is None else (rows,)
+        gamma, beta = gains["gamma"], gains["beta"]
+        exponents = np.stack([gamma, gains["_two_minus_gamma"]], axis=-2)
         if factors is None:
-            factors = np.vstack([self.beta, np.ones(n)])
-        s = np.empty(n) if s is None else s
-        powers = np.empty((2, n)) if powers is None else powers
-        buffer = np.empty(3 * n)  # (e, ė, ė)
-        error, e, de, de_copy = buffer[: 2 * n], buffer[:n], buffer[n : 2 * n], buffer[2 * n :]
-        de_twice, ade_twice, scaled_sig = buffer[n:].reshape(2, n), np.empty((2, n)), powers[0]
+            factors = np.stack([beta, np.ones_like(beta)], axis=-2)
+        s = np.empty((*lead, n)) if s is None else s
+        powers = np.empty((*lead, 2, n)) if powers is None else powers
+        buffer = np.empty((*lead, 3 * n))  # (e, ė, ė)
+        error, e = buffer[..., : 2 * n], buffer[..., :n]
+        de, de_copy = buffer[..., n : 2 * n], buffer[..., 2 * n :]
+        de_twice, ade_twice = _view(buffer[..., n:], (*lead, 2, n)), np.empty((*lead, 2, n))
+        scaled_sig = powers[..., 0, :]
         printed = self._printed
         add, multiply, absolute, exp, copysign = np.add, np.multiply, np.abs, np.power, np.copysign
 
@@ -180,7 +195,7 @@ class TerminalSlidingMode(InverseDynamicsController):
 
     def _bind(self, jit: bool | None = False) -> BoundLaw:
         # The generic law: a_ref − r(s) − sig(ė)^(2−γ) / (βγ) with the subclass's _reach.
-        error, s, powers, surface = self._surface()
+        error, s, powers, surface = self._surface(self._own_gains(self._surface_gains))
         reach, inv_beta_gamma, power = self._reach, self._inv_beta_gamma, powers[1]
         acc = np.empty(self.model.nv)
 
@@ -192,16 +207,26 @@ class TerminalSlidingMode(InverseDynamicsController):
         return BoundLaw(error, acceleration, acc, s)
 
     def _compiled(
-        self, continuous: bool, gain1: FloatArray, gain2: FloatArray, rho: FloatArray
+        self,
+        gains: dict[str, FloatArray],
+        rows: int | None,
+        continuous: bool,
+        gain1: FloatArray,
+        gain2: FloatArray,
+        rho: FloatArray,
     ) -> BoundLaw | None:
-        """The law compiled with numba (:mod:`tsmc_pin._jit`), or None without numba."""
+        """The law compiled with numba (:mod:`tsmc_pin._jit`) on one row or on ``rows``
+        rows (see :meth:`_surface`), or None without numba."""
         laws = _jit.laws()
         if laws is None:
             return None
         n = self.model.nv
-        law, error, s, acc = laws["tsm"], np.zeros(2 * n), np.empty(n), np.empty(n)
-        beta, gamma, two_minus_gamma = self.beta, self.gamma, self._two_minus_gamma
-        inv_beta_gamma, printed = self._inv_beta_gamma, self._printed
+        lead = () if rows is None else (rows,)
+        law = laws["tsm"] if rows is None else laws["tsm_rows"]
+        error, s, acc = np.zeros((*lead, 2 * n)), np.empty((*lead, n)), np.empty((*lead, n))
+        beta, gamma = gains["beta"], gains["gamma"]
+        two_minus_gamma, inv_beta_gamma = gains["_two_minus_gamma"], gains["_inv_beta_gamma"]
+        printed = self._printed
 
         def acceleration(a_ref: FloatArray) -> FloatArray:
             law(
@@ -211,6 +236,28 @@ class TerminalSlidingMode(InverseDynamicsController):
             return acc
 
         return BoundLaw(error, acceleration, acc, s, compiled=True)
+
+
+def _view(array: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """``array`` reshaped without a copy (the laws write through their views)."""
+    view = array.reshape(shape)
+    assert np.shares_memory(view, array)
+    return view
+
+
+def _gemv(rows: int | None) -> Callable[[FloatArray, FloatArray, FloatArray], Any]:
+    """``product(matrix, vector, out)``: ``np.dot`` on one row; on rows, the same
+    matrix-vector product for each row (one ``np.matmul`` over stacked matrices), so every
+    row gets the bits of the one-row product. One matrix product over the rows would sum in
+    another order."""
+    if rows is None:
+        return np.dot
+    matmul = np.matmul
+
+    def product(matrix: FloatArray, vector: FloatArray, out: FloatArray) -> Any:
+        return matmul(matrix, vector[..., None], out[..., None])
+
+    return product
 
 
 class _FusedReaching:
@@ -277,20 +324,37 @@ class TSMC(_FusedReaching, TerminalSlidingMode):
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k1 * s + self.k2 * np.copysign(np.abs(s) ** self.rho, s)
 
+    #: The attributes the law reads, per joint (stacked per sample in a batch).
+    _gains = (*TerminalSlidingMode._surface_gains, "k1", "k2", "rho", "_combination")
+
     def _bind(self, jit: bool | None = False) -> BoundLaw:
+        return self._law(self._own_gains(self._gains), None, jit)
+
+    def _bind_rows(
+        self, controllers: Sequence[InverseDynamicsController], jit: bool | None = False
+    ) -> BoundLaw | None:
+        gains = stacked_gains(controllers, self._gains, options=("law",))
+        return self._law(gains, len(controllers), jit)
+
+    def _law(self, gains: dict[str, FloatArray], rows: int | None, jit: bool | None) -> BoundLaw:
+        """The law on one row or on ``rows`` rows (see :meth:`TerminalSlidingMode._surface`)."""
+        k1, k2, rho = gains["k1"], gains["k2"], gains["rho"]
         if _jit.enabled(jit):
-            compiled = self._compiled(True, self.k1, self.k2, self.rho)
+            compiled = self._compiled(gains, rows, True, k1, k2, rho)
             if compiled is not None:
                 return compiled
         # One product of the combination matrix with terms = (a_ref, s, sig(s)^ρ,
         # sig(ė)^(2−γ)); the surface writes s and both powers of |ė| straight into terms
         # (the first power, β sig(ė)^γ, is then overwritten by sig(s)^ρ).
         n = self.model.nv
-        terms = np.empty(4 * n)
-        a_copy, sig_s = terms[:n], terms[2 * n : 3 * n]
-        error, s, _, surface = self._surface(terms[n : 2 * n], terms[2 * n :].reshape(2, n))
-        acc, combination, rho = np.empty(n), self._combination, self.rho
-        absolute, power, copysign, dot = np.abs, np.power, np.copysign, np.dot
+        lead = () if rows is None else (rows,)
+        terms = np.empty((*lead, 4 * n))
+        a_copy, sig_s = terms[..., :n], terms[..., 2 * n : 3 * n]
+        error, s, _, surface = self._surface(
+            gains, rows, terms[..., n : 2 * n], _view(terms[..., 2 * n :], (*lead, 2, n))
+        )
+        acc, combination = np.empty((*lead, n)), gains["_combination"]
+        absolute, power, copysign, dot = np.abs, np.power, np.copysign, _gemv(rows)
 
         def acceleration(a_ref: FloatArray) -> FloatArray:
             surface()
@@ -371,17 +435,33 @@ class DiscontinuousTSMC(_FusedReaching, TerminalSlidingMode):
     def _reach(self, s: FloatArray) -> FloatArray:
         return self.k * np.sign(s)
 
+    #: The attributes the law reads, per joint (stacked per sample in a batch).
+    _gains = (*TerminalSlidingMode._surface_gains, "k")
+
     def _bind(self, jit: bool | None = False) -> BoundLaw:
+        return self._law(self._own_gains(self._gains), None, jit)
+
+    def _bind_rows(
+        self, controllers: Sequence[InverseDynamicsController], jit: bool | None = False
+    ) -> BoundLaw | None:
+        gains = stacked_gains(controllers, self._gains, options=("law",))
+        return self._law(gains, len(controllers), jit)
+
+    def _law(self, gains: dict[str, FloatArray], rows: int | None, jit: bool | None) -> BoundLaw:
+        """The law on one row or on ``rows`` rows (see :meth:`TerminalSlidingMode._surface`)."""
+        gain = gains["k"]
         if _jit.enabled(jit):
-            zeros = np.zeros_like(self.k)
-            compiled = self._compiled(False, self.k, zeros, zeros)
+            zeros = np.zeros_like(gain)
+            compiled = self._compiled(gains, rows, False, gain, zeros, zeros)
             if compiled is not None:
                 return compiled
         # The surface scales its two powers into (β sig(ė)^γ, sig(ė)^(2−γ) / (βγ)).
         n = self.model.nv
-        factors = np.vstack([self.beta, self._inv_beta_gamma])
-        error, s, powers, surface = self._surface(factors=factors)
-        correction, r, acc, gain = powers[1], np.empty(n), np.empty(n), self.k
+        lead = () if rows is None else (rows,)
+        factors = np.stack([gains["beta"], gains["_inv_beta_gamma"]], axis=-2)
+        error, s, powers, surface = self._surface(gains, rows, factors=factors)
+        correction = powers[..., 1, :]
+        r, acc = np.empty((*lead, n)), np.empty((*lead, n))
         subtract, multiply, sign = np.subtract, np.multiply, np.sign
 
         def acceleration(a_ref: FloatArray) -> FloatArray:

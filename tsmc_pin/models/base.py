@@ -98,6 +98,15 @@ class DynamicsModel(ABC):
         """
         return self.forward_dynamics, self.inverse_dynamics
 
+    def _inverse_rows(
+        self, rows: int, jit: bool | None = None
+    ) -> Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None] | None:
+        """``inverse(q, v, a, out)``: the inverse-dynamics kernel of :meth:`_dynamics_kernels`
+        for ``rows`` samples at once, on C-contiguous ``(rows, nv)`` arrays, every row the
+        numbers of the one-row kernel bit for bit; None (the default) if the model has none
+        (a lockstep batch then runs its samples one by one)."""
+        return None
+
     @abstractmethod
     def with_mass_scale(
         self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False

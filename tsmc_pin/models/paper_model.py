@@ -259,28 +259,52 @@ class PaperModel(DynamicsModel):
     def _dynamics_kernels(self, jit: bool | None = None) -> tuple[Any, Any]:
         if self.variant == "printed":
             return self.forward_dynamics, self.inverse_dynamics
+        return self.forward_dynamics, self._inverse_kernel(None, jit)
 
-        if _jit.enabled(jit):
-            kernels = _jit.laws()
-            assert kernels is not None  # enabled() means numba is there
-            compiled, phi, scratch = kernels["paper_inverse"], self._phi, np.empty(42)
+    def _inverse_rows(self, rows: int, jit: bool | None = None) -> Any:
+        if self.variant == "printed":
+            return None
+        return self._inverse_kernel(rows, jit)
 
-            def inverse_compiled(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
-                return compiled(q, v, a, phi, scratch)
-
-            return self.forward_dynamics, inverse_compiled
-        # inverse_dynamics on scratch arrays owned by the closure (the same operations in the
-        # same order, so the same numbers; the model itself stays thread-safe and picklable).
-        angles, features = np.empty(7), np.empty(42)
-        mass_part = features[:12].reshape(4, 3)
-        coriolis_part = features[12:39].reshape(3, 9)
-        gravity_part = features[39:]
-        cosines, sines, velocities = np.empty(4), np.empty(3), np.empty((3, 3))
-        cosine_column, sine_column = cosines[:, None], sines[:, None]
-        velocity_flat = velocities.reshape(9)
-        first, angle_gravity, angle_sines = angles[:4], angles[4:], angles[1:4]
-        matmul, cos, sin, multiply = np.matmul, np.cos, np.sin, np.multiply
+    def _inverse_kernel(self, rows: int | None, jit: bool | None) -> Any:
+        """The corrected ``inverse_dynamics`` on scratch arrays owned by the closure (the same
+        operations in the same order, so the same numbers; the model itself stays thread-safe
+        and picklable): ``inverse(q, v, a) -> tau`` on one row (``rows`` None), or
+        ``inverse(q, v, a, out)`` on ``rows`` rows of samples, each row's numbers the one-row
+        kernel's (compiled with numba when ``jit`` allows, see :mod:`tsmc_pin._jit`)."""
+        lead = () if rows is None else (rows,)
         phi = self._phi
+        if _jit.enabled(jit):
+            laws, scratch = _jit.laws(), np.empty(42)
+            if rows is None:
+                compiled = laws["paper_inverse"]  # type: ignore[index]
+
+                def inverse_compiled(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+                    return compiled(q, v, a, phi, scratch)  # type: ignore[no-any-return]
+
+                return inverse_compiled
+            compiled_rows = laws["paper_inverse_rows"]  # type: ignore[index]
+
+            def inverse_compiled_rows(
+                q: FloatArray, v: FloatArray, a: FloatArray, out: FloatArray
+            ) -> None:
+                compiled_rows(q, v, a, phi, scratch, out)
+
+            return inverse_compiled_rows
+        angles, features = np.empty((*lead, 7)), np.empty((*lead, 42))
+        mass_part = features[..., :12].reshape((*lead, 4, 3))
+        coriolis_part = features[..., 12:39].reshape((*lead, 3, 9))
+        gravity_part = features[..., 39:]
+        cosines, sines, velocities = (
+            np.empty((*lead, 4)),
+            np.empty((*lead, 3)),
+            np.empty((*lead, 3, 3)),
+        )
+        assert np.shares_memory(mass_part, features) and np.shares_memory(coriolis_part, features)
+        cosine_column, sine_column = cosines[..., None], sines[..., None]
+        velocity_flat = velocities.reshape((*lead, 1, 9))
+        first, angle_gravity, angle_sines = angles[..., :4], angles[..., 4:], angles[..., 1:4]
+        matmul, cos, sin, multiply = np.matmul, np.cos, np.sin, np.multiply
 
         def inverse(q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
             matmul(_ANGLES, q, angles)
@@ -292,7 +316,23 @@ class PaperModel(DynamicsModel):
             multiply(sine_column, velocity_flat, coriolis_part)
             return matmul(phi, features)
 
-        return self.forward_dynamics, inverse
+        if rows is None:
+            return inverse
+        # The same operations on rows: each matrix-vector product once per row (a stacked
+        # matmul), each element-wise operation on all rows at once.
+        angle_column, feature_column = angles[..., None], features[..., None]
+
+        def inverse_rows(q: FloatArray, v: FloatArray, a: FloatArray, out: FloatArray) -> None:
+            matmul(_ANGLES, q[..., None], angle_column)
+            cos(first, cosines)
+            cos(angle_gravity, gravity_part)
+            sin(angle_sines, sines)
+            multiply(cosine_column, a[..., None, :], mass_part)
+            multiply(v[..., :, None], v[..., None, :], velocities)
+            multiply(sine_column, velocity_flat, coriolis_part)
+            matmul(phi, feature_column, out[..., None])
+
+        return inverse_rows
 
     def nonlinear_effects(self, q: FloatArray, v: FloatArray) -> FloatArray:
         if self.variant == "printed":

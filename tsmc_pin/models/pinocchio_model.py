@@ -207,9 +207,7 @@ class PinocchioModel(DynamicsModel):
         # ABA and RNEA bound to this model's Data: no Python frame between the caller and C++
         # (models.base.bind_forward passes the convention positionally). With mimic joints
         # (which ABA refuses) CRBA + RNEA + Cholesky, bound the same way.
-        forward: Any = functools.partial(
-            pin.aba, self.model, self.data, convention=ABA_CONVENTION
-        )
+        forward: Any = functools.partial(pin.aba, self.model, self.data, convention=ABA_CONVENTION)
         if self.mimic is not None:
             forward = functools.partial(crba_forward_dynamics, self.model, self.data)
         return (
@@ -225,6 +223,17 @@ class PinocchioModel(DynamicsModel):
         if self._full is None:
             self._full = PinocchioModel(self.mimic.full)
         return self._full
+
+    def _inverse_rows(self, rows: int, jit: bool | None = None) -> Any:
+        # pin.rneaInParallel is pin.rnea on every column, bit for bit; a C-contiguous (rows, nv)
+        # array passed as .T is its (nv, rows) column-major matrix, with no copy. One thread:
+        # a lockstep batch is one process's work (OpenMP threads spin between calls).
+        pool, rnea = pin.ModelPool(self.model, 1), pin.rneaInParallel
+
+        def inverse(q: FloatArray, v: FloatArray, a: FloatArray, out: FloatArray) -> None:
+            rnea(1, pool, q.T, v.T, a.T, out.T)
+
+        return inverse
 
     # Configuration space, on Pinocchio's Lie groups (continuous joints have nq = 2, nv = 1).
 
@@ -275,9 +284,7 @@ class PinocchioModel(DynamicsModel):
     def with_mass_scale(
         self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False
     ) -> PinocchioModel:
-        factors = as_vector("mass_scale", scale, len(self.body_names), broadcast=True)
-        if np.any(factors <= 0):
-            raise ParameterError("mass_scale", scale, "factors > 0")
+        factors = self._mass_factors(scale)
         perturbed = _scaled_masses(self.model, factors, scale_inertia)
         full = None
         if self.mimic is not None:
@@ -291,6 +298,23 @@ class PinocchioModel(DynamicsModel):
             description_format=self.description_format,
             xacro_args=self.xacro_args,
         )
+
+    def _mass_factors(self, scale: float | Sequence[float] | FloatArray) -> FloatArray:
+        factors = as_vector("mass_scale", scale, len(self.body_names), broadcast=True)
+        if np.any(factors <= 0):
+            raise ParameterError("mass_scale", scale, "factors > 0")
+        return factors
+
+    def _mass_scaled(
+        self, scale: float | Sequence[float] | FloatArray, *, scale_inertia: bool = False
+    ) -> pin.Model:
+        """The :class:`pinocchio.Model` of :meth:`with_mass_scale` (without its Data, which
+        a lockstep batch of many plants does not need).
+
+        Raises:
+            ParameterError: If a factor is not finite and positive or the count is wrong.
+        """
+        return _scaled_masses(self.model, self._mass_factors(scale), scale_inertia)
 
     # Kinematics.
 

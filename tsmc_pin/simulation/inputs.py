@@ -229,16 +229,25 @@ def sample_reference(
 def sample_disturbance(disturbance: Disturbance, t: FloatArray, nv: int) -> FloatArray:
     """``d`` at the times ``t``, ``(len(t), nv)``, checked.
 
+    A ``sample(t_array)`` method (as on :class:`SineDisturbance`), which must return the
+    numbers of the calls ``d(t)`` at once, is used when present.
+
     Raises:
         ParameterError: If a value has the wrong size or is not finite.
     """
     try:
-        values = np.array(
-            [
-                np.broadcast_to(np.asarray(disturbance(float(ti)), dtype=np.float64), (nv,))
-                for ti in t
-            ]
-        ).reshape(len(t), nv)
+        sample = getattr(disturbance, "sample", None)
+        if callable(sample):
+            values = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(sample(t), dtype=np.float64), (len(t), nv))
+            )
+        else:
+            values = np.array(
+                [
+                    np.broadcast_to(np.asarray(disturbance(float(ti)), dtype=np.float64), (nv,))
+                    for ti in t
+                ]
+            ).reshape(len(t), nv)
     except (TypeError, ValueError) as err:
         raise ParameterError(
             "disturbance", disturbance, f"a callable t -> torque of size {nv} ({err})"
@@ -246,3 +255,31 @@ def sample_disturbance(disturbance: Disturbance, t: FloatArray, nv: int) -> Floa
     if not np.all(np.isfinite(values)):
         raise ParameterError("disturbance", disturbance, "finite torques")
     return values
+
+
+@dataclass(frozen=True)
+class SineDisturbance:
+    """``d_i(t) = amplitude_i sin(omega_i t + phase_i)`` in [N m] (picklable).
+
+    Attributes:
+        amplitude: Amplitude per joint in [N m].
+        omega: Angular frequency per joint in [rad/s].
+        phase: Phase per joint in [rad].
+    """
+
+    amplitude: tuple[float, ...]
+    omega: tuple[float, ...]
+    phase: tuple[float, ...]
+
+    def __call__(self, t: float) -> FloatArray:
+        return np.asarray(self.amplitude) * np.sin(
+            np.asarray(self.omega) * t + np.asarray(self.phase)
+        )
+
+    def sample(self, t: FloatArray) -> FloatArray:
+        """``d`` at the times ``t`` as rows ``(len(t), nv)``: the numbers of the calls (the
+        same element-wise operations)."""
+        times = np.asarray(t, dtype=np.float64)[:, None]
+        return np.asarray(self.amplitude) * np.sin(
+            np.asarray(self.omega) * times + np.asarray(self.phase)
+        )

@@ -153,13 +153,7 @@ class Recorder:
         """The error for a state gone bad at sample ``index``, with the partial result
         (samples ``0 .. index - 1``, whose torques were all applied)."""
         q_bad, v_bad = self.q[index].copy(), self.v[index].copy()
-        if not (np.all(np.isfinite(q_bad)) and np.all(np.isfinite(v_bad))):
-            bad = ~np.isfinite(v_bad)
-            reason = "the state is not finite"
-        else:
-            bad = np.abs(v_bad) >= np.max(np.abs(v_bad))
-            reason = f"the joint speed exceeds {DIVERGENCE_LIMIT:g} rad/s"
-        joint = self.joint_names[int(np.flatnonzero(bad)[0])] if bad.any() else None
+        reason, joint = divergence_cause(q_bad, v_bad, self.joint_names)
         t = float(self.inputs.t[index])
         partial = self.result(
             index, 0.0, extra={"diverged": {"t": t, "reason": reason, "joint": joint}}
@@ -174,6 +168,21 @@ class Recorder:
         if k > 0:
             partial = self.result(k, 0.0, extra={"interrupted": {"t": t_stop}})
         return RunInterrupted(t_stop, partial)
+
+
+def divergence_cause(
+    q_bad: FloatArray, v_bad: FloatArray, names: tuple[str, ...]
+) -> tuple[str, str | None]:
+    """``(reason, joint)`` of a bad state: the first joint whose speed is not finite, else the
+    fastest one (None if the state is bad elsewhere)."""
+    if not (np.all(np.isfinite(q_bad)) and np.all(np.isfinite(v_bad))):
+        bad = ~np.isfinite(v_bad)
+        reason = "the state is not finite"
+    else:
+        bad = np.abs(v_bad) >= np.max(np.abs(v_bad))
+        reason = f"the joint speed exceeds {DIVERGENCE_LIMIT:g} rad/s"
+    joint = names[int(np.flatnonzero(bad)[0])] if bad.any() else None
+    return reason, joint
 
 
 def joint_names(model: Any) -> tuple[str, ...]:

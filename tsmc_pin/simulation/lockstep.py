@@ -1,0 +1,799 @@
+r"""Lockstep batches: many samples of one closed loop advanced together.
+
+A sweep runs the loop of :func:`~tsmc_pin.simulate` for hundreds of samples that differ only
+in their plant's masses, their gains, their noise seed, their disturbance or their initial
+state. :func:`simulate_batch` advances a batch of them step by step together, so that the
+Python cost of a step is paid once per batch instead of once per sample, and every sample
+gets the numbers :func:`~tsmc_pin.simulate` computes for it, **bit for bit**, whatever the size
+of the batch and the sample's place in it (so a sweep's table does not depend on how its
+samples were batched or on the number of workers):
+
+* **plants**: one ABA call per chunk of samples on a Pinocchio model holding their arms side
+  by side, each with its own inertias, or ``pin.abaInParallel`` when they share one plant
+  (:mod:`.stacked`); both are the plant's own ABA in the world convention, bit for bit;
+* **the law**: the controller's acceleration law on ``(samples, nv)`` arrays with the gains
+  of each sample (:meth:`~tsmc_pin.controllers.InverseDynamicsController._bind_rows`: the
+  same function as a single run's law, numba's or numpy's as a single run would use), and the
+  inverse dynamics of the nominal model for all samples in one call
+  (:meth:`~tsmc_pin.DynamicsModel._inverse_rows`: ``pin.rneaInParallel``, or the closed form
+  on rows);
+* **RK4**: each sample's four stages are rows of its own ``(5, 3 nv)`` block, as in the
+  lean loop, and :math:`x + \tfrac{h}{6}(k_1 + 2k_2 + 2k_3 + k_4)` is one matrix-vector
+  product per sample (one ``np.matmul`` over the batch). Never one BLAS call across the
+  batch: BLAS treats the last columns of a product apart, so a sample's last bits would
+  depend on its place;
+* **inputs**: the reference is shared; the noise is drawn per sample from its seed by blocks
+  of rows (``PCG64.advance`` starts the velocity stream where a single run's starts: no
+  ``samples x steps`` array is held), the disturbance is sampled by blocks;
+* **divergence**: every :data:`~tsmc_pin.simulation.loops.BLOCK` steps each sample's new
+  velocities are checked exactly as a single run checks its own; a diverged sample leaves
+  the batch, reported at the same time, joint and reason as
+  :class:`~tsmc_pin.errors.SimulationDiverged` (with the partial run's metrics), and the
+  others go on unchanged;
+* **metrics**: IAE, largest |e| and largest |tau| per joint are accumulated per block in the
+  order of :mod:`tsmc_pin.metrics` (a sequential sum over time); trajectories are kept only
+  when asked for.
+
+What runs in lockstep (:func:`lockstep_refusal` says why anything else does not): a
+:class:`~tsmc_pin.PinocchioModel` plant of revolute and prismatic joints (``nq == nv``),
+RK4 or semi-implicit Euler with the torque held over the step, a controller with a law on
+rows (TSMC, discontinuous TSMC, computed torque) on a model with inverse dynamics on rows
+(Pinocchio, the corrected closed form). Anything else -- control re-evaluated at every RK4
+stage (``control="continuous"``), continuous joints, another engine as the plant, a custom
+controller -- is simulated sample by sample with :func:`~tsmc_pin.simulation.run` by the
+same call, with the same outcome.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import bounds
+from .._validation import as_seed, as_vector, check_range
+from ..controllers.base import Controller, InverseDynamicsController
+from ..errors import ModelError, ParameterError, SimulationDiverged
+from ..models.base import FloatArray
+from ..models.pinocchio_model import PinocchioModel
+from .inputs import Disturbance, Reference, sample_disturbance, sample_reference
+from .loops import BLOCK
+from .options import DIVERGENCE_LIMIT, MAX_NOISE, SimulationOptions
+from .recorder import divergence_cause, first_bad_row, joint_names
+from .stacked import PooledForward, StackedForward
+
+logger = logging.getLogger(__name__)
+
+Vector = float | Sequence[float] | FloatArray
+
+#: Largest automatic batch size: the cost per sample-step is flat from about 128 samples,
+#: larger batches only hold more memory (docs/performance.md).
+MAX_BATCH = 256
+#: Rows of noise drawn at a time per sample (two generator calls per sample and draw).
+NOISE_ROWS = 512
+_LIMIT2 = DIVERGENCE_LIMIT**2
+
+__all__ = [
+    "MAX_BATCH",
+    "BatchSample",
+    "Divergence",
+    "SampleOutcome",
+    "batch_size",
+    "lockstep_refusal",
+    "simulate_batch",
+]
+
+
+@dataclass(frozen=True)
+class BatchSample:
+    """What one sample of a batch has of its own; None takes the batch's value.
+
+    Attributes:
+        mass_scale: Factors on the plant's body masses (one, or one per body, as
+            :meth:`~tsmc_pin.DynamicsModel.with_mass_scale`); None: the batch's plant itself.
+        controller: A controller of the batch controller's class on its model (its own
+            gains: a point of a gain grid); None: the batch's controller.
+        seed: Seed of the measurement noise; None: ``options.seed``.
+        noise: Half-width of the measurement noise, scalar or per joint; None:
+            ``options.noise``.
+        disturbance: ``d(t) -> (nv,)`` torque in [N m]; a ``sample(t_array)`` method (as on
+            :class:`~tsmc_pin.simulation.inputs.SineDisturbance`) is used when present.
+        q0: Initial joint positions; None: ``options.q0``.
+        v0: Initial velocity; None: ``options.v0``.
+    """
+
+    mass_scale: Vector | None = None
+    controller: Controller | None = None
+    seed: int | None = None
+    noise: Vector | None = None
+    disturbance: Disturbance | None = None
+    q0: Vector | None = None
+    v0: Vector | None = None
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where a sample diverged, as :class:`~tsmc_pin.errors.SimulationDiverged` says it.
+
+    Attributes:
+        t: Time of the first bad state in [s].
+        index: Its sample index (the partial run holds samples ``0 .. index - 1``).
+        joint: The first non-finite joint, or the fastest one; None if unknown.
+        reason: ``"the state is not finite"`` or ``"the joint speed exceeds ..."``.
+    """
+
+    t: float
+    index: int
+    joint: str | None
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class SampleOutcome:
+    """What a sweep needs of one sample: the row metrics of its run, or of its partial run.
+
+    The metrics are those of the :class:`~tsmc_pin.Result` :func:`~tsmc_pin.simulate` returns
+    for the sample (of ``SimulationDiverged.result`` when it diverged), bit for bit.
+
+    Attributes:
+        iae: ``Result.iae()``, per joint in [rad s].
+        max_abs_e: ``max |e|`` per joint over the run, in [rad].
+        torque_max: ``Result.torque_max()``, per joint in [N m].
+        diverged: Where the sample diverged, or None.
+        trajectory: When asked for, ``t, q, v, e, tau`` as the result holds them.
+        engine: ``"lockstep"``, or ``"serial"`` for a batch simulated sample by sample.
+    """
+
+    iae: FloatArray
+    max_abs_e: FloatArray
+    torque_max: FloatArray
+    diverged: Divergence | None = None
+    trajectory: dict[str, FloatArray] | None = None
+    engine: str = "lockstep"
+
+    @property
+    def status(self) -> str:
+        """``"ok"`` or ``"diverged"``."""
+        return "ok" if self.diverged is None else "diverged"
+
+
+# ---------------------------------------------------------------------------------------------
+# The entry point.
+
+
+def simulate_batch(
+    plant: PinocchioModel,
+    controller: Controller,
+    reference: Reference,
+    options: SimulationOptions,
+    samples: Sequence[BatchSample],
+    *,
+    scale_inertia: bool = False,
+    keep_trajectories: bool = False,
+    batch_size: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[SampleOutcome]:
+    """Simulate every sample of ``samples`` as :func:`~tsmc_pin.simulate` would, in lockstep.
+
+    Sample ``i`` is the run ``simulate(plant.with_mass_scale(mass_scale), controller_i,
+    reference, ..., noise=noise_i, seed=seed_i, disturbance=d_i, q0=q0_i, v0=v0_i)`` with the
+    batch's duration, step, integrator, control and torque limits (``options``), and its
+    outcome holds that run's metrics bit for bit. The samples are run in batches of
+    ``batch_size`` one after the other (a worker's share of a sweep is one call).
+
+    Args:
+        plant: The nominal plant; a sample's own masses scale its bodies.
+        controller: The law, on its nominal model; samples may bring their own gains.
+        reference: ``ref(t) -> (x, v, a)``, shared (see :func:`~tsmc_pin.simulate`).
+        options: The shared settings, and the defaults of a sample's seed, noise and state.
+        samples: One :class:`BatchSample` per run.
+        scale_inertia: Scale the rotational inertias with the masses (as
+            :meth:`~tsmc_pin.DynamicsModel.with_mass_scale`).
+        keep_trajectories: Return each run's ``t, q, v, e, tau`` (memory grows with the
+            steps; without it nothing does).
+        batch_size: Samples advanced together; None: :func:`batch_size`, bounded by the
+            memory limit of :mod:`tsmc_pin.bounds`.
+        progress: Called with the number of steps of samples done after each block.
+
+    Returns:
+        One :class:`SampleOutcome` per sample, in order.
+
+    Raises:
+        ParameterError: If an option or a sample's value is out of range (naming the sample).
+        ModelError: If the controllers and the plant do not fit together.
+        ResourceLimitError: If a batch needs more memory, or the samples more time, than the
+            limits of :mod:`tsmc_pin.bounds` allow.
+    """
+    if not isinstance(options, SimulationOptions):
+        raise ParameterError("options", options, "a SimulationOptions")
+    if not isinstance(controller, Controller):
+        raise ModelError(
+            f"the controller must be a tsmc_pin Controller, got {type(controller).__name__}"
+        )
+    samples = list(samples)
+    for index, sample in enumerate(samples):
+        if not isinstance(sample, BatchSample):
+            raise ParameterError(f"samples[{index}]", sample, "a BatchSample")
+    if not samples:
+        return []
+    refusal = lockstep_refusal(plant, controller, options)
+    nq, nv = int(getattr(plant, "nq", 0)), int(getattr(plant, "nv", 0))
+    steps = options.steps
+    if refusal is not None:
+        logger.info("running %d samples one by one: %s", len(samples), refusal)
+        bounds.check(_estimate(len(samples), 1, steps, nq, nv, keep_trajectories, options))
+        return [
+            _serial(plant, controller, reference, options, s, scale_inertia, keep_trajectories)
+            for s in samples
+        ]
+    size = batch_size_for(len(samples), steps, nq, nv, keep_trajectories, batch_size)
+    bounds.check(_estimate(len(samples), size, steps, nq, nv, keep_trajectories, options))
+    shared = _Shared.prepare(plant, controller, reference, options)
+    members = [
+        _Member.prepare(index, sample, shared, scale_inertia)
+        for index, sample in enumerate(samples)
+    ]
+    outcomes: list[SampleOutcome] = []
+    for start in range(0, len(members), size):
+        part = members[start : start + size]
+        outcomes.extend(_Batch(shared, part, keep_trajectories, progress).run())
+    return outcomes
+
+
+def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) -> str | None:
+    """Why these runs cannot advance in lockstep (:func:`simulate_batch` then runs them one by
+    one), or None if they can."""
+    if not isinstance(plant, PinocchioModel):
+        return f"the plant is a {type(plant).__name__}, not a PinocchioModel"
+    if plant.nq != plant.nv:
+        return "the arm has continuous joints (nq != nv)"
+    if options.continuous:
+        return "the control is re-evaluated at every stage of the integrator"
+    if options.integrator not in _STEPPERS:
+        return f"no lockstep stepper for the integrator {options.integrator!r}"
+    if not isinstance(controller, InverseDynamicsController):
+        return f"{type(controller).__name__} is not an inverse-dynamics controller"
+    if type(controller)._bind_rows is InverseDynamicsController._bind_rows:
+        return f"{type(controller).__name__} has no acceleration law on rows of samples"
+    if controller.model._inverse_rows(1) is None:
+        return f"the controller's model {controller.model!r} has no inverse dynamics on rows"
+    return None
+
+
+def batch_size(count: int, steps: int, nq: int, nv: int, keep_trajectories: bool = False) -> int:
+    """The automatic batch size: at most :data:`MAX_BATCH` and ``count``, and as many samples
+    as the memory limit of :mod:`tsmc_pin.bounds` leaves room for (at least one)."""
+    room = bounds.max_memory() - bounds.BASE_BYTES - bounds.lockstep_fixed_bytes(nv)
+    per_sample = bounds.lockstep_bytes_per_sample(steps, nq, nv, keep_trajectories)
+    fits = int(room // per_sample) if math.isfinite(room) else MAX_BATCH
+    return max(1, min(MAX_BATCH, count, fits))
+
+
+def batch_size_for(
+    count: int, steps: int, nq: int, nv: int, keep: bool, requested: int | None
+) -> int:
+    """``requested`` (checked), or :func:`batch_size`."""
+    if requested is None:
+        return batch_size(count, steps, nq, nv, keep)
+    if isinstance(requested, bool) or not isinstance(requested, (int, np.integer)):
+        raise ParameterError("batch_size", requested, "a whole number >= 1, or None")
+    if requested < 1:
+        raise ParameterError("batch_size", requested, "a whole number >= 1, or None")
+    return min(int(requested), count)
+
+
+def _estimate(
+    count: int, size: int, steps: int, nq: int, nv: int, keep: bool, options: SimulationOptions
+) -> bounds.Estimate:
+    return bounds.lockstep(
+        count, size, steps, nq, nv, keep_trajectories=keep, continuous=options.continuous
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# What every sample shares, and what each has of its own.
+
+
+@dataclass(frozen=True, eq=False)
+class _Shared:
+    """The shared inputs of a batch, sampled once."""
+
+    plant: PinocchioModel
+    controller: InverseDynamicsController
+    options: SimulationOptions
+    t: FloatArray
+    x_ref: FloatArray  # (steps + 1, 2, 1, nv): (q_ref, v_ref) at each sample time
+    q_ref: FloatArray
+    v_ref: FloatArray
+    a_ref: FloatArray
+    limits: FloatArray | None
+    half_times: FloatArray  # t_k + h/2: where RK4's middle stages sample the disturbance
+    joint_names: tuple[str, ...]
+
+    @classmethod
+    def prepare(
+        cls,
+        plant: PinocchioModel,
+        controller: InverseDynamicsController,
+        reference: Reference,
+        options: SimulationOptions,
+    ) -> _Shared:
+        if not callable(reference):
+            raise ParameterError("reference", reference, "a callable t -> (x, v, a)")
+        cmodel = controller.model
+        if (cmodel.nq, cmodel.nv) != (plant.nq, plant.nv):
+            raise ModelError(
+                f"the controller's model has nq={cmodel.nq}, nv={cmodel.nv} but the plant "
+                f"has nq={plant.nq}, nv={plant.nv}"
+            )
+        options.check_size(plant.nq, plant.nv)
+        options.warn_if_rounded()
+        nv, steps, dt = plant.nv, options.steps, options.dt
+        t = np.arange(steps + 1) * dt
+        x_ref, v_ref, a_ref = sample_reference(reference, t, nv)
+        q_ref = plant.neutral() + x_ref
+        pairs = np.ascontiguousarray(np.stack([q_ref, v_ref], axis=1)[:, :, None, :])
+        limits = None
+        if options.torque_limits is not None:
+            limits = check_range("torque_limits", options.torque_limits, nv, low=0.0)
+        return cls(
+            plant, controller, options, t, pairs, q_ref, v_ref, a_ref, limits,
+            t[:-1] + 0.5 * dt, joint_names(plant),
+        )  # fmt: skip
+
+
+@dataclass(eq=False)
+class _Member:
+    """One sample of a batch: its plant, law, state and inputs, checked before any step."""
+
+    index: int
+    model: Any  # its plant's pinocchio.Model
+    own_plant: bool
+    controller: InverseDynamicsController
+    x0: FloatArray  # (q0, v0)
+    noise: FloatArray  # half-width per joint
+    streams: tuple[np.random.Generator, np.random.Generator] | None  # q noise, v noise
+    disturbance: Disturbance | None
+    # Filled while it runs:
+    iae: FloatArray = field(default_factory=lambda: np.zeros(0))
+    max_e: FloatArray = field(default_factory=lambda: np.zeros(0))
+    tau_max: FloatArray = field(default_factory=lambda: np.zeros(0))
+    outcome: SampleOutcome | None = None
+
+    @classmethod
+    def prepare(
+        cls, index: int, sample: BatchSample, shared: _Shared, scale_inertia: bool
+    ) -> _Member:
+        plant, options, nv = shared.plant, shared.options, shared.plant.nv
+        label = f"samples[{index}]"
+        try:
+            if sample.mass_scale is None:
+                model, own = plant.model, False
+            else:
+                model = plant._mass_scaled(sample.mass_scale, scale_inertia=scale_inertia)
+                own = True
+            controller = shared.controller if sample.controller is None else sample.controller
+            if not isinstance(controller, InverseDynamicsController) or (
+                type(controller) is not type(shared.controller)
+                or controller.model is not shared.controller.model
+            ):
+                raise ModelError(
+                    f"{label}: its controller must be a {type(shared.controller).__name__} on "
+                    "the batch controller's model object"
+                )
+            state = _initial_state(plant, shared, sample, options)
+            noise = check_range(
+                "noise",
+                options.noise if sample.noise is None else sample.noise,
+                nv,
+                low=0.0,
+                high=MAX_NOISE,
+                low_inclusive=True,
+                high_inclusive=True,
+            )
+            seed = as_seed("seed", options.seed if sample.seed is None else sample.seed)
+        except ParameterError as err:
+            raise ParameterError(f"{label}: {err.name}", err.value, err.allowed) from None
+        streams = None
+        if np.any(noise > 0):
+            first = np.random.default_rng(seed)  # simulate() draws q's noise, then v's
+            bits = np.random.PCG64()
+            bits.state = first.bit_generator.state
+            bits.advance((options.steps + 1) * nv)  # one 64-bit output per uniform double
+            streams = (first, np.random.Generator(bits))
+        disturbance = sample.disturbance
+        if disturbance is not None and not callable(disturbance):
+            raise ParameterError(
+                f"{label}: disturbance", disturbance, "a callable t -> (nv,) torque"
+            )
+        return cls(index, model, own, controller, state, noise, streams, disturbance)
+
+
+def _initial_state(
+    plant: PinocchioModel, shared: _Shared, sample: BatchSample, options: SimulationOptions
+) -> FloatArray:
+    """``(q0, v0)`` as :class:`~tsmc_pin.simulation.inputs.RunInputs` makes them."""
+    nv = plant.nv
+    q0 = options.q0 if sample.q0 is None else sample.q0
+    v0 = options.v0 if sample.v0 is None else sample.v0
+    if q0 is None:
+        configuration = shared.q_ref[0].copy()
+    else:
+        configuration = plant.configuration(as_vector("q0", q0, nv, broadcast=True))
+    velocity = shared.v_ref[0].copy() if v0 is None else as_vector("v0", v0, nv, broadcast=True)
+    return np.concatenate([configuration, velocity])
+
+
+# ---------------------------------------------------------------------------------------------
+# The steppers: the integrators of .integrators on rows of samples.
+
+
+class _RK4Rows:
+    """RK4 (torque held) on ``rows`` samples: the lean loop's ``_rk4_vector`` per row."""
+
+    def __init__(self, rows: int, n: int, dt: float, forward: Any) -> None:
+        two = 2 * n
+        sixth = dt / 6.0
+        self.weights = np.array([1.0, sixth, 2.0 * sixth, 2.0 * sixth, sixth])
+        terms = np.zeros((rows, 5, 3 * n))
+        self.x = terms[:, 1, :two]
+        self.x_copy = terms[:, 0, n:]
+        self.slopes = terms[:, :, n:]  # (rows, 5, 2n): (x_k, k1 .. k4) of each row
+        self.q = [terms[:, i, :n] for i in range(1, 5)]
+        self.v = [terms[:, i, n:two] for i in range(1, 5)]
+        self.a = [terms[:, i, two:] for i in range(1, 5)]
+        self.stage_x = [terms[:, i, :two] for i in range(1, 5)]
+        self.k = [terms[:, i, n:] for i in range(1, 5)]
+        self.factors = (np.full(two, 0.5 * dt), np.full(two, 0.5 * dt), np.full(two, dt))
+        self.slope, self.x_next = np.empty((rows, two)), np.empty((rows, two))
+        self.q_in, self.v_in, self.a_out = (np.empty((rows, n)) for _ in range(3))
+        self.forward = forward
+
+    def step(self, u1: FloatArray, u2: FloatArray, u4: FloatArray) -> FloatArray:
+        add, multiply = np.add, np.multiply
+        q_in, v_in, a_out, forward, x = self.q_in, self.v_in, self.a_out, self.forward, self.x
+        for i, u in enumerate((u1, u2, u2, u4)):
+            q_in[...] = self.q[i]
+            v_in[...] = self.v[i]
+            forward(q_in, v_in, u, a_out)
+            self.a[i][...] = a_out
+            if i < 3:
+                multiply(self.k[i], self.factors[i], self.slope)
+                add(x, self.slope, self.stage_x[i + 1])
+        self.x_copy[...] = x
+        np.matmul(self.weights, self.slopes, self.x_next)  # one (5,) @ (5, 2n) per row
+        x[...] = self.x_next
+        return x
+
+
+class _EulerRows:
+    """Semi-implicit Euler on ``rows`` samples: ``v' = v + h a``, ``q' = q + h v'``."""
+
+    def __init__(self, rows: int, n: int, dt: float, forward: Any) -> None:
+        self.x = np.zeros((rows, 2 * n))
+        self.q, self.v = self.x[:, :n], self.x[:, n:]
+        self.q_in, self.v_in, self.a_out = (np.empty((rows, n)) for _ in range(3))
+        self.h, self.forward = dt, forward
+
+    def step(self, u1: FloatArray, u2: FloatArray, u4: FloatArray) -> FloatArray:
+        self.q_in[...] = self.q
+        self.v_in[...] = self.v
+        self.forward(self.q_in, self.v_in, u1, self.a_out)
+        v_next = self.v_in + self.h * self.a_out
+        self.q[...] = self.q_in + self.h * v_next
+        self.v[...] = v_next
+        return self.x
+
+
+_STEPPERS: dict[str, type[_RK4Rows] | type[_EulerRows]] = {"rk4": _RK4Rows, "euler": _EulerRows}
+
+
+# ---------------------------------------------------------------------------------------------
+# One batch.
+
+
+class _Noise:
+    """The measurement noise of every member, drawn by blocks of rows from each sample's own
+    two streams: rows ``k`` as ``(2, samples, n)`` (q's, v's); a sample without noise adds
+    -0.0, which leaves every number as it is."""
+
+    def __init__(self, members: list[_Member], steps: int, n: int) -> None:
+        self.members, self.steps, self.n = members, steps, n
+        self.rows = np.empty((0, 2, len(members), n))
+        self.first = 0  # sample index of rows[0]
+
+    def block(self, start: int, stop: int, active: list[int]) -> FloatArray:
+        """Rows ``start .. stop - 1`` of the ``active`` members, ``(rows, 2, len(active), n)``
+        (rows before ``start`` are dropped: blocks come in order)."""
+        self.ensure(start, stop)
+        offset = start - self.first
+        return np.ascontiguousarray(self.rows[offset : offset + stop - start][:, :, active])
+
+    def row(self, k: int, member: int) -> FloatArray:
+        """Member ``member``'s noise at sample ``k``, ``(2, n)``."""
+        self.ensure(k, k + 1)
+        return self.rows[k - self.first, :, member]
+
+    def ensure(self, start: int, stop: int) -> None:
+        have = self.first + len(self.rows)
+        if stop <= have:
+            return
+        count = max(stop - have, min(NOISE_ROWS, self.steps + 1 - have))
+        fresh = np.full((count, 2, len(self.members), self.n), -0.0)
+        for b, m in enumerate(self.members):
+            if m.streams is not None and m.outcome is None:
+                q_stream, v_stream = m.streams
+                fresh[:, 0, b] = q_stream.uniform(-1.0, 1.0, (count, self.n)) * m.noise
+                fresh[:, 1, b] = v_stream.uniform(-1.0, 1.0, (count, self.n)) * m.noise
+        kept = self.rows[max(0, start - self.first) :]
+        self.rows = np.concatenate([kept, fresh]) if len(kept) else fresh
+        self.first = have - len(kept)
+
+
+class _Batch:
+    """The samples of one batch, advanced block by block until each finishes or diverges.
+
+    Members keep their place (``slot``) in the batch's histories and noise; the samples still
+    running (``active``) are the rows of the stepper, the law and the buffers, which are
+    rebuilt without a sample that diverges.
+    """
+
+    def __init__(
+        self,
+        shared: _Shared,
+        members: list[_Member],
+        keep: bool,
+        progress: Callable[[int], None] | None,
+    ) -> None:
+        self.shared, self.members, self.progress = shared, members, progress
+        n, steps = shared.plant.nv, shared.options.steps
+        for m in members:
+            m.iae, m.max_e, m.tau_max, m.outcome = np.zeros(n), np.zeros(n), np.zeros(n), None
+        self.noise = (
+            _Noise(members, steps, n) if any(m.streams is not None for m in members) else None
+        )
+        self.disturbed = any(m.disturbance is not None for m in members)
+        self.rk4 = shared.options.integrator == "rk4"
+        self.history: dict[str, FloatArray] | None = None
+        if keep:  # (steps + 1, samples, n) each
+            size = len(members)
+            self.history = {k: np.full((steps + 1, size, n), np.nan) for k in ("q", "v", "tau")}
+        self.active: list[int] = []
+
+    def _build(self, active: list[int]) -> None:
+        """The stepper, law and buffers of the ``active`` members."""
+        shared, n = self.shared, self.shared.plant.nv
+        members = [self.members[i] for i in active]
+        rows = len(members)
+        self.active = active
+        if any(m.own_plant for m in members):
+            forward: Any = StackedForward([m.model for m in members])
+        else:
+            forward = PooledForward(shared.plant.model)
+        self.stepper = _STEPPERS[shared.options.integrator](rows, n, shared.options.dt, forward)
+        law = shared.controller._bind_rows([m.controller for m in members], None)
+        assert law is not None
+        self.law = law
+        self.law_error = law.error.reshape(rows, 2, n).transpose(1, 0, 2)  # (e, ė) planes
+        self.inverse = shared.controller.model._inverse_rows(rows, None)
+        self.measured = np.empty((2, rows, n))
+        self.tau = np.empty((rows, n))
+        self.u = np.empty((3, rows, n))
+        self.x_pairs = self.stepper.x.reshape(rows, 2, n).transpose(1, 0, 2)  # (q, v) planes
+        assert np.shares_memory(self.law_error, law.error)
+        assert np.shares_memory(self.x_pairs, self.stepper.x)
+
+    def run(self) -> list[SampleOutcome]:
+        steps = self.shared.options.steps
+        self._build(list(range(len(self.members))))
+        self.stepper.x[...] = np.stack([m.x0 for m in self.members])
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            for start in range(0, steps, BLOCK):
+                stop = min(start + BLOCK, steps)
+                x_block, tau_block = self._block(start, stop)
+                running = self._record(start, stop, x_block, tau_block)
+                if self.progress is not None:
+                    self.progress((stop - start) * len(self.active))
+                if not running:
+                    break
+                if len(running) < len(self.active):  # the others go on without the diverged
+                    state = self.stepper.x.copy()
+                    rows = [self.active.index(i) for i in running]
+                    self._build(running)
+                    self.stepper.x[...] = state[rows]
+            else:
+                for i in self.active:
+                    self._complete(i)
+        outcomes = [m.outcome for m in self.members]
+        assert all(o is not None for o in outcomes)
+        return outcomes  # type: ignore[return-value]
+
+    def _block(self, start: int, stop: int) -> tuple[FloatArray, FloatArray]:
+        """Advance the running samples over steps ``start .. stop - 1``; returns their states
+        ``(rows + 1, samples, 2n)`` (row 0: the block's start) and torques
+        ``(rows, samples, n)``. Per step, the lean loop's: measure, error, law, inverse
+        dynamics, clip, integrate."""
+        shared, n = self.shared, self.shared.plant.nv
+        rows, count = stop - start, len(self.active)
+        x_block = np.empty((rows + 1, count, 2 * n))
+        tau_block = np.empty((rows, count, n))
+        noise = None if self.noise is None else self.noise.block(start, stop, self.active)
+        d_full, d_half = self._disturbance(start, stop) if self.disturbed else (None, None)
+        x_ref, a_ref, limits = shared.x_ref, shared.a_ref, shared.limits
+        lower = None if limits is None else -limits
+        stepper, inverse, acceleration = self.stepper, self.inverse, self.law.acceleration
+        law_error, measured, tau, u, x_pairs = (
+            self.law_error, self.measured, self.tau, self.u, self.x_pairs
+        )  # fmt: skip
+        q_m, v_m = measured[0], measured[1]
+        add, subtract, clip, step = np.add, np.subtract, np.clip, stepper.step
+        x_block[0] = stepper.x
+        for j in range(rows):
+            k = start + j
+            if noise is not None:
+                add(x_pairs, noise[j], measured)
+            else:
+                measured[...] = x_pairs
+            subtract(measured, x_ref[k], law_error)
+            inverse(q_m, v_m, acceleration(a_ref[k]), tau)
+            if limits is not None:
+                clip(tau, lower, limits, out=tau)
+            tau_block[j] = tau
+            if d_full is not None and d_half is not None:
+                add(tau, d_full[j], u[0])
+                add(tau, d_half[j], u[1])
+                add(tau, d_full[j + 1], u[2])
+                x_block[j + 1] = step(u[0], u[1], u[2])
+            else:
+                x_block[j + 1] = step(tau, tau, tau)
+        return x_block, tau_block
+
+    def _disturbance(self, start: int, stop: int) -> tuple[FloatArray, FloatArray]:
+        """``d`` at ``t_start .. t_stop`` ``(rows + 1, samples, n)`` and at the half steps
+        ``(rows, samples, n)``; -0.0 for a sample without one."""
+        shared, n = self.shared, self.shared.plant.nv
+        rows, count = stop - start, len(self.active)
+        full = np.full((rows + 1, count, n), -0.0)
+        half = np.full((rows, count, n), -0.0)
+        times, half_times = shared.t[start : stop + 1], shared.half_times[start:stop]
+        for b, i in enumerate(self.active):
+            d = self.members[i].disturbance
+            if d is None:
+                continue
+            try:
+                full[:, b] = sample_disturbance(d, times, n)
+                if self.rk4:
+                    half[:, b] = sample_disturbance(d, half_times, n)
+            except ParameterError as err:
+                raise ParameterError(
+                    f"samples[{self.members[i].index}]: {err.name}", err.value, err.allowed
+                ) from None
+        return full, half
+
+    def _record(
+        self, start: int, stop: int, x_block: FloatArray, tau_block: FloatArray
+    ) -> list[int]:
+        """Check the block's new states as a single run checks its own, add the block to each
+        sample's metrics (up to its first bad state) and return the samples still running."""
+        shared, n = self.shared, self.shared.plant.nv
+        rows = stop - start
+        velocities = x_block[:, :, n:]
+        norms = np.einsum("sbn,sbn->sb", velocities[1:], velocities[1:])
+        bad: dict[int, int] = {}
+        for b in np.flatnonzero(~np.all(norms < _LIMIT2 * (1.0 - 1e-9), axis=0)):
+            row = first_bad_row(velocities[:, b], 0, rows)  # simulate()'s own test
+            if row is not None:
+                bad[int(b)] = row
+        abs_e = np.abs(x_block[:, :, :n] - shared.x_ref[start : stop + 1, 0])
+        widths = np.diff(shared.t[start : stop + 1])[:, None, None]
+        trapezoids = 0.5 * (abs_e[1:] + abs_e[:-1]) * widths  # metrics.iae's terms
+        magnitudes = np.abs(tau_block)
+        if self.history is not None:
+            slots = np.asarray(self.active)
+            self.history["q"][start : stop + 1, slots] = x_block[:, :, :n]
+            self.history["v"][start : stop + 1, slots] = x_block[:, :, n:]
+            self.history["tau"][start:stop, slots] = tau_block
+        add, maximum = np.add, np.maximum
+        running = []
+        for b, i in enumerate(self.active):
+            m = self.members[i]
+            # The sample's run holds rows 0 .. end - 1 of the block: all, or those before its
+            # first bad state; its applied torques are all rows of the result but the last.
+            end = bad.get(b, rows + 1)
+            index = start + end
+            applied = rows if b not in bad else (index - 1 if index > 1 else 1) - start
+            for r in range(end - 1):  # a sequential sum over time, as numpy's axis-0 sum
+                add(m.iae, trapezoids[r, b], m.iae)
+            if start == 0:
+                maximum(m.max_e, abs_e[0, b], m.max_e)
+            if end > 1:
+                maximum(m.max_e, abs_e[1:end, b].max(axis=0), m.max_e)
+            if applied > 0:
+                maximum(m.tau_max, magnitudes[:applied, b].max(axis=0), m.tau_max)
+            if b in bad:
+                self._diverged(i, index, x_block[end, b])
+            else:
+                running.append(i)
+        return running
+
+    def _diverged(self, slot: int, index: int, state: FloatArray) -> None:
+        shared, m, n = self.shared, self.members[slot], self.shared.plant.nv
+        reason, joint = divergence_cause(state[:n], state[n:], shared.joint_names)
+        divergence = Divergence(float(shared.t[index]), index, joint, reason)
+        trajectory = self._trajectory(slot, index, final=False)
+        m.outcome = SampleOutcome(m.iae, m.max_e, m.tau_max, divergence, trajectory)
+
+    def _complete(self, slot: int) -> None:
+        m, steps = self.members[slot], self.shared.options.steps
+        trajectory = self._trajectory(slot, steps + 1, final=True)
+        m.outcome = SampleOutcome(m.iae, m.max_e, m.tau_max, None, trajectory)
+
+    def _trajectory(self, slot: int, count: int, final: bool) -> dict[str, FloatArray] | None:
+        """The result's ``t, q, v, e, tau`` over the sample's first ``count`` samples;
+        ``final``: with the control at the final state (not applied), as a single run records
+        it (through the controller's ``_torque``, as the single run does)."""
+        if self.history is None:
+            return None
+        shared, m = self.shared, self.members[slot]
+        q, v, tau = (self.history[k][:count, slot].copy() for k in ("q", "v", "tau"))
+        if final:
+            steps = shared.options.steps
+            qn, vn = q[steps], v[steps]
+            if m.streams is not None and self.noise is not None:
+                noise = self.noise.row(steps, slot)
+                qn, vn = qn + noise[0], vn + noise[1]
+            tau_n = m.controller._torque(
+                qn, vn, shared.q_ref[steps], shared.v_ref[steps], shared.a_ref[steps]
+            )
+            if shared.limits is not None:
+                np.clip(tau_n, -shared.limits, shared.limits, out=tau_n)
+            tau[steps] = tau_n
+        e = q - shared.q_ref[:count]
+        return {"t": shared.t[:count].copy(), "q": q, "v": v, "e": e, "tau": tau}
+
+
+def _serial(
+    plant: Any,
+    controller: Controller,
+    reference: Reference,
+    options: SimulationOptions,
+    sample: BatchSample,
+    scale_inertia: bool,
+    keep: bool,
+) -> SampleOutcome:
+    """One sample through :func:`~tsmc_pin.simulation.run` (runs that cannot go in
+    lockstep)."""
+    from . import run
+
+    own = plant
+    if sample.mass_scale is not None:
+        own = plant.with_mass_scale(sample.mass_scale, scale_inertia=scale_inertia)
+    changes = {
+        name: getattr(sample, name)
+        for name in ("seed", "noise", "q0", "v0")
+        if getattr(sample, name) is not None
+    }
+    run_options = options.replace(**changes) if changes else options
+    law = controller if sample.controller is None else sample.controller
+    divergence = None
+    try:
+        result = run(own, law, reference, run_options, disturbance=sample.disturbance)
+    except SimulationDiverged as err:
+        result = err.result
+        divergence = Divergence(err.t, len(result.t) if result else 0, err.joint, err.reason)
+    assert result is not None
+    trajectory = None
+    if keep:
+        trajectory = {name: getattr(result, name).copy() for name in ("t", "q", "v", "e", "tau")}
+    return SampleOutcome(
+        result.iae(),
+        np.max(np.abs(result.e), axis=0),
+        result.torque_max(),
+        divergence,
+        trajectory,
+        engine="serial",
+    )

@@ -1,0 +1,120 @@
+"""The plants of a lockstep batch: Pinocchio's ABA for many samples in few calls.
+
+* :class:`StackedForward`: every sample its own inertias (a Monte Carlo over the masses). The
+  arms of a chunk of samples hang side by side from the universe of one Pinocchio model, each
+  with its own joint models, placements and inertias, so one ABA call advances the whole
+  chunk. The tree is block-diagonal: each copy's recursions are the operations of its own
+  arm's ABA, the same numbers bit for bit, and a non-finite state in one copy never reaches
+  another. The inertias are *assigned* (``appendBodyToJoint`` would add them to a zero
+  inertia and round the lever).
+* :class:`PooledForward`: one plant for every sample (noise seeds, gain grids, initial
+  states): ``pin.abaInParallel`` on one thread, which is ``pin.aba`` in the world convention on
+  every column.
+
+A :class:`pinocchio.Data` holds four ``nv^3`` tensors (second-order derivatives): a model of
+300 paper arms would ask for 23 GB. Chunks are therefore at most :data:`CHUNK_DOFS` degrees of
+freedom, and every chunk of one size shares one Data (ABA keeps no state between calls).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..models.base import FloatArray
+from ..models.pinocchio_model import ABA_CONVENTION
+
+#: Largest number of degrees of freedom of one stacked model (a Data of 48 DOF holds 3.5 MB of
+#: second-order tensors; the Python cost of a call, ~0.4 µs, is shared by the chunk's arms).
+CHUNK_DOFS = 48
+
+__all__ = ["CHUNK_DOFS", "PooledForward", "StackedForward", "stacked_model"]
+
+
+def stacked_model(models: Sequence[pin.Model]) -> pin.Model:
+    """One Pinocchio model holding ``models`` (of one structure) side by side.
+
+    Joint ``j`` of copy ``c`` is joint ``1 + c (njoints - 1) + (j - 1)``, named ``name#c``:
+    the stacked configuration and velocity are the copies' concatenated.
+    """
+    out = pin.Model()
+    out.gravity = models[0].gravity
+    armature = []
+    for copy, model in enumerate(models):
+        base = out.njoints - 1
+        for j in range(1, model.njoints):
+            parent = model.parents[j]
+            joint = out.addJoint(
+                0 if parent == 0 else parent + base,
+                model.joints[j],
+                model.jointPlacements[j],
+                f"{model.names[j]}#{copy}",
+            )
+            out.inertias[joint] = model.inertias[j]
+        armature.append(np.asarray(model.armature, dtype=np.float64))
+    out.armature = np.concatenate(armature)
+    return out
+
+
+class StackedForward:
+    """ABA of samples with plants of their own, one call per chunk of samples.
+
+    ``forward(q, v, tau, out)`` on C-contiguous ``(rows, nv)`` arrays writes into ``out`` the
+    acceleration of every row on its own plant, bit for bit the plant's own
+    ``pin.aba(..., ABA_CONVENTION)``.
+
+    Args:
+        models: One ``pinocchio.Model`` per row, all of one structure.
+        chunk_dofs: Largest size of one stacked model.
+    """
+
+    def __init__(self, models: Sequence[pin.Model], chunk_dofs: int = CHUNK_DOFS) -> None:
+        self.models = list(models)
+        self.chunk_dofs = chunk_dofs
+        nv = int(self.models[0].nv)
+        size = max(1, chunk_dofs // nv)
+        count = len(self.models)
+        chunks = -(-count // size)
+        size = -(-count // chunks)  # equal chunks: at most two sizes, two Datas
+        self.parts: list[tuple[pin.Model, Any, int, int]] = []
+        datas: dict[int, Any] = {}
+        for start in range(0, count, size):
+            stop = min(start + size, count)
+            model = stacked_model(self.models[start:stop])
+            if stop - start not in datas:
+                datas[stop - start] = model.createData()
+            self.parts.append((model, datas[stop - start], start * nv, stop * nv))
+
+    def select(self, rows: Sequence[int]) -> StackedForward:
+        """The plants of ``rows`` (indices into this batch), in that order."""
+        return StackedForward([self.models[i] for i in rows], self.chunk_dofs)
+
+    def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
+        qf, vf, tf, of = q.reshape(-1), v.reshape(-1), tau.reshape(-1), out.reshape(-1)
+        aba, convention = pin.aba, ABA_CONVENTION
+        for model, data, lo, hi in self.parts:
+            of[lo:hi] = aba(model, data, qf[lo:hi], vf[lo:hi], tf[lo:hi], convention)
+
+
+class PooledForward:
+    """ABA of one plant for every row: ``pin.abaInParallel`` on one thread.
+
+    ``pin.abaInParallel`` computes ABA in the world convention; it is used only while the
+    plant's kernel is in that convention too (:data:`ABA_CONVENTION`), so every row gets the
+    numbers of a single run.
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        assert ABA_CONVENTION == pin.Convention.WORLD
+        self.model = model
+        self.pool = pin.ModelPool(model, 1)
+
+    def select(self, rows: Sequence[int]) -> PooledForward:
+        return self
+
+    def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
+        # C-contiguous (rows, nv) arrays are (nv, rows) column-major matrices: no copies.
+        pin.abaInParallel(1, self.pool, q.T, v.T, tau.T, out.T)
