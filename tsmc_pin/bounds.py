@@ -256,8 +256,8 @@ def lockstep_bytes_per_sample(steps: int, nq: int, nv: int, keep_trajectories: b
 
 def lockstep_fixed_bytes(nv: int) -> float:
     """Memory of a lockstep batch whatever its size, in bytes: the two Pinocchio Datas of its
-    stacked models (four ``d^3`` tensors each, ``d`` up to 48 DOF) and the nominal model's."""
-    dofs = max(nv, 48)
+    stacked models (four ``d^3`` tensors each, ``d`` up to 96 DOF) and the nominal model's."""
+    dofs = max(nv, 96)
     return 2 * 32.0 * dofs**3 + (4 << 20)
 
 

@@ -49,7 +49,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -351,18 +351,14 @@ class _Member:
     """One sample of a batch: its plant, law, state and inputs, checked before any step."""
 
     index: int
-    model: Any  # its plant's pinocchio.Model
-    own_plant: bool
+    scale: FloatArray | None  # factors on its plant's masses (its model is built per batch)
+    scale_inertia: bool
     controller: InverseDynamicsController
     x0: FloatArray  # (q0, v0)
     noise: FloatArray  # half-width per joint
     streams: tuple[np.random.Generator, np.random.Generator] | None  # q noise, v noise
     disturbance: Disturbance | None
-    # Filled while it runs:
-    iae: FloatArray = field(default_factory=lambda: np.zeros(0))
-    max_e: FloatArray = field(default_factory=lambda: np.zeros(0))
-    tau_max: FloatArray = field(default_factory=lambda: np.zeros(0))
-    outcome: SampleOutcome | None = None
+    outcome: SampleOutcome | None = None  # once it finished or diverged
 
     @classmethod
     def prepare(
@@ -371,11 +367,13 @@ class _Member:
         plant, options, nv = shared.plant, shared.options, shared.plant.nv
         label = f"samples[{index}]"
         try:
-            if sample.mass_scale is None:
-                model, own = plant.model, False
-            else:
-                model = plant._mass_scaled(sample.mass_scale, scale_inertia=scale_inertia)
-                own = True
+            scale = None
+            if sample.mass_scale is not None:
+                scale = as_vector(
+                    "mass_scale", sample.mass_scale, len(plant.body_names), broadcast=True
+                )
+                if not np.all(scale > 0):
+                    raise ParameterError("mass_scale", sample.mass_scale, "factors > 0")
             controller = shared.controller if sample.controller is None else sample.controller
             if not isinstance(controller, InverseDynamicsController) or (
                 type(controller) is not type(shared.controller)
@@ -410,7 +408,7 @@ class _Member:
             raise ParameterError(
                 f"{label}: disturbance", disturbance, "a callable t -> (nv,) torque"
             )
-        return cls(index, model, own, controller, state, noise, streams, disturbance)
+        return cls(index, scale, scale_inertia, controller, state, noise, streams, disturbance)
 
 
 def _initial_state(
@@ -552,11 +550,20 @@ class _Batch:
         self.shared, self.members, self.progress = shared, members, progress
         n, steps = shared.plant.nv, shared.options.steps
         for m in members:
-            m.iae, m.max_e, m.tau_max, m.outcome = np.zeros(n), np.zeros(n), np.zeros(n), None
+            m.outcome = None
+        # The running samples' metrics so far, rows as the stepper's (see _record).
+        self.iae, self.max_e, self.tau_max = (np.zeros((len(members), n)) for _ in range(3))
         self.noise = (
             _Noise(members, steps, n) if any(m.streams is not None for m in members) else None
         )
         self.disturbed = any(m.disturbance is not None for m in members)
+        plant = shared.plant
+        self.models = [  # each sample's plant, without the Data a PinocchioModel would add
+            plant.model
+            if m.scale is None
+            else plant._mass_scaled(m.scale, scale_inertia=m.scale_inertia)
+            for m in members
+        ]
         self.rk4 = shared.options.integrator == "rk4"
         self.history: dict[str, FloatArray] | None = None
         if keep:  # (steps + 1, samples, n) each
@@ -570,8 +577,8 @@ class _Batch:
         members = [self.members[i] for i in active]
         rows = len(members)
         self.active = active
-        if any(m.own_plant for m in members):
-            forward: Any = StackedForward([m.model for m in members])
+        if any(m.scale is not None for m in members):
+            forward: Any = StackedForward([self.models[i] for i in active])
         else:
             forward = PooledForward(shared.plant.model)
         self.stepper = _STEPPERS[shared.options.integrator](rows, n, shared.options.dt, forward)
@@ -601,13 +608,15 @@ class _Batch:
                 if not running:
                     break
                 if len(running) < len(self.active):  # the others go on without the diverged
-                    state = self.stepper.x.copy()
                     rows = [self.active.index(i) for i in running]
+                    state = self.stepper.x[rows]
+                    metrics = self.iae[rows], self.max_e[rows], self.tau_max[rows]
                     self._build(running)
-                    self.stepper.x[...] = state[rows]
+                    self.stepper.x[...] = state
+                    self.iae, self.max_e, self.tau_max = metrics
             else:
-                for i in self.active:
-                    self._complete(i)
+                for row in range(len(self.active)):
+                    self._complete(row)
         outcomes = [m.outcome for m in self.members]
         assert all(o is not None for o in outcomes)
         return outcomes  # type: ignore[return-value]
@@ -677,8 +686,9 @@ class _Batch:
     def _record(
         self, start: int, stop: int, x_block: FloatArray, tau_block: FloatArray
     ) -> list[int]:
-        """Check the block's new states as a single run checks its own, add the block to each
-        sample's metrics (up to its first bad state) and return the samples still running."""
+        """Check the block's new states as a single run checks its own, add the block to the
+        metrics of every sample (up to its first bad state) and return the samples still
+        running."""
         shared, n = self.shared, self.shared.plant.nv
         rows = stop - start
         velocities = x_block[:, :, n:]
@@ -687,7 +697,7 @@ class _Batch:
         for b in np.flatnonzero(~np.all(norms < _LIMIT2 * (1.0 - 1e-9), axis=0)):
             row = first_bad_row(velocities[:, b], 0, rows)  # simulate()'s own test
             if row is not None:
-                bad[int(b)] = row
+                bad[int(b)] = row  # the sample's run holds rows 0 .. row - 1 of the block
         abs_e = np.abs(x_block[:, :, :n] - shared.x_ref[start : stop + 1, 0])
         widths = np.diff(shared.t[start : stop + 1])[:, None, None]
         trapezoids = 0.5 * (abs_e[1:] + abs_e[:-1]) * widths  # metrics.iae's terms
@@ -697,40 +707,54 @@ class _Batch:
             self.history["q"][start : stop + 1, slots] = x_block[:, :, :n]
             self.history["v"][start : stop + 1, slots] = x_block[:, :, n:]
             self.history["tau"][start:stop, slots] = tau_block
+        iae, max_e, tau_max = self.iae, self.max_e, self.tau_max
+        before = (iae[list(bad)].copy(), max_e[list(bad)].copy(), tau_max[list(bad)].copy())
+        # A sequential sum over time, as numpy's axis-0 sum in metrics.iae: the same bits.
         add, maximum = np.add, np.maximum
-        running = []
-        for b, i in enumerate(self.active):
-            m = self.members[i]
-            # The sample's run holds rows 0 .. end - 1 of the block: all, or those before its
-            # first bad state; its applied torques are all rows of the result but the last.
-            end = bad.get(b, rows + 1)
+        for r in range(rows):
+            add(iae, trapezoids[r], iae)
+        if start == 0:
+            maximum(max_e, abs_e[0], out=max_e)
+        maximum(max_e, abs_e[1:].max(axis=0), out=max_e)
+        maximum(tau_max, magnitudes.max(axis=0), out=tau_max)
+        for (b, end), iae_b, max_e_b, tau_max_b in zip(bad.items(), *before):
+            # The diverged sample's partial run: its metrics again from before the block, over
+            # its rows only; its applied torques are all rows of the result but the last.
             index = start + end
-            applied = rows if b not in bad else (index - 1 if index > 1 else 1) - start
-            for r in range(end - 1):  # a sequential sum over time, as numpy's axis-0 sum
-                add(m.iae, trapezoids[r, b], m.iae)
+            for r in range(end - 1):
+                add(iae_b, trapezoids[r, b], iae_b)
             if start == 0:
-                maximum(m.max_e, abs_e[0, b], m.max_e)
+                maximum(max_e_b, abs_e[0, b], out=max_e_b)
             if end > 1:
-                maximum(m.max_e, abs_e[1:end, b].max(axis=0), m.max_e)
+                maximum(max_e_b, abs_e[1:end, b].max(axis=0), out=max_e_b)
+            applied = (index - 1 if index > 1 else 1) - start
             if applied > 0:
-                maximum(m.tau_max, magnitudes[:applied, b].max(axis=0), m.tau_max)
-            if b in bad:
-                self._diverged(i, index, x_block[end, b])
-            else:
-                running.append(i)
-        return running
+                maximum(tau_max_b, magnitudes[:applied, b].max(axis=0), out=tau_max_b)
+            iae[b], max_e[b], tau_max[b] = iae_b, max_e_b, tau_max_b
+            self._diverged(b, index, x_block[end, b])
+        return [i for b, i in enumerate(self.active) if b not in bad]
 
-    def _diverged(self, slot: int, index: int, state: FloatArray) -> None:
-        shared, m, n = self.shared, self.members[slot], self.shared.plant.nv
+    def _diverged(self, row: int, index: int, state: FloatArray) -> None:
+        shared, slot, n = self.shared, self.active[row], self.shared.plant.nv
         reason, joint = divergence_cause(state[:n], state[n:], shared.joint_names)
         divergence = Divergence(float(shared.t[index]), index, joint, reason)
-        trajectory = self._trajectory(slot, index, final=False)
-        m.outcome = SampleOutcome(m.iae, m.max_e, m.tau_max, divergence, trajectory)
+        self.members[slot].outcome = SampleOutcome(
+            self.iae[row].copy(),
+            self.max_e[row].copy(),
+            self.tau_max[row].copy(),
+            divergence,
+            self._trajectory(slot, index, final=False),
+        )
 
-    def _complete(self, slot: int) -> None:
-        m, steps = self.members[slot], self.shared.options.steps
-        trajectory = self._trajectory(slot, steps + 1, final=True)
-        m.outcome = SampleOutcome(m.iae, m.max_e, m.tau_max, None, trajectory)
+    def _complete(self, row: int) -> None:
+        slot, steps = self.active[row], self.shared.options.steps
+        self.members[slot].outcome = SampleOutcome(
+            self.iae[row].copy(),
+            self.max_e[row].copy(),
+            self.tau_max[row].copy(),
+            None,
+            self._trajectory(slot, steps + 1, final=True),
+        )
 
     def _trajectory(self, slot: int, count: int, final: bool) -> dict[str, FloatArray] | None:
         """The result's ``t, q, v, e, tau`` over the sample's first ``count`` samples;

@@ -27,9 +27,10 @@ import pinocchio as pin
 from ..models.base import FloatArray
 from ..models.pinocchio_model import ABA_CONVENTION
 
-#: Largest number of degrees of freedom of one stacked model (a Data of 48 DOF holds 3.5 MB of
-#: second-order tensors; the Python cost of a call, ~0.4 µs, is shared by the chunk's arms).
-CHUNK_DOFS = 48
+#: Largest number of degrees of freedom of one stacked model: a Data of 96 DOF holds 28 MB of
+#: second-order tensors; per arm, ABA on 48 DOF costs 3-6 % more, on 128 DOF no less
+#: (docs/performance.md). The Python cost of a call, ~0.4 µs, is shared by the chunk's arms.
+CHUNK_DOFS = 96
 
 __all__ = ["CHUNK_DOFS", "PooledForward", "StackedForward", "stacked_model"]
 
