@@ -455,10 +455,13 @@ class _RK4Rows:
         add, multiply = np.add, np.multiply
         q_in, v_in, a_out, forward, x = self.q_in, self.v_in, self.a_out, self.forward, self.x
         for i, u in enumerate((u1, u2, u2, u4)):
-            q_in[...] = self.q[i]
-            v_in[...] = self.v[i]
-            forward(q_in, v_in, u, a_out)
-            self.a[i][...] = a_out
+            if forward.strided:  # it reads and writes the rows where they are
+                forward(self.q[i], self.v[i], u, self.a[i])
+            else:
+                q_in[...] = self.q[i]
+                v_in[...] = self.v[i]
+                forward(q_in, v_in, u, a_out)
+                self.a[i][...] = a_out
             if i < 3:
                 multiply(self.k[i], self.factors[i], self.slope)
                 add(x, self.slope, self.stage_x[i + 1])

@@ -72,6 +72,9 @@ class StackedForward:
         chunk_dofs: Largest size of one stacked model.
     """
 
+    #: Whether it takes rows of strided arrays (no: a stacked model takes flat vectors).
+    strided = False
+
     def __init__(self, models: Sequence[pin.Model], chunk_dofs: int = CHUNK_DOFS) -> None:
         self.models = list(models)
         self.chunk_dofs = chunk_dofs
@@ -108,6 +111,10 @@ class PooledForward:
     numbers of a single run.
     """
 
+    #: Whether it takes rows of strided arrays (yes: any (rows, nv) views with unit column
+    #: stride, read and written in place).
+    strided = True
+
     def __init__(self, model: pin.Model) -> None:
         assert ABA_CONVENTION == pin.Convention.WORLD
         self.model = model
@@ -117,5 +124,5 @@ class PooledForward:
         return self
 
     def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
-        # C-contiguous (rows, nv) arrays are (nv, rows) column-major matrices: no copies.
+        # (rows, nv) arrays are (nv, rows) column-major matrices (with an outer stride).
         pin.abaInParallel(1, self.pool, q.T, v.T, tau.T, out.T)
