@@ -210,6 +210,41 @@ def test_semi_implicit_euler_and_initial_states_per_sample(jit, paper_pinocchio,
     assert set(_assert_same(plant, controller, reference, options, samples, outcomes)) == {"ok"}
 
 
+@pytest.mark.parametrize("jit", KERNELS)
+@pytest.mark.parametrize("arm", ["paper-pinocchio", "paper-closed-form", "panda"])
+def test_control_at_every_rk4_stage_in_lockstep(
+    jit, arm, paper_pinocchio, paper_closed_form, panda, monkeypatch
+):
+    """control="continuous": the law at each stage's state and time (simulate()'s general
+    loop, with the numpy law and model even when numba is on), with noise, saturating limits,
+    disturbances and a diverging sample."""
+    monkeypatch.setenv("TSMC_PIN_JIT", jit)
+    plant = panda if arm == "panda" else paper_pinocchio
+    model = paper_closed_form if arm == "paper-closed-form" else plant
+    n, rng = plant.nv, np.random.default_rng(18)
+    controller = tp.TSMC(model, beta=3.0, gamma=1.5, k1=35.0, k2=35.0, rho=0.9)
+    samples = [
+        BatchSample(
+            mass_scale=tuple(rng.uniform(0.9, 1.1, n)),
+            seed=int(rng.integers(2**62)),
+            disturbance=_disturbance(rng, n) if i % 2 else None,
+            controller=tp.TSMC(model, k1=3e4) if i == 3 else None,
+        )
+        for i in range(4)
+    ]
+    options = SimulationOptions(
+        duration=0.4, noise=1e-4, control="continuous", torque_limits=[1e9] * (n - 1) + [40.0]
+    )
+    reference = _reference(plant)
+    assert lockstep_refusal(plant, controller, options) is None
+    outcomes = simulate_batch(
+        plant, controller, reference, options, samples, keep_trajectories=True
+    )
+    statuses = _assert_same(plant, controller, reference, options, samples, outcomes)
+    assert statuses == ["ok", "ok", "ok", "diverged"]
+    assert {o.engine for o in outcomes} == {"lockstep"}
+
+
 def test_scaled_inertias_and_the_nominal_plant_in_one_batch(paper_pinocchio):
     """A Monte Carlo sample beside the nominal run (no noise, the plant itself)."""
     plant, controller = paper_pinocchio, tp.TSMC(paper_pinocchio)
@@ -298,14 +333,11 @@ class _HalfCTC(ComputedTorque):
         return dataclasses.replace(law, acceleration=acceleration)
 
 
-@pytest.mark.parametrize("case", ["continuous", "custom", "own-law", "closed-form-plant"])
+@pytest.mark.parametrize("case", ["custom", "own-law", "closed-form-plant"])
 def test_what_cannot_go_in_lockstep_runs_one_by_one(case, paper_pinocchio, paper_closed_form):
     plant, controller = paper_pinocchio, tp.TSMC(paper_pinocchio)
     options = SimulationOptions(duration=0.2, noise=1e-4)
-    if case == "continuous":
-        options = options.replace(control="continuous")
-        expected = "every stage"
-    elif case == "custom":
+    if case == "custom":
         controller, expected = _Zero(plant), "not an inverse-dynamics controller"
     elif case == "own-law":
         controller, expected = _HalfCTC(plant), "no acceleration law on rows"

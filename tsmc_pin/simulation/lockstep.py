@@ -69,6 +69,8 @@ from .stacked import PooledForward, StackedForward
 logger = logging.getLogger(__name__)
 
 Vector = float | Sequence[float] | FloatArray
+#: ``control(j, q, v) -> u``: the input of a stage from its state (``j`` indexes the fractions).
+StageControl = Callable[[int, FloatArray, FloatArray], FloatArray]
 
 #: Largest automatic batch size: the cost per sample-step is flat from about 128 samples,
 #: larger batches only hold more memory (docs/performance.md).
@@ -251,8 +253,6 @@ def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) ->
         return f"the plant is a {type(plant).__name__}, not a PinocchioModel"
     if plant.nq != plant.nv:
         return "the arm has continuous joints (nq != nv)"
-    if options.continuous:
-        return "the control is re-evaluated at every stage of the integrator"
     if options.integrator not in _STEPPERS:
         return f"no lockstep stepper for the integrator {options.integrator!r}"
     if not isinstance(controller, InverseDynamicsController):
@@ -312,6 +312,8 @@ class _Shared:
     a_ref: FloatArray
     limits: FloatArray | None
     half_times: FloatArray  # t_k + h/2: where RK4's middle stages sample the disturbance
+    half_ref: FloatArray | None  # (steps, 2, 1, nv): (q_ref, v_ref) there, control per stage
+    half_a_ref: FloatArray | None
     joint_names: tuple[str, ...]
 
     @classmethod
@@ -340,9 +342,15 @@ class _Shared:
         limits = None
         if options.torque_limits is not None:
             limits = check_range("torque_limits", options.torque_limits, nv, low=0.0)
+        half_times = t[:-1] + 0.5 * dt
+        half_ref = half_a_ref = None
+        if options.continuous:  # the reference between samples, read by per-stage control
+            x_half, v_half, half_a_ref = sample_reference(reference, half_times, nv)
+            q_half = plant.neutral() + x_half
+            half_ref = np.ascontiguousarray(np.stack([q_half, v_half], axis=1)[:, :, None, :])
         return cls(
             plant, controller, options, t, pairs, q_ref, v_ref, a_ref, limits,
-            t[:-1] + 0.5 * dt, joint_names(plant),
+            half_times, half_ref, half_a_ref, joint_names(plant),
         )  # fmt: skip
 
 
@@ -451,10 +459,17 @@ class _RK4Rows:
         self.q_in, self.v_in, self.a_out = (np.empty((rows, n)) for _ in range(3))
         self.forward = forward
 
-    def step(self, u1: FloatArray, u2: FloatArray, u4: FloatArray) -> FloatArray:
+    def step(
+        self, u1: FloatArray, u2: FloatArray, u4: FloatArray, control: StageControl | None = None
+    ) -> FloatArray:
+        """One step under the inputs held at the fractions 0, 1/2, 1 of the step; with
+        ``control``, the input of stages 2 to 4 is ``control(j, q, v)`` at the stage's state
+        (``j`` the fraction's index, as ``Stepper.controlled``) and ``u1`` the first's."""
         add, multiply = np.add, np.multiply
         q_in, v_in, a_out, forward, x = self.q_in, self.v_in, self.a_out, self.forward, self.x
         for i, u in enumerate((u1, u2, u2, u4)):
+            if control is not None and i > 0:
+                u = control((0, 1, 1, 2)[i], self.q[i], self.v[i])
             if forward.strided:  # it reads and writes the rows where they are
                 forward(self.q[i], self.v[i], u, self.a[i])
             else:
@@ -480,7 +495,9 @@ class _EulerRows:
         self.q_in, self.v_in, self.a_out = (np.empty((rows, n)) for _ in range(3))
         self.h, self.forward = dt, forward
 
-    def step(self, u1: FloatArray, u2: FloatArray, u4: FloatArray) -> FloatArray:
+    def step(
+        self, u1: FloatArray, u2: FloatArray, u4: FloatArray, control: StageControl | None = None
+    ) -> FloatArray:
         self.q_in[...] = self.q
         self.v_in[...] = self.v
         self.forward(self.q_in, self.v_in, u1, self.a_out)
@@ -585,14 +602,18 @@ class _Batch:
         else:
             forward = PooledForward(shared.plant.model)
         self.stepper = _STEPPERS[shared.options.integrator](rows, n, shared.options.dt, forward)
-        law = shared.controller._bind_rows([m.controller for m in members], None)
+        # A single run's lean loop uses the kernels (compiled when numba is on); its general
+        # loop, which re-evaluates the control at every stage, Controller._torque (numpy).
+        jit = False if shared.options.continuous else None
+        law = shared.controller._bind_rows([m.controller for m in members], jit)
         assert law is not None
         self.law = law
         self.law_error = law.error.reshape(rows, 2, n).transpose(1, 0, 2)  # (e, ė) planes
-        self.inverse = shared.controller.model._inverse_rows(rows, None)
+        self.inverse = shared.controller.model._inverse_rows(rows, jit)
         self.measured = np.empty((2, rows, n))
         self.tau = np.empty((rows, n))
         self.u = np.empty((3, rows, n))
+        self.stage_tau, self.stage_u = np.empty((rows, n)), np.empty((rows, n))
         self.x_pairs = self.stepper.x.reshape(rows, 2, n).transpose(1, 0, 2)  # (q, v) planes
         assert np.shares_memory(self.law_error, law.error)
         assert np.shares_memory(self.x_pairs, self.stepper.x)
@@ -643,6 +664,7 @@ class _Batch:
         )  # fmt: skip
         q_m, v_m = measured[0], measured[1]
         add, subtract, clip, step = np.add, np.subtract, np.clip, stepper.step
+        continuous = shared.options.continuous
         x_block[0] = stepper.x
         for j in range(rows):
             k = start + j
@@ -655,14 +677,56 @@ class _Batch:
             if limits is not None:
                 clip(tau, lower, limits, out=tau)
             tau_block[j] = tau
+            control = None
+            if continuous:
+                control = self._stage_control(k, j, noise, d_full, d_half)
             if d_full is not None and d_half is not None:
                 add(tau, d_full[j], u[0])
                 add(tau, d_half[j], u[1])
                 add(tau, d_full[j + 1], u[2])
-                x_block[j + 1] = step(u[0], u[1], u[2])
+                x_block[j + 1] = step(u[0], u[1], u[2], control)
             else:
-                x_block[j + 1] = step(tau, tau, tau)
+                x_block[j + 1] = step(tau, tau, tau, control)
         return x_block, tau_block
+
+    def _stage_control(
+        self,
+        k: int,
+        j: int,
+        noise: FloatArray | None,
+        d_full: FloatArray | None,
+        d_half: FloatArray | None,
+    ) -> StageControl:
+        """The input of the later stages of step ``k`` (row ``j`` of the block), as a single
+        run's general loop makes it: the law at the stage's state with the step's noise and the
+        reference at the stage's time, clipped, plus the disturbance there."""
+        shared = self.shared
+        measured, tau, u, law_error = self.measured, self.stage_tau, self.stage_u, self.law_error
+        acceleration, inverse, limits = self.law.acceleration, self.inverse, shared.limits
+        assert shared.half_ref is not None and shared.half_a_ref is not None
+        add, subtract = np.add, np.subtract
+
+        def control(stage: int, q: FloatArray, v: FloatArray) -> FloatArray:
+            if stage == 1:  # at t_k + h/2
+                x_ref, a_ref = shared.half_ref[k], shared.half_a_ref[k]  # type: ignore[index]
+                d = None if d_half is None else d_half[j]
+            else:  # at t_k + h
+                x_ref, a_ref = shared.x_ref[k + 1], shared.a_ref[k + 1]
+                d = None if d_full is None else d_full[j + 1]
+            if noise is not None:
+                add(q, noise[j, 0], measured[0])
+                add(v, noise[j, 1], measured[1])
+            else:
+                measured[0], measured[1] = q, v
+            subtract(measured, x_ref, law_error)
+            inverse(measured[0], measured[1], acceleration(a_ref), tau)
+            if limits is not None:
+                np.clip(tau, -limits, limits, out=tau)
+            if d is None:
+                return tau
+            return add(tau, d, u)  # type: ignore[no-any-return]
+
+        return control
 
     def _disturbance(self, start: int, stop: int) -> tuple[FloatArray, FloatArray]:
         """``d`` at ``t_start .. t_stop`` ``(rows + 1, samples, n)`` and at the half steps
