@@ -497,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
         args.no_mujoco = True
         print("mujoco is not installed: MuJoCo's batch is skipped", file=sys.stderr)
     report: dict[str, Any] = {"machine": machine(), "quick": args.quick, "jobs": []}
-    for arm in args.arms.split(","):
+    for arm in [a for a in args.arms.split(",") if a]:  # --arms "": the Monte Carlo only
         for shared in (False, True):
             result = measure_job(arm, args.samples, args.duration, args.repeats,
                                  args.serial_runs, shared, not args.no_mujoco)  # fmt: skip

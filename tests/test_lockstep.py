@@ -470,7 +470,8 @@ def test_the_batch_size_follows_the_memory_limit(monkeypatch):
     room = bounds.BASE_BYTES + bounds.lockstep_fixed_bytes(3) + 20.5 * per_sample
     monkeypatch.setenv(bounds.MEMORY_VARIABLE, str(int(room)))
     assert batch_size(1000, 10_000, 3, 3, keep_trajectories=True) == 20
-    assert batch_size(1000, 10_000, 3, 3) == MAX_BATCH
+    lean = bounds.lockstep_bytes_per_sample(10_000, 3, 3, keep_trajectories=False)
+    assert batch_size(1000, 10_000, 3, 3) == min(MAX_BATCH, int(20.5 * per_sample // lean))
 
 
 def test_a_batch_too_large_for_the_memory_limit_is_refused(paper_pinocchio, monkeypatch):

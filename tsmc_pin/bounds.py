@@ -276,6 +276,7 @@ def lockstep(
     memory = (
         BASE_BYTES
         + lockstep_fixed_bytes(nv)
+        + 8.0 * (steps + 1) * (7 * nv + 2)  # the shared reference, sampled once
         + size * lockstep_bytes_per_sample(steps, nq, nv, keep_trajectories)
         + count * 1024.0
     )

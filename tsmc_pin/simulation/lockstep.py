@@ -72,9 +72,9 @@ Vector = float | Sequence[float] | FloatArray
 #: ``control(j, q, v) -> u``: the input of a stage from its state (``j`` indexes the fractions).
 StageControl = Callable[[int, FloatArray, FloatArray], FloatArray]
 
-#: Largest automatic batch size: the cost per sample-step is flat from about 128 samples,
-#: larger batches only hold more memory (docs/performance.md).
-MAX_BATCH = 256
+#: Largest automatic batch size: the cost per sample-step is within 2-3 % of its flat level
+#: from 128 samples on (docs/performance.md); larger batches only hold more memory.
+MAX_BATCH = 512
 #: Rows of noise drawn at a time per sample (two generator calls per sample and draw).
 NOISE_ROWS = 512
 _LIMIT2 = DIVERGENCE_LIMIT**2
@@ -332,8 +332,7 @@ class _Shared:
                 f"the controller's model has nq={cmodel.nq}, nv={cmodel.nv} but the plant "
                 f"has nq={plant.nq}, nv={plant.nv}"
             )
-        options.check_size(plant.nq, plant.nv)
-        options.warn_if_rounded()
+        options.warn_if_rounded()  # the bounds are checked by simulate_batch
         nv, steps, dt = plant.nv, options.steps, options.dt
         t = np.arange(steps + 1) * dt
         x_ref, v_ref, a_ref = sample_reference(reference, t, nv)
@@ -542,11 +541,12 @@ class _Noise:
             return
         count = max(stop - have, min(NOISE_ROWS, self.steps + 1 - have))
         fresh = np.full((count, 2, len(self.members), self.n), -0.0)
+        multiply = np.multiply
         for b, m in enumerate(self.members):
             if m.streams is not None and m.outcome is None:
                 q_stream, v_stream = m.streams
-                fresh[:, 0, b] = q_stream.uniform(-1.0, 1.0, (count, self.n)) * m.noise
-                fresh[:, 1, b] = v_stream.uniform(-1.0, 1.0, (count, self.n)) * m.noise
+                multiply(q_stream.uniform(-1.0, 1.0, (count, self.n)), m.noise, fresh[:, 0, b])
+                multiply(v_stream.uniform(-1.0, 1.0, (count, self.n)), m.noise, fresh[:, 1, b])
         kept = self.rows[max(0, start - self.first) :]
         self.rows = np.concatenate([kept, fresh]) if len(kept) else fresh
         self.first = have - len(kept)
