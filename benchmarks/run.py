@@ -44,6 +44,7 @@ from chains import chain_model  # noqa: E402
 
 import tsmc_pin as tp  # noqa: E402
 from tsmc_pin.controllers import TSMC  # noqa: E402
+from tsmc_pin.models.pinocchio_model import ABA_CONVENTION  # noqa: E402
 from tsmc_pin.references import Sinusoid  # noqa: E402
 from tsmc_pin.simulation import simulate  # noqa: E402
 
@@ -73,9 +74,11 @@ def states(model: Any, reference: Any, count: int = 64, seed: int = 0) -> list[t
 
 
 def floor_loop(model: tp.PinocchioModel, samples: list[tuple]) -> Any:
-    """``loop(n)``: n times the floor of one RK4 step (4 ABA + CRBA + NLE)."""
+    """``loop(n)``: n times the floor of one RK4 step (4 ABA + CRBA + NLE), ABA in the
+    convention the simulator's plant uses."""
     pm, data = model.model, model.data
     aba, crba, nle = pin.aba, pin.crba, pin.nonLinearEffects
+    convention = ABA_CONVENTION
     taus = [np.asarray(nle(pm, data, q, v)) for q, v, *_ in samples]
     pairs = [(q, v, tau) for (q, v, *_), tau in zip(samples, taus)]
     count = len(pairs)
@@ -85,10 +88,10 @@ def floor_loop(model: tp.PinocchioModel, samples: list[tuple]) -> Any:
             q, v, tau = pairs[i % count]
             crba(pm, data, q)
             nle(pm, data, q, v)
-            aba(pm, data, q, v, tau)
-            aba(pm, data, q, v, tau)
-            aba(pm, data, q, v, tau)
-            aba(pm, data, q, v, tau)
+            aba(pm, data, q, v, tau, convention)
+            aba(pm, data, q, v, tau, convention)
+            aba(pm, data, q, v, tau, convention)
+            aba(pm, data, q, v, tau, convention)
 
     return loop
 

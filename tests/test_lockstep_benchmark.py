@@ -1,0 +1,37 @@
+"""benchmarks/lockstep.py runs and checks what it claims (no timing is asserted)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
+    out = tmp_path / "lockstep.json"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "lockstep.py"), "--quick", "--monte-carlo",
+         "--json", str(out)],
+        capture_output=True, text=True, timeout=600, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    jobs = report["jobs"]
+    assert [(j["arm"], j["shared_plant"]) for j in jobs] == [
+        ("paper", False), ("paper", True), ("panda", False), ("panda", True)
+    ]  # fmt: skip
+    for job in jobs:
+        assert job["serial_equals_lockstep"] is True
+        assert {"serial", "lockstep"} <= set(job["methods"])
+        assert all(m["runs_per_cpu_s"] > 0 for m in job["methods"].values())
+        if report["machine"]["mujoco"] is not None:  # the same equations, two libraries
+            assert job["mujoco_iae_rel_diff"] < 1e-8
+    mc = report["monte_carlo"]
+    assert mc["runs"] == 9 and mc["identical_across_workers"] is True
+    assert mc["rows_equal_to_run_simulation"] == mc["rows_checked"] == 4
