@@ -77,7 +77,7 @@ class Job:
         if arm == "paper":
             self.reference: Any = tp.Sinusoid(0.2, 2.0, 2.0)
         else:
-            from tsmc_pin.defaults import default_reference
+            from tsmc_pin.references import default_reference
 
             self.reference = default_reference(self.plant)
         self.options = SimulationOptions(duration=duration, dt=1e-3, noise=NOISE)

@@ -50,7 +50,7 @@ def panda() -> tp.PinocchioModel:
 def _reference(plant):
     if plant.nv == 3:
         return tp.Sinusoid(0.2, 2.0, 2.0)
-    from tsmc_pin.defaults import default_reference
+    from tsmc_pin.references import default_reference
 
     return default_reference(plant)
 

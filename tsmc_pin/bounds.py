@@ -207,6 +207,7 @@ def sweep(
     local: bool = True,
     keep_trajectories: bool = False,
     continuous: bool = False,
+    batch: int = 1,
 ) -> Estimate:
     """A sweep of ``runs`` simulations of ``steps`` steps.
 
@@ -221,8 +222,14 @@ def sweep(
             memory is not counted).
         keep_trajectories: Every run's ``t, q, e, tau`` comes back to this process.
         continuous: Control re-evaluated at every RK4 stage.
+        batch: Runs a worker advances together in a lockstep batch (1: one at a time).
     """
     one = simulation(steps, nq, nv, continuous=continuous)
+    if batch > 1:  # a worker holds a batch (no trajectory grows with the steps without keep)
+        held = lockstep_fixed_bytes(nv) + batch * lockstep_bytes_per_sample(
+            steps, nq, nv, keep_trajectories
+        )
+        one = Estimate(one.what, BASE_BYTES + held, one.time, one.detail)
     memory = BASE_BYTES + runs * (2500.0 + 200.0 * columns)
     if keep_trajectories:
         memory += runs * (steps + 1) * 8.0 * (1 + nq + 2 * nv)

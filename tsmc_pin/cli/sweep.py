@@ -72,6 +72,14 @@ def register(subparsers: Any) -> None:
         help="local worker processes (default: all cores; 1 runs in this process)",
     )
     parser.add_argument(
+        "--batch-size",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="runs a worker advances together in lockstep (default: chosen under the memory "
+        "limit, at most 512; overrides the file)",
+    )
+    parser.add_argument(
         "--scheduler",
         type=str,
         default=None,
@@ -108,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
         changes["duration"] = args.duration
     if args.trajectories:
         changes["keep_trajectories"] = True
+    if args.batch_size is not None:
+        changes["batch_size"] = args.batch_size
     if changes:
         config = config.replace(**changes)
     if args.scheduler is not None:

@@ -46,6 +46,7 @@ same call, with the same outcome.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -60,6 +61,7 @@ from ..controllers.base import Controller, InverseDynamicsController
 from ..errors import ModelError, ParameterError, SimulationDiverged
 from ..models.base import FloatArray
 from ..models.pinocchio_model import PinocchioModel
+from . import run
 from .inputs import Disturbance, Reference, sample_disturbance, sample_reference
 from .loops import BLOCK
 from .options import DIVERGENCE_LIMIT, MAX_NOISE, SimulationOptions
@@ -234,6 +236,7 @@ def simulate_batch(
         ]
     size = batch_size_for(len(samples), steps, nq, nv, keep_trajectories, batch_size)
     bounds.check(_estimate(len(samples), size, steps, nq, nv, keep_trajectories, options))
+    assert isinstance(controller, InverseDynamicsController)  # lockstep_refusal checked it
     shared = _Shared.prepare(plant, controller, reference, options)
     members = [
         _Member.prepare(index, sample, shared, scale_inertia)
@@ -264,10 +267,23 @@ def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) ->
     return None
 
 
-def batch_size(count: int, steps: int, nq: int, nv: int, keep_trajectories: bool = False) -> int:
+def batch_size(
+    count: int,
+    steps: int,
+    nq: int,
+    nv: int,
+    keep_trajectories: bool = False,
+    *,
+    processes: int = 1,
+) -> int:
     """The automatic batch size: at most :data:`MAX_BATCH` and ``count``, and as many samples
-    as the memory limit of :mod:`tsmc_pin.bounds` leaves room for (at least one)."""
-    room = bounds.max_memory() - bounds.BASE_BYTES - bounds.lockstep_fixed_bytes(nv)
+    as the memory limit of :mod:`tsmc_pin.bounds` leaves room for (at least one), that limit
+    shared by ``processes`` running a batch each."""
+    room = (
+        bounds.max_memory() / max(1, processes)
+        - bounds.BASE_BYTES
+        - bounds.lockstep_fixed_bytes(nv)
+    )
     per_sample = bounds.lockstep_bytes_per_sample(steps, nq, nv, keep_trajectories)
     fits = int(room // per_sample) if math.isfinite(room) else MAX_BATCH
     return max(1, min(MAX_BATCH, count, fits))
@@ -406,8 +422,8 @@ class _Member:
         streams = None
         if np.any(noise > 0):
             first = np.random.default_rng(seed)  # simulate() draws q's noise, then v's
-            bits = np.random.PCG64()
-            bits.state = first.bit_generator.state
+            bits = copy.deepcopy(first.bit_generator)
+            assert isinstance(bits, np.random.PCG64)  # default_rng's
             bits.advance((options.steps + 1) * nv)  # one 64-bit output per uniform double
             streams = (first, np.random.Generator(bits))
         disturbance = sample.disturbance
@@ -609,7 +625,9 @@ class _Batch:
         assert law is not None
         self.law = law
         self.law_error = law.error.reshape(rows, 2, n).transpose(1, 0, 2)  # (e, ė) planes
-        self.inverse = shared.controller.model._inverse_rows(rows, jit)
+        inverse = shared.controller.model._inverse_rows(rows, jit)
+        assert inverse is not None  # lockstep_refusal checked it
+        self.inverse: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None] = inverse
         self.measured = np.empty((2, rows, n))
         self.tau = np.empty((rows, n))
         self.u = np.empty((3, rows, n))
@@ -761,10 +779,10 @@ class _Batch:
         velocities = x_block[:, :, n:]
         norms = np.einsum("sbn,sbn->sb", velocities[1:], velocities[1:])
         bad: dict[int, int] = {}
-        for b in np.flatnonzero(~np.all(norms < _LIMIT2 * (1.0 - 1e-9), axis=0)):
+        for b in map(int, np.flatnonzero(~np.all(norms < _LIMIT2 * (1.0 - 1e-9), axis=0))):
             row = first_bad_row(velocities[:, b], 0, rows)  # simulate()'s own test
             if row is not None:
-                bad[int(b)] = row  # the sample's run holds rows 0 .. row - 1 of the block
+                bad[b] = row  # the sample's run holds rows 0 .. row - 1 of the block
         abs_e = np.abs(x_block[:, :, :n] - shared.x_ref[start : stop + 1, 0])
         widths = np.diff(shared.t[start : stop + 1])[:, None, None]
         trapezoids = 0.5 * (abs_e[1:] + abs_e[:-1]) * widths  # metrics.iae's terms
@@ -858,8 +876,6 @@ def _serial(
 ) -> SampleOutcome:
     """One sample through :func:`~tsmc_pin.simulation.run` (runs that cannot go in
     lockstep)."""
-    from . import run
-
     own = plant
     if sample.mass_scale is not None:
         own = plant.with_mass_scale(sample.mass_scale, scale_inertia=scale_inertia)

@@ -43,6 +43,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "seed": ("seed", schema.INTEGER),
         "nominal": ("nominal", schema.BOOLEAN),
         "keep_trajectories": ("keep_trajectories", schema.BOOLEAN),
+        "batch_size": ("batch_size", schema.INTEGER),
     },
     "model": {
         "urdf": ("urdf", schema.PATH),
@@ -168,6 +169,9 @@ class SweepConfig:
         disturbance_omega: Range [rad/s] of the disturbance frequency per joint.
         nominal: Also run the nominal plant (no noise, no disturbance) once per grid point.
         keep_trajectories: Send every run's arrays back (memory: see ``docs/performance.md``).
+        batch_size: Runs a worker advances together in one lockstep batch
+            (:func:`~tsmc_pin.simulation.lockstep.simulate_batch`), or None to choose it under
+            the memory limit (see :func:`tsmc_pin.sweep.execution.batch_count`).
 
     Raises:
         ParameterError: If a value is out of range or a gain is unknown to the controller.
@@ -202,6 +206,7 @@ class SweepConfig:
     disturbance_omega: tuple[float, float] = (1.0, 1.0)
     nominal: bool = True
     keep_trajectories: bool = False
+    batch_size: int | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -230,6 +235,12 @@ class SweepConfig:
             raise ParameterError("samples", self.samples, "an integer >= 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("seed", self.seed, "an integer >= 0")
+        if self.batch_size is not None and (
+            isinstance(self.batch_size, bool)
+            or not isinstance(self.batch_size, int)
+            or self.batch_size < 1
+        ):
+            raise ParameterError("batch_size", self.batch_size, "an integer >= 1")
         for name in ("duration", "dt"):
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
@@ -394,7 +405,7 @@ class SweepConfig:
     def from_toml(cls, path: str | Path) -> SweepConfig:
         """Read a configuration from a TOML file.
 
-        The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories),
+        The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size),
         ``[model]`` (urdf, package_dirs, xacro_args, controller_model, scale_inertia),
         ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``

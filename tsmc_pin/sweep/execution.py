@@ -4,11 +4,13 @@ its size before anything starts; Ctrl-C and SIGTERM."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
+import math
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,10 +18,19 @@ import numpy as np
 from .. import bounds
 from ..errors import ParameterError, RunInterrupted
 from ..io import deferred_interrupts
-from ..simulation import check_run_size
+from ..simulation import check_run_size, lockstep
+from . import runs
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
 from .result import SweepResult
-from .runs import Runner, RunOutput, base_run, build_controller, run_simulation
+from .runs import (
+    Runner,
+    RunOutput,
+    base_run,
+    batch_refusal,
+    build_controller,
+    run_batch,
+    run_simulation,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -42,6 +53,42 @@ class SweepInterrupted(RunInterrupted):
 def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int, RunOutput]:
     """Run one task (module level, so process pools and Dask can pickle it by reference)."""
     return task.run, runner(config, task)
+
+
+def _execute_unit(
+    runner: Runner | None, config: SweepConfig, tasks: Sequence[SweepTask]
+) -> list[tuple[int, RunOutput]]:
+    """Run one unit of work: a lockstep batch (``runner`` None: :func:`run_batch`), or each
+    task with ``runner`` (module level, so process pools and Dask can pickle it)."""
+    if runner is None:
+        return run_batch(config, tasks)
+    return [_execute(runner, config, task) for task in tasks]
+
+
+def batch_count(config: SweepConfig, runs: int, workers: int, nv: int) -> int:
+    """How many lockstep batches the ``runs`` tasks of ``config`` go in, on ``workers``.
+
+    With :attr:`SweepConfig.batch_size`, as few as hold at most that many runs each. Otherwise
+    each batch is at most :data:`~tsmc_pin.simulation.lockstep.MAX_BATCH` runs and what the
+    memory limit of :mod:`tsmc_pin.bounds`, shared by the workers, leaves room for
+    (:func:`~tsmc_pin.simulation.lockstep.batch_size`), and the count is a multiple of the
+    workers so that they all get the same share. The batches differ by at most one run.
+    """
+    if runs <= 0:
+        return 0
+    if config.batch_size is not None:
+        return min(runs, math.ceil(runs / config.batch_size))
+    size = lockstep.batch_size(
+        runs, config.steps, nv, nv, config.keep_trajectories, processes=workers
+    )
+    count = math.ceil(runs / size)
+    return min(runs, workers * math.ceil(count / workers))
+
+
+def _batches(tasks: list[SweepTask], count: int) -> list[list[SweepTask]]:
+    """``tasks`` in ``count`` consecutive batches whose sizes differ by at most one."""
+    edges = [i * len(tasks) // count for i in range(count + 1)]
+    return [tasks[a:b] for a, b in itertools.pairwise(edges)]
 
 
 def _worker_init(parent: int) -> None:
@@ -129,12 +176,19 @@ def check_size(
 
     plant = config.scenario().load_model()
     check_run_size(plant.nq, plant.nv, config.duration, config.dt)
-    runs = config.run_count
+    total = config.run_count
     count = int(workers) if workers else default_workers()
     columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
     simulates = runner is None or runner is run_simulation
+    batch = 1  # runs a worker holds at once
+    if (
+        (runner is None or runner is runs.run_simulation)
+        and total
+        and batch_refusal(config) is None
+    ):
+        batch = math.ceil(total / batch_count(config, total, count, plant.nv))
     estimate = bounds.sweep(
-        runs,
+        total,
         config.steps if simulates else 0,
         plant.nq,
         plant.nv,
@@ -142,6 +196,7 @@ def check_size(
         workers=count,
         local=local,
         keep_trajectories=config.keep_trajectories,
+        batch=batch,
     )
     bounds.check(estimate)
 
@@ -164,7 +219,8 @@ def run_sweep(
             :class:`distributed.Client`; runs go to that cluster.
         progress: Show a tqdm progress bar on stderr.
         runner: ``runner(config, task) -> RunOutput``, a picklable module-level function
-            (default :func:`run_simulation`).
+            (default :func:`run_simulation`, whose runs go in lockstep batches of
+            :func:`run_batch`: the same rows, bit for bit; see :func:`batch_count`).
 
     Returns:
         The :class:`SweepResult`, rows sorted by run number.
@@ -186,15 +242,26 @@ def run_sweep(
     check(config)
     tasks = config.tasks()
     result = SweepResult(config)
+    # A unit of work: a lockstep batch of the default runner's tasks, or one task.
+    # (runs.run_simulation: the runner itself, even where this module's name for it is patched)
+    per_task: Runner | None = None if run_one is runs.run_simulation else run_one
+    if per_task is None and (refusal := batch_refusal(config)) is not None:
+        logger.info(
+            "sweep %s: running its runs one by one, not in lockstep: %s", config.name, refusal
+        )
+        per_task = run_simulation
     if scheduler is not None:
-        backend, stream = "dask", _run_dask(run_one, config, tasks, scheduler, result)
+        backend, stream = "dask", _run_dask(per_task, config, tasks, scheduler, result)
     else:
         count = min(int(workers) if workers else default_workers(), max(1, len(tasks)))
+        units = _units(per_task, config, tasks, count)
+        count = min(count, max(1, len(units)))
         result.workers = count
         if count == 1:
-            backend, stream = "serial", (_execute(run_one, config, task) for task in tasks)
+            stream = (_execute_unit(per_task, config, unit) for unit in units)
+            backend = "serial"
         else:
-            backend, stream = "processes", _run_pool(run_one, config, tasks, count)
+            backend, stream = "processes", _run_pool(per_task, config, units, count)
     result.backend = backend
     bar = None
     if progress:
@@ -204,14 +271,15 @@ def run_sweep(
     by_run = {task.run: task for task in tasks}
     started = time.perf_counter()
     try:
-        for run, output in stream:
-            task = by_run[run]
-            (result.nominal if task.sample == NOMINAL else result.rows).append(output.row)
-            result.wall_times[run] = output.wall_time
-            if output.trajectory is not None:
-                result.trajectories[run] = output.trajectory
+        for outputs in stream:
+            for run, output in outputs:
+                task = by_run[run]
+                (result.nominal if task.sample == NOMINAL else result.rows).append(output.row)
+                result.wall_times[run] = output.wall_time
+                if output.trajectory is not None:
+                    result.trajectories[run] = output.trajectory
             if bar is not None:
-                bar.update(1)
+                bar.update(len(outputs))
     except KeyboardInterrupt:
         result.interrupted = True
         close = getattr(stream, "close", None)
@@ -243,9 +311,27 @@ def _finish(result: SweepResult, started: float, bar: Any) -> SweepResult:
     return result
 
 
+def _units(
+    runner: Runner | None, config: SweepConfig, tasks: list[SweepTask], workers: int
+) -> list[list[SweepTask]]:
+    """The units of work: lockstep batches (``runner`` None), else one task each."""
+    if runner is not None:
+        return [[task] for task in tasks]
+    count = batch_count(config, len(tasks), workers, base_run(config).model.nv)
+    units = _batches(tasks, count)
+    logger.info(
+        "sweep %s: %d runs in %d lockstep batches of up to %d",
+        config.name,
+        len(tasks),
+        len(units),
+        max((len(u) for u in units), default=0),
+    )
+    return units
+
+
 def _run_pool(
-    runner: Runner, config: SweepConfig, tasks: list[SweepTask], workers: int
-) -> Iterator[tuple[int, RunOutput]]:
+    runner: Runner | None, config: SweepConfig, units: list[list[SweepTask]], workers: int
+) -> Iterator[list[tuple[int, RunOutput]]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -257,7 +343,7 @@ def _run_pool(
     )
     finished = False
     try:
-        futures = [pool.submit(_execute, runner, config, task) for task in tasks]
+        futures = [pool.submit(_execute_unit, runner, config, unit) for unit in units]
         for future in as_completed(futures):
             yield future.result()
         finished = True
@@ -303,12 +389,12 @@ def _stop_pool(pool: Any) -> None:
 
 
 def _run_dask(
-    runner: Runner,
+    runner: Runner | None,
     config: SweepConfig,
     tasks: list[SweepTask],
     scheduler: Any,
     result: SweepResult,
-) -> Iterator[tuple[int, RunOutput]]:
+) -> Iterator[list[tuple[int, RunOutput]]]:
     from distributed import Client, as_completed
 
     own = not isinstance(scheduler, Client)
@@ -326,9 +412,10 @@ def _run_dask(
         client = scheduler
     try:
         result.workers = max(1, sum(client.nthreads().values()))
-        check_size(config, result.workers, local=False, runner=runner)
+        check_size(config, result.workers, local=False, runner=runner or run_simulation)
+        units = _units(runner, config, tasks, result.workers)
         futures = client.map(
-            _execute, [runner] * len(tasks), [config] * len(tasks), tasks, pure=False
+            _execute_unit, [runner] * len(units), [config] * len(units), units, pure=False
         )
         try:
             for _, value in as_completed(futures, with_results=True):

@@ -21,6 +21,8 @@ from ..models.base import DynamicsModel, FloatArray
 from ..references import PAPER_REFERENCE, Sinusoid, default_reference
 from ..references.task_space import task_space_reference
 from ..scenario import Run
+from ..simulation.inputs import SineDisturbance
+from ..simulation.lockstep import BatchSample, SampleOutcome, lockstep_refusal, simulate_batch
 from .config import NOMINAL, SweepConfig, SweepTask
 
 logger = logging.getLogger(__name__)
@@ -76,20 +78,6 @@ def base_run(config: SweepConfig) -> Run:
         cache.clear()  # one configuration per sweep; do not grow without bound
         cache[key] = run
     return cache[key]
-
-
-@dataclass(frozen=True)
-class SineDisturbance:
-    """d_i(t) = amplitude_i sin(omega_i t + phase_i) in [N m] (picklable)."""
-
-    amplitude: tuple[float, ...]
-    omega: tuple[float, ...]
-    phase: tuple[float, ...]
-
-    def __call__(self, t: float) -> FloatArray:
-        return np.asarray(self.amplitude) * np.sin(
-            np.asarray(self.omega) * t + np.asarray(self.phase)
-        )
 
 
 @dataclass(frozen=True)
@@ -201,6 +189,117 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     except SimulationDiverged as err:
         status = "diverged"
         result = err.result
+    iae = max_e = torque = None
+    if status == "ok":
+        iae, max_e, torque = result.iae(), np.max(np.abs(result.e), axis=0), result.torque_max()
+    row = _row(task, uncertainty, plant, iae, max_e, torque)
+    if _task_space(run):  # every row of the sweep has the same columns
+        row.update(_tool_errors(result if status == "ok" else None))
+    trajectory = None
+    if config.keep_trajectories and result is not None:
+        trajectory = {name: getattr(result, name) for name in TRAJECTORY}
+    return RunOutput(row, time.perf_counter() - started, trajectory)
+
+
+#: The arrays of a run that :attr:`SweepConfig.keep_trajectories` sends back.
+TRAJECTORY = ("t", "q", "e", "tau")
+
+
+def batch_refusal(config: SweepConfig) -> str | None:
+    """Why the tasks of ``config`` cannot run in lockstep batches (:func:`run_batch`; the
+    sweep then runs them one by one with :func:`run_simulation`), or None if they can."""
+    base = base_run(config)
+    if _task_space(base):
+        return "a task-space reference: its rows need each run's tool path"
+    return lockstep_refusal(base.plant, base.controller, base.options)
+
+
+def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int, RunOutput]]:
+    """The default runner on many tasks at once: ``(task.run, run_simulation(config, task))``
+    for each, bit for bit, with the tasks advanced together by
+    :func:`~tsmc_pin.simulation.lockstep.simulate_batch` (one batch; its numbers do not
+    depend on which tasks share it).
+
+    Each output's ``wall_time`` is its share of the batch's time.
+    """
+    started = time.perf_counter()
+    tasks = list(tasks)
+    if not tasks:
+        return []
+    base = base_run(config)
+    model = base.model
+    bodies, nv = len(model.body_names), model.nv
+    draws = [draw(config, task, bodies, nv) for task in tasks]
+    samples = [_sample(config, base, task, uncertainty) for task, uncertainty in zip(tasks, draws)]
+    outcomes = simulate_batch(
+        model,
+        base.controller,
+        base.reference,
+        base.options,
+        samples,
+        scale_inertia=config.scale_inertia,
+        keep_trajectories=config.keep_trajectories,
+        batch_size=len(samples),
+    )
+    share = (time.perf_counter() - started) / len(tasks)
+    return [
+        (task.run, _output(config, task, uncertainty, model, outcome, share))
+        for task, uncertainty, outcome in zip(tasks, draws, outcomes)
+    ]
+
+
+def _sample(config: SweepConfig, base: Run, task: SweepTask, uncertainty: Draw) -> BatchSample:
+    """The :class:`BatchSample` of ``task``: what :func:`task_run` changes in the base run."""
+    controller = None
+    if task.gains:
+        controller = build_controller(config, base.controller.model, dict(task.gains))
+    if task.sample == NOMINAL:  # the base run's plant: the model with the base mass factors
+        return BatchSample(
+            mass_scale=base.mass_scale, controller=controller, disturbance=base.disturbance
+        )
+    noise = config.noise if uncertainty.noise_seed is not None else 0.0
+    return BatchSample(
+        mass_scale=uncertainty.mass_scale,
+        controller=controller,
+        seed=uncertainty.noise_seed,
+        noise=noise,
+        disturbance=uncertainty.disturbance,
+    )
+
+
+def _output(
+    config: SweepConfig,
+    task: SweepTask,
+    uncertainty: Draw,
+    model: DynamicsModel,
+    outcome: SampleOutcome,
+    wall_time: float,
+) -> RunOutput:
+    ok = outcome.diverged is None
+    row = _row(
+        task,
+        uncertainty,
+        model,
+        outcome.iae if ok else None,
+        outcome.max_abs_e if ok else None,
+        outcome.torque_max if ok else None,
+    )
+    trajectory = None
+    if config.keep_trajectories and outcome.trajectory is not None:
+        trajectory = {name: outcome.trajectory[name] for name in TRAJECTORY}
+    return RunOutput(row, wall_time, trajectory)
+
+
+def _row(
+    task: SweepTask,
+    uncertainty: Draw,
+    plant: DynamicsModel,
+    iae: FloatArray | None,
+    max_e: FloatArray | None,
+    torque_max: FloatArray | None,
+) -> dict[str, Any]:
+    """The row of a run (see :func:`run_simulation`); None metrics: the run diverged."""
+    bodies, nv = len(plant.body_names), plant.nv
     joints = _names(plant.joint_names, nv, "dof")
     row: dict[str, Any] = {"run": task.run, "point": task.point, "sample": task.sample}
     row.update(dict(task.gains))
@@ -209,25 +308,18 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     amplitudes = uncertainty.disturbance.amplitude if uncertainty.disturbance else (0.0,) * nv
     for joint, amplitude in zip(joints, amplitudes):
         row[f"disturbance_{joint}"] = amplitude
-    row["status"] = status
-    if status == "ok":
-        iae = result.iae()
-        max_e = np.max(np.abs(result.e), axis=0)
-        torque = float(np.max(result.torque_max()))
-    else:
+    row["status"] = "ok" if iae is not None else "diverged"
+    if iae is None or max_e is None or torque_max is None:
         iae = max_e = np.full(nv, np.inf)
         torque = math.inf
+    else:
+        torque = float(np.max(torque_max))
     row["iae"] = float(np.sum(iae))
     row.update({f"iae_{j}": float(x) for j, x in zip(joints, iae)})
     row["max_abs_e"] = float(np.max(max_e))
     row.update({f"max_abs_e_{j}": float(x) for j, x in zip(joints, max_e)})
     row["torque_max"] = torque
-    if _task_space(run):  # every row of the sweep has the same columns
-        row.update(_tool_errors(result if status == "ok" else None))
-    trajectory = None
-    if config.keep_trajectories and result is not None:
-        trajectory = {name: getattr(result, name) for name in ("t", "q", "e", "tau")}
-    return RunOutput(row, time.perf_counter() - started, trajectory)
+    return row
 
 
 def _task_space(run: Run) -> bool:
