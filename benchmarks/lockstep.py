@@ -4,7 +4,8 @@ Usage::
 
     python benchmarks/lockstep.py [--samples 256] [--duration 10] [--repeats 3]
         [--serial-runs 8] [--arms paper,panda] [--scan 8,32,128,256,512]
-        [--monte-carlo] [--mc-samples 1000] [--workers 1,2] [--json FILE] [--quick]
+        [--monte-carlo] [--mc-samples 1000] [--workers 1,2] [--against DIR] [--json FILE]
+        [--quick]
 
 The job (per arm, per plant kind): ``--samples`` runs of ``--duration`` s at 1 kHz, RK4 with
 the torque held, TSMC eq. (16) with the paper's gains on the nominal Pinocchio model,
@@ -28,23 +29,26 @@ jobs of a shared machine), min and median over the rounds; ``x MuJoCo`` is MuJoC
 over the method's, best over best and the median of the per-round ratios. The serial runs
 timed are checked to be the lockstep's samples bit for bit.
 
-``--monte-carlo``: the 1000-sample Monte Carlo of ``examples/paper_monte_carlo.toml`` through
-the engine, on 1 and 2 worker processes (spawned, each running its share of the samples as
-one call; the nominal run with them): wall time from the first process start to the last
-row, the CPU time of each worker, and the rows checked against ``tsmc_pin.sweep``'s own runner
-(bit for bit) and across worker counts (identical).
+``--monte-carlo``: the 1000-sample Monte Carlo of ``examples/paper_monte_carlo.toml`` as a user
+runs it, ``tsmc-pin sweep --config ... --workers N`` for each of ``--workers``: the wall time
+of the command and the CPU time of it and its worker processes, the tables identical across
+worker counts, and the first rows checked against ``tsmc_pin.sweep.run_simulation`` (one run
+at a time, bit for bit).
+
+``--against DIR``: one 10 s ``simulate()`` run of this tree against the checkout ``DIR`` (for
+instance the branch before a change), in fresh processes alternated round by round.
 """
 
 from __future__ import annotations
 
 import argparse
-import multiprocessing
+import json
 import os
 import platform
 import statistics
 import sys
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -307,125 +311,116 @@ def measure_scan(arm: str, sizes: list[int], duration: float, repeats: int) -> l
     return rows
 
 
-# The Monte Carlo of examples/paper_monte_carlo.toml through the engine.
-
-
-def monte_carlo_samples(
-    config_path: Path, samples: int | None
-) -> tuple[Any, list[Any], list[BatchSample]]:
-    """The sweep's tasks and, for each, the BatchSample of its draw (tsmc_pin.sweep's own
-    draws, plants, controller and reference: the rows are its runner's)."""
-    from tsmc_pin import sweep as sw
-    from tsmc_pin.simulation.inputs import SineDisturbance
-
-    config = sw.SweepConfig.from_toml(config_path)
-    if samples is not None:
-        config = config.replace(samples=samples)
-    plant, model = sw._models(config)
-    bodies, n = len(plant.body_names), plant.nv
-    out = []
-    for task in config.tasks():
-        draw = sw.draw(config, task, bodies, n)
-        d = draw.disturbance
-        out.append(
-            BatchSample(
-                mass_scale=None if task.sample == sw.NOMINAL else draw.mass_scale,
-                controller=sw.build_controller(config, model, dict(task.gains)),
-                seed=draw.noise_seed,
-                noise=config.noise if draw.noise_seed is not None else 0.0,
-                disturbance=None if d is None else SineDisturbance(d.amplitude, d.omega, d.phase),
-            )
-        )
-    return config, config.tasks(), out
-
-
-def mc_worker(
-    config_path: str, samples: int | None, indices: list[int]
-) -> tuple[list, float, float]:
-    """Run the samples ``indices`` of the Monte Carlo as one call; rows, CPU and wall time."""
-    started, cpu = time.perf_counter(), time.process_time()
-    from tsmc_pin import sweep as sw
-
-    config, tasks, batch = monte_carlo_samples(Path(config_path), samples)
-    plant, _ = sw._models(config)
-    options = SimulationOptions(
-        duration=config.duration, dt=config.dt, integrator=config.integrator,
-        torque_limits=config.torque_limits, q0=config.q0, v0=config.v0,
-    )  # fmt: skip
-    reference = sw.build_reference(config, plant)
-    chosen = [batch[i] for i in indices]
-    outcomes = simulate_batch(
-        plant, chosen[0].controller, reference, options, chosen,
-        scale_inertia=config.scale_inertia,
-    )  # fmt: skip
-    rows = [row(plant, tasks[i], batch[i], o) for i, o in zip(indices, outcomes)]
-    return rows, time.process_time() - cpu, time.perf_counter() - started
-
-
-def row(plant: Any, task: Any, sample: BatchSample, outcome: Any) -> dict[str, Any]:
-    """``tsmc_pin.sweep.run_simulation``'s row of an outcome."""
-    n, bodies = plant.nv, len(plant.body_names)
-    joints = list(plant.joint_names)
-    out: dict[str, Any] = {"run": task.run, "point": task.point, "sample": task.sample}
-    out.update(dict(task.gains))
-    scales = sample.mass_scale if sample.mass_scale is not None else (1.0,) * bodies
-    for body, factor in zip(plant.body_names, scales):
-        out[f"mass_scale_{body}"] = factor
-    d = sample.disturbance
-    for joint, amplitude in zip(joints, d.amplitude if d is not None else (0.0,) * n):
-        out[f"disturbance_{joint}"] = amplitude
-    out["status"] = outcome.status
-    ok = outcome.status == "ok"
-    iae = outcome.iae if ok else np.full(n, np.inf)
-    max_e = outcome.max_abs_e if ok else np.full(n, np.inf)
-    out["iae"] = float(np.sum(iae))
-    out.update({f"iae_{j}": float(x) for j, x in zip(joints, iae)})
-    out["max_abs_e"] = float(np.max(max_e))
-    out.update({f"max_abs_e_{j}": float(x) for j, x in zip(joints, max_e)})
-    out["torque_max"] = float(np.max(outcome.torque_max)) if ok else float("inf")
-    return out
+# The Monte Carlo of examples/paper_monte_carlo.toml through `tsmc-pin sweep --config`.
 
 
 def measure_monte_carlo(config_path: Path, samples: int | None, workers: list[int],
-                        check: int) -> dict[str, Any]:  # fmt: skip
+                        check: int, folder: Path) -> dict[str, Any]:  # fmt: skip
+    """``tsmc-pin sweep --config config_path --workers N`` for each N, as a user runs it: the
+    wall time of the command and the CPU time of it and its workers (``RUSAGE_CHILDREN``:
+    every process it waited for), its tables identical across worker counts, and the first
+    ``check`` + 1 rows equal to ``tsmc_pin.sweep.run_simulation``'s, one run at a time."""
+    import resource
+    import subprocess
+
     from tsmc_pin import sweep as sw
 
-    _, tasks, _ = monte_carlo_samples(config_path, samples)
-    everything = list(range(len(tasks)))
-    out: dict[str, Any] = {"runs": len(tasks), "workers": {}}
-    tables = {}
+    out: dict[str, Any] = {"workers": {}}
+    tables: dict[int, tuple[str, str]] = {}
     for count in workers:
-        shares = [everything[i::count] for i in range(count)]  # equal shares
+        target = folder / f"workers-{count}"
+        argv = [sys.executable, "-m", "tsmc_pin", "sweep", "--config", str(config_path),
+                "--workers", str(count), "--output", str(target), "--no-plots",
+                "--no-progress"]  # fmt: skip
+        if samples is not None:
+            argv += ["--samples", str(samples)]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         started = time.perf_counter()
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(count, mp_context=context) as pool:
-            futures = [pool.submit(mc_worker, str(config_path), samples, s) for s in shares]
-            results = [f.result() for f in futures]
+        subprocess.run(argv, check=True, capture_output=True, text=True)
         elapsed = time.perf_counter() - started
-        rows = sorted((r for rs, _, _ in results for r in rs), key=lambda r: r["run"])
-        tables[count] = rows
-        out["workers"][count] = {
-            "wall_s": elapsed,
-            "worker_cpu_s": [c for _, c, _ in results],
-            "worker_wall_s": [w for _, _, w in results],
-            "diverged": sum(r["status"] != "ok" for r in rows),
-        }
-        print(
-            f"  Monte Carlo, {len(rows)} runs on {count} process(es): {elapsed:.1f} s wall, "
-            f"worker CPU {', '.join(f'{c:.1f}' for _, c, _ in results)} s",
-            file=sys.stderr, flush=True,
-        )  # fmt: skip
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        report = json.loads((target / "sweep.json").read_text())
+        tables[count] = ((target / "runs.csv").read_text(), (target / "nominal.csv").read_text())
+        out["runs"] = report["runs"]
+        out["workers"][count] = {"wall_s": elapsed, "cpu_s": cpu, "engine_s": report["elapsed"]}
+        print(f"  Monte Carlo, {report['runs']} runs, tsmc-pin sweep --workers {count}: "
+              f"{elapsed:.1f} s wall, {cpu:.1f} s CPU", file=sys.stderr, flush=True)  # fmt: skip
     first = tables[workers[0]]
     out["identical_across_workers"] = all(t == first for t in tables.values())
     config = sw.SweepConfig.from_toml(config_path)
     if samples is not None:
         config = config.replace(samples=samples)
-    checked = [t for t in tasks[: check + 1]]
-    by_run = {r["run"]: r for r in first}
+    rows = sw.read_csv(folder / f"workers-{workers[0]}" / "runs.csv")
+    rows += sw.read_csv(folder / f"workers-{workers[0]}" / "nominal.csv")
+    by_run = {row["run"]: row for row in rows}
+    checked = config.tasks()[: check + 1]
     out["rows_checked"] = len(checked)
     out["rows_equal_to_run_simulation"] = sum(
-        sw.run_simulation(config, t).row == by_run[t.run] for t in checked
+        sw.run_simulation(config, task).row == by_run[task.run] for task in checked
     )
+    return out
+
+
+# One run: simulate() of this tree against another checkout's (--against DIR).
+
+_ONE_RUN = """
+import json, sys, time
+import tsmc_pin as tp
+from tsmc_pin.models import PaperModel
+arm, model_kind, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
+panda = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like.urdf"
+path = tp.PAPER_URDF if arm == "paper" else panda
+plant = tp.PinocchioModel.from_urdf(path)
+model = PaperModel("corrected") if model_kind == "closed-form" else plant
+if arm == "paper":
+    reference = tp.Sinusoid(0.2, 2.0, 2.0)
+else:
+    from tsmc_pin.references import default_reference
+    reference = default_reference(plant)
+controller = tp.TSMC(model, beta=3.0, gamma=1.5, k1=35.0, k2=35.0, rho=0.9)
+tp.simulate(plant, controller, reference, 0.2, noise=1e-4, seed=1)  # warm (numba)
+cpu = []
+for _ in range(repeats):
+    start = time.process_time()
+    tp.simulate(plant, controller, reference, 10.0, noise=1e-4, seed=1)
+    cpu.append(time.process_time() - start)
+print(json.dumps({"file": tp.__file__, "cpu_s": cpu}))
+"""
+
+
+def measure_one_run(against: Path, rounds: int, repeats: int = 3) -> dict[str, Any]:
+    """CPU time of one 10 s ``simulate()`` run (1 kHz, noise, numba laws when installed),
+    this tree against the checkout ``against``, in fresh processes alternated round by round;
+    per case the minimum over every run and the median of the per-round ratios."""
+    import subprocess
+
+    trees = {"this": ROOT, "against": against.resolve()}
+    out: dict[str, Any] = {"against": str(trees["against"])}
+    for arm, kind in (("paper", "pinocchio"), ("paper", "closed-form"), ("panda", "pinocchio")):
+        cpu: dict[str, list[list[float]]] = {name: [] for name in trees}
+        for _ in range(rounds):
+            for name, tree in trees.items():
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                done = subprocess.run(
+                    [sys.executable, "-c", _ONE_RUN, arm, kind, str(repeats)],
+                    check=True, capture_output=True, text=True, env=env, cwd=tree,
+                )  # fmt: skip
+                data = json.loads(done.stdout.strip().splitlines()[-1])
+                assert Path(data["file"]).resolve().is_relative_to(tree), data["file"]
+                cpu[name].append(data["cpu_s"])
+        best = {name: min(min(r) for r in runs) for name, runs in cpu.items()}
+        paired = statistics.median(min(a) / min(b) for a, b in zip(cpu["this"], cpu["against"]))
+        case = {
+            "us_per_step_this": best["this"] / 10000 * 1e6,
+            "us_per_step_against": best["against"] / 10000 * 1e6,
+            "this_over_against_best": best["this"] / best["against"],
+            "this_over_against_paired_median": paired,
+        }
+        out[f"{arm}/{kind}"] = case
+        print(f"  one run, {arm} arm, {kind} model: {case['us_per_step_this']:.2f} us/step "
+              f"here, {case['us_per_step_against']:.2f} there ({paired:.3f} paired)",
+              file=sys.stderr, flush=True)  # fmt: skip
     return out
 
 
@@ -483,6 +478,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--mc-check", type=int, default=12, help="rows checked against the sweep")
     parser.add_argument("--no-mujoco", action="store_true")
+    parser.add_argument("--mc-output", type=Path, default=None, help="folder for the tables")
+    parser.add_argument(
+        "--against",
+        type=Path,
+        default=None,
+        help="another checkout: one simulate() run here and there",
+    )
+    parser.add_argument("--against-rounds", type=int, default=5)
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--quick", action="store_true", help="a few seconds: checks the script")
     args = parser.parse_args(argv)
@@ -510,17 +513,22 @@ def main(argv: list[str] | None = None) -> int:
             )
     if args.monte_carlo:
         workers = [int(w) for w in args.workers.split(",")]
-        mc = measure_monte_carlo(
-            ROOT / "examples" / "paper_monte_carlo.toml", args.mc_samples, workers, args.mc_check
-        )
+        with tempfile.TemporaryDirectory() as scratch:
+            folder = args.mc_output or Path(scratch)
+            mc = measure_monte_carlo(
+                ROOT / "examples" / "paper_monte_carlo.toml", args.mc_samples, workers,
+                args.mc_check, folder,
+            )  # fmt: skip
         report["monte_carlo"] = mc
         print(f"\nMonte Carlo of examples/paper_monte_carlo.toml ({mc['runs']} runs):")
         for count, v in mc["workers"].items():
-            print(f"  {count} process(es): {v['wall_s']:.1f} s wall, worker CPU "
-                  f"{', '.join(f'{c:.1f}' for c in v['worker_cpu_s'])} s")  # fmt: skip
+            print(f"  tsmc-pin sweep --workers {count}: {v['wall_s']:.1f} s wall, "
+                  f"{v['cpu_s']:.1f} s CPU (the engine: {v['engine_s']:.1f} s)")  # fmt: skip
         print(f"  tables identical across worker counts: {mc['identical_across_workers']}; rows "
               f"equal to tsmc_pin.sweep.run_simulation: {mc['rows_equal_to_run_simulation']}/"
               f"{mc['rows_checked']}")  # fmt: skip
+    if args.against is not None:
+        report["one_run"] = measure_one_run(args.against, 1 if args.quick else args.against_rounds)
     report["machine"]["load_end"] = os.getloadavg()
     print(f"\nload average: start {report['machine']['load_start'][0]:.1f}, "
           f"end {report['machine']['load_end'][0]:.1f}")  # fmt: skip

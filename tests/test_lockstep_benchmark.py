@@ -17,7 +17,7 @@ def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
     out = tmp_path / "lockstep.json"
     done = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "lockstep.py"), "--quick", "--monte-carlo",
-         "--json", str(out)],
+         "--json", str(out), "--against", str(ROOT)],
         capture_output=True, text=True, timeout=600, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -35,3 +35,8 @@ def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
     mc = report["monte_carlo"]
     assert mc["runs"] == 9 and mc["identical_across_workers"] is True
     assert mc["rows_equal_to_run_simulation"] == mc["rows_checked"] == 4
+    assert set(mc["workers"]) == {"1", "2"}
+    assert all(w["wall_s"] > 0 and w["cpu_s"] > 0 for w in mc["workers"].values())
+    one_run = report["one_run"]  # this tree against itself
+    assert {"paper/pinocchio", "paper/closed-form", "panda/pinocchio"} <= set(one_run)
+    assert all(one_run[case]["us_per_step_this"] > 0 for case in ("paper/pinocchio",))
