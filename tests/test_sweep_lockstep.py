@@ -11,18 +11,20 @@ import math
 
 import pytest
 
+from tsmc_pin import PAPER_URDF, PinocchioModel, bounds
 from tsmc_pin.cli import main
 from tsmc_pin.errors import ParameterError
-from tsmc_pin.simulation import lockstep
 from tsmc_pin.sweep import (
     SweepConfig,
     SweepInterrupted,
     SweepTask,
+    check_size,
     execution,
     run_simulation,
     run_sweep,
 )
 from tsmc_pin.sweep.execution import batch_count
+from tsmc_pin.sweep.runs import BATCH_RUNNERS, run_batch
 from tsmc_pin.testing.arms import ur_like_urdf
 
 
@@ -130,20 +132,27 @@ def test_runs_lockstep_cannot_do_run_one_by_one_and_say_why(tmp_path, caplog):
 def test_batch_count_shares_the_runs_among_the_workers_under_the_memory_limit(monkeypatch):
     config = SweepConfig(samples=1000)
     runs = config.run_count
+    arm = PinocchioModel.from_urdf(PAPER_URDF)
     monkeypatch.setenv("TSMC_PIN_MAX_MEMORY", "64GiB")
-    assert batch_count(config, runs, 1, 3) == 2  # at most MAX_BATCH = 512 runs a batch
-    assert batch_count(config, runs, 2, 3) == 2  # one batch per worker
-    assert batch_count(config, runs, 3, 3) == 3
-    assert batch_count(config, runs, 4, 3) == 4
-    assert batch_count(config, 5, 8, 3) == 5  # never more batches than runs
-    assert batch_count(config.replace(batch_size=100), runs, 2, 3) == 11  # as asked
-    assert batch_count(config.replace(batch_size=2000), runs, 2, 3) == 1
-    # A tight memory limit, shared by the workers: smaller batches, still a multiple of them.
-    monkeypatch.setenv("TSMC_PIN_MAX_MEMORY", "200MB")
-    size = lockstep.batch_size(runs, config.steps, 3, 3, processes=2)
-    assert 1 < size < 512
-    count = batch_count(config, runs, 2, 3)
-    assert count % 2 == 0 and count >= math.ceil(runs / size) and math.ceil(runs / count) <= size
+    assert batch_count(config, runs, 1, arm) == 2  # at most MAX_BATCH = 512 runs a batch
+    assert batch_count(config, runs, 2, arm) == 2  # one batch per worker
+    assert batch_count(config, runs, 3, arm) == 3
+    assert batch_count(config, runs, 4, arm) == 4
+    assert batch_count(config, 5, 8, arm) == 5  # never more batches than runs
+    assert batch_count(config.replace(batch_size=100), runs, 2, arm) == 11  # as asked
+    assert batch_count(config.replace(batch_size=2000), runs, 2, arm) == 1
+    # A tight memory limit: smaller batches, still a multiple of the workers, and the sweep
+    # with its batches fits the limit (check_size passes) where the whole sweep in two
+    # batches would not.
+    monkeypatch.setenv("TSMC_PIN_MAX_MEMORY", "400MB")
+    count = batch_count(config, runs, 2, arm)
+    assert count % 2 == 0 and 2 < count < runs
+    check_size(config, 2)
+    two = bounds.sweep(runs, config.steps, 3, 3, columns=20, workers=2, batch=501)
+    assert two.memory > bounds.max_memory()
+    # Kept trajectories come back to this process: less room for the batches.
+    kept = config.replace(keep_trajectories=True, duration=1.0)
+    assert batch_count(kept, runs, 2, arm) > batch_count(config.replace(duration=1.0), runs, 2, arm)
     # The batches differ by at most one run.
     tasks = config.replace(samples=9).tasks()
     assert [len(b) for b in execution._batches(tasks, 4)] == [2, 3, 2, 3]
@@ -196,15 +205,14 @@ def test_ctrl_c_keeps_the_finished_batches(monkeypatch):
     config = CONFIGS["limits"].replace(grid={}, samples=10, duration=0.05, batch_size=3)
     full = run_sweep(config, workers=1)
     calls = []
-    original = execution.run_batch
 
     def interrupted(config, tasks):  # Ctrl-C while the third batch runs
         calls.append(len(tasks))
         if len(calls) == 3:
             raise KeyboardInterrupt
-        return original(config, tasks)
+        return run_batch(config, tasks)
 
-    monkeypatch.setattr(execution, "run_batch", interrupted)
+    monkeypatch.setitem(BATCH_RUNNERS, run_simulation, interrupted)
     with pytest.raises(SweepInterrupted) as info:
         run_sweep(config, workers=1)
     partial = info.value.result

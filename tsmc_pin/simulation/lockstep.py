@@ -274,16 +274,14 @@ def batch_size(
     nv: int,
     keep_trajectories: bool = False,
     *,
-    processes: int = 1,
+    room: float | None = None,
 ) -> int:
     """The automatic batch size: at most :data:`MAX_BATCH` and ``count``, and as many samples
-    as the memory limit of :mod:`tsmc_pin.bounds` leaves room for (at least one), that limit
-    shared by ``processes`` running a batch each."""
-    room = (
-        bounds.max_memory() / max(1, processes)
-        - bounds.BASE_BYTES
-        - bounds.lockstep_fixed_bytes(nv)
-    )
+    as ``room`` bytes (default: the memory limit of :mod:`tsmc_pin.bounds` less a process's
+    base) hold besides a batch's fixed part (at least one)."""
+    if room is None:
+        room = bounds.max_memory() - bounds.BASE_BYTES
+    room -= bounds.lockstep_fixed_bytes(nv)
     per_sample = bounds.lockstep_bytes_per_sample(steps, nq, nv, keep_trajectories)
     fits = int(room // per_sample) if math.isfinite(room) else MAX_BATCH
     return max(1, min(MAX_BATCH, count, fits))

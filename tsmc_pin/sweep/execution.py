@@ -18,17 +18,18 @@ import numpy as np
 from .. import bounds
 from ..errors import ParameterError, RunInterrupted
 from ..io import deferred_interrupts
+from ..models.base import DynamicsModel
 from ..simulation import check_run_size, lockstep
-from . import runs
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
 from .result import SweepResult
 from .runs import (
+    BATCH_RUNNERS,
+    BatchRunner,
     Runner,
     RunOutput,
     base_run,
     batch_refusal,
     build_controller,
-    run_batch,
     run_simulation,
 )
 
@@ -56,21 +57,25 @@ def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int,
 
 
 def _execute_unit(
-    runner: Runner | None, config: SweepConfig, tasks: Sequence[SweepTask]
+    runner: Runner, batch: BatchRunner | None, config: SweepConfig, tasks: Sequence[SweepTask]
 ) -> list[tuple[int, RunOutput]]:
-    """Run one unit of work: a lockstep batch (``runner`` None: :func:`run_batch`), or each
-    task with ``runner`` (module level, so process pools and Dask can pickle it)."""
-    if runner is None:
-        return run_batch(config, tasks)
+    """Run one unit of work: the tasks as one batch of ``batch``, or each with ``runner``
+    (module level, so process pools and Dask can pickle it by reference)."""
+    if batch is not None:
+        return batch(config, tasks)
     return [_execute(runner, config, task) for task in tasks]
 
 
-def batch_count(config: SweepConfig, runs: int, workers: int, nv: int) -> int:
-    """How many lockstep batches the ``runs`` tasks of ``config`` go in, on ``workers``.
+def batch_count(
+    config: SweepConfig, runs: int, workers: int, model: DynamicsModel, *, local: bool = True
+) -> int:
+    """How many lockstep batches the ``runs`` tasks of ``config`` on ``model`` go in, on
+    ``workers``.
 
     With :attr:`SweepConfig.batch_size`, as few as hold at most that many runs each. Otherwise
     each batch is at most :data:`~tsmc_pin.simulation.lockstep.MAX_BATCH` runs and what the
-    memory limit of :mod:`tsmc_pin.bounds`, shared by the workers, leaves room for
+    memory limit of :mod:`tsmc_pin.bounds` leaves room for once the sweep's rows (and kept
+    trajectories) are counted, shared by the workers
     (:func:`~tsmc_pin.simulation.lockstep.batch_size`), and the count is a multiple of the
     workers so that they all get the same share. The batches differ by at most one run.
     """
@@ -78,9 +83,11 @@ def batch_count(config: SweepConfig, runs: int, workers: int, nv: int) -> int:
         return 0
     if config.batch_size is not None:
         return min(runs, math.ceil(runs / config.batch_size))
-    size = lockstep.batch_size(
-        runs, config.steps, nv, nv, config.keep_trajectories, processes=workers
-    )
+    nv = model.nv
+    rest = _estimate(config, runs, workers, model, local=local, batch=1).memory
+    share = max(1, min(workers, runs))
+    room = (bounds.max_memory() - rest) / share if local else bounds.max_memory() / share
+    size = lockstep.batch_size(runs, config.steps, nv, nv, config.keep_trajectories, room=room)
     count = math.ceil(runs / size)
     return min(runs, workers * math.ceil(count / workers))
 
@@ -178,27 +185,54 @@ def check_size(
     check_run_size(plant.nq, plant.nv, config.duration, config.dt)
     total = config.run_count
     count = int(workers) if workers else default_workers()
-    columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
-    simulates = runner is None or runner is run_simulation
+    run_one = runner if runner is not None else run_simulation
     batch = 1  # runs a worker holds at once
-    if (
-        (runner is None or runner is runs.run_simulation)
-        and total
-        and batch_refusal(config) is None
-    ):
-        batch = math.ceil(total / batch_count(config, total, count, plant.nv))
-    estimate = bounds.sweep(
-        total,
+    if _batch_runner(config, run_one, log=False) is not None and total:
+        batch = math.ceil(total / batch_count(config, total, count, plant, local=local))
+    simulates = run_one is run_simulation or run_one in BATCH_RUNNERS
+    bounds.check(
+        _estimate(config, total, count, plant, local=local, batch=batch, simulates=simulates)
+    )
+
+
+def _estimate(
+    config: SweepConfig,
+    runs: int,
+    workers: int,
+    plant: DynamicsModel,
+    *,
+    local: bool,
+    batch: int,
+    simulates: bool = True,
+) -> bounds.Estimate:
+    columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
+    return bounds.sweep(
+        runs,
         config.steps if simulates else 0,
         plant.nq,
         plant.nv,
         columns=columns,
-        workers=count,
+        workers=workers,
         local=local,
         keep_trajectories=config.keep_trajectories,
         batch=batch,
     )
-    bounds.check(estimate)
+
+
+def _batch_runner(config: SweepConfig, runner: Runner, *, log: bool = True) -> BatchRunner | None:
+    """The batch form of ``runner`` (:data:`~tsmc_pin.sweep.runs.BATCH_RUNNERS`) if the tasks
+    of ``config`` can go in lockstep batches, else None (and the log says why)."""
+    batch = BATCH_RUNNERS.get(runner)
+    if batch is None:
+        return None
+    refusal = batch_refusal(config)
+    if refusal is not None:
+        if log:
+            logger.info(
+                "sweep %s: running its runs one by one, not in lockstep: %s", config.name, refusal
+            )
+        return None
+    return batch
 
 
 def run_sweep(
@@ -243,25 +277,19 @@ def run_sweep(
     tasks = config.tasks()
     result = SweepResult(config)
     # A unit of work: a lockstep batch of the default runner's tasks, or one task.
-    # (runs.run_simulation: the runner itself, even where this module's name for it is patched)
-    per_task: Runner | None = None if run_one is runs.run_simulation else run_one
-    if per_task is None and (refusal := batch_refusal(config)) is not None:
-        logger.info(
-            "sweep %s: running its runs one by one, not in lockstep: %s", config.name, refusal
-        )
-        per_task = run_simulation
+    batch = _batch_runner(config, run_one)
     if scheduler is not None:
-        backend, stream = "dask", _run_dask(per_task, config, tasks, scheduler, result)
+        backend, stream = "dask", _run_dask(run_one, batch, config, tasks, scheduler, result)
     else:
         count = min(int(workers) if workers else default_workers(), max(1, len(tasks)))
-        units = _units(per_task, config, tasks, count)
+        units = _units(batch, config, tasks, count)
         count = min(count, max(1, len(units)))
         result.workers = count
         if count == 1:
-            stream = (_execute_unit(per_task, config, unit) for unit in units)
+            stream = (_execute_unit(run_one, batch, config, unit) for unit in units)
             backend = "serial"
         else:
-            backend, stream = "processes", _run_pool(per_task, config, units, count)
+            backend, stream = "processes", _run_pool(run_one, batch, config, units, count)
     result.backend = backend
     bar = None
     if progress:
@@ -312,12 +340,18 @@ def _finish(result: SweepResult, started: float, bar: Any) -> SweepResult:
 
 
 def _units(
-    runner: Runner | None, config: SweepConfig, tasks: list[SweepTask], workers: int
+    batch: BatchRunner | None,
+    config: SweepConfig,
+    tasks: list[SweepTask],
+    workers: int,
+    *,
+    local: bool = True,
 ) -> list[list[SweepTask]]:
-    """The units of work: lockstep batches (``runner`` None), else one task each."""
-    if runner is not None:
+    """The units of work: batches for ``batch`` (:func:`batch_count`), else one task each."""
+    if batch is None:
         return [[task] for task in tasks]
-    count = batch_count(config, len(tasks), workers, base_run(config).model.nv)
+    model = base_run(config).model
+    count = batch_count(config, len(tasks), workers, model, local=local)
     units = _batches(tasks, count)
     logger.info(
         "sweep %s: %d runs in %d lockstep batches of up to %d",
@@ -330,7 +364,11 @@ def _units(
 
 
 def _run_pool(
-    runner: Runner | None, config: SweepConfig, units: list[list[SweepTask]], workers: int
+    runner: Runner,
+    batch: BatchRunner | None,
+    config: SweepConfig,
+    units: list[list[SweepTask]],
+    workers: int,
 ) -> Iterator[list[tuple[int, RunOutput]]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -343,7 +381,7 @@ def _run_pool(
     )
     finished = False
     try:
-        futures = [pool.submit(_execute_unit, runner, config, unit) for unit in units]
+        futures = [pool.submit(_execute_unit, runner, batch, config, unit) for unit in units]
         for future in as_completed(futures):
             yield future.result()
         finished = True
@@ -389,7 +427,8 @@ def _stop_pool(pool: Any) -> None:
 
 
 def _run_dask(
-    runner: Runner | None,
+    runner: Runner,
+    batch: BatchRunner | None,
     config: SweepConfig,
     tasks: list[SweepTask],
     scheduler: Any,
@@ -412,10 +451,11 @@ def _run_dask(
         client = scheduler
     try:
         result.workers = max(1, sum(client.nthreads().values()))
-        check_size(config, result.workers, local=False, runner=runner or run_simulation)
-        units = _units(runner, config, tasks, result.workers)
+        check_size(config, result.workers, local=False, runner=runner)
+        units = _units(batch, config, tasks, result.workers, local=False)
+        count = len(units)
         futures = client.map(
-            _execute_unit, [runner] * len(units), [config] * len(units), units, pure=False
+            _execute_unit, [runner] * count, [batch] * count, [config] * count, units, pure=False
         )
         try:
             for _, value in as_completed(futures, with_results=True):

@@ -248,6 +248,14 @@ def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int
     ]
 
 
+BatchRunner = Callable[[SweepConfig, Sequence[SweepTask]], list[tuple[int, RunOutput]]]
+
+#: Runners that have a batch form, ``batch(config, tasks) -> [(run, output)]`` giving the same
+#: outputs as the runner on each task: :func:`~tsmc_pin.sweep.run_sweep` sends their tasks
+#: in batches (a runner not listed, a wrapper of one included, gets one task at a time).
+BATCH_RUNNERS: dict[Runner, BatchRunner] = {}
+
+
 def _sample(config: SweepConfig, base: Run, task: SweepTask, uncertainty: Draw) -> BatchSample:
     """The :class:`BatchSample` of ``task``: what :func:`task_run` changes in the base run."""
     controller = None
@@ -339,3 +347,6 @@ def _tool_errors(result: Any) -> dict[str, float | None]:
 
 def _names(names: Sequence[str], count: int, prefix: str) -> list[str]:
     return list(names) if len(names) == count else [f"{prefix}{i + 1}" for i in range(count)]
+
+
+BATCH_RUNNERS[run_simulation] = run_batch
