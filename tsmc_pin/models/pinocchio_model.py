@@ -19,10 +19,12 @@ from .mimic import MIMIC, MimicCoupling, crba_forward_dynamics, has_mimic
 
 logger = logging.getLogger(__name__)
 
-#: The convention of every ABA call (``forward_dynamics``, the simulator's plant, the lockstep
-#: batch): ``WORLD`` does 11-12 % less work per call than Pinocchio's default ``LOCAL`` and is
-#: the one ``pin.abaInParallel`` uses, so a batch on a shared plant computes the same numbers
-#: as a single run. The two differ by rounding only (~1e-15 relative; docs/performance.md).
+#: The convention of the simulator's ABA calls (the plant of one run and of a lockstep batch):
+#: ``WORLD`` does 11-12 % less work per call than Pinocchio's default ``LOCAL`` and is the one
+#: ``pin.abaInParallel`` uses, so a batch on a shared plant computes the same numbers as a
+#: single run. The two differ by rounding only (~1e-15 relative; docs/performance.md).
+#: :meth:`PinocchioModel.forward_dynamics` keeps ``LOCAL``, whose rounding does not grow with
+#: the bodies' distance from the origin (``verify`` checks it with tight tolerances).
 ABA_CONVENTION = pin.Convention.WORLD
 
 
@@ -31,8 +33,8 @@ class PinocchioModel(DynamicsModel):
 
     ``mass_matrix`` is CRBA, ``nonlinear_effects`` and ``gravity`` are RNEA (Pinocchio's
     ``nonLinearEffects`` and ``computeGeneralizedGravity``), ``coriolis_matrix`` is
-    ``computeCoriolisMatrix`` and ``forward_dynamics`` is ABA in the world convention
-    (:data:`ABA_CONVENTION`). Each method calls one algorithm
+    ``computeCoriolisMatrix`` and ``forward_dynamics`` is ABA (the simulator's plant calls it in
+    the world convention, :data:`ABA_CONVENTION`). Each method calls one algorithm
     (``coriolis`` two) on a private :class:`pinocchio.Data`, so a model is not thread-safe:
     give each thread its own copy (:meth:`copy`).
 
