@@ -36,12 +36,12 @@ samples were batched or on the number of workers):
 
 What runs in lockstep (:func:`lockstep_refusal` says why anything else does not): a
 :class:`~tsmc_pin.PinocchioModel` plant of revolute and prismatic joints (``nq == nv``),
-RK4 or semi-implicit Euler with the torque held over the step, a controller with a law on
-rows (TSMC, discontinuous TSMC, computed torque) on a model with inverse dynamics on rows
-(Pinocchio, the corrected closed form). Anything else -- control re-evaluated at every RK4
-stage (``control="continuous"``), continuous joints, another engine as the plant, a custom
-controller -- is simulated sample by sample with :func:`~tsmc_pin.simulation.run` by the
-same call, with the same outcome.
+RK4 or semi-implicit Euler, the torque held over the step or re-evaluated at every RK4 stage
+(``control="continuous"``), a controller with a law on rows (TSMC, discontinuous TSMC,
+computed torque) on a model with inverse dynamics on rows (Pinocchio, the corrected closed
+form). Anything else -- continuous joints, another engine as the plant, a custom controller
+-- is simulated sample by sample with :func:`~tsmc_pin.simulation.run` by the same call, with
+the same outcome. A sweep's runs go through :func:`tsmc_pin.sweep.runs.run_batch`.
 """
 
 from __future__ import annotations
