@@ -8,9 +8,11 @@ from __future__ import annotations
 import json
 import logging
 import math
+from pathlib import Path
 
 import pytest
 
+import tsmc_pin as tp
 from tsmc_pin import PAPER_URDF, PinocchioModel, bounds
 from tsmc_pin.cli import main
 from tsmc_pin.errors import ParameterError
@@ -26,6 +28,8 @@ from tsmc_pin.sweep import (
 from tsmc_pin.sweep.execution import batch_count
 from tsmc_pin.sweep.runs import BATCH_RUNNERS, run_batch
 from tsmc_pin.testing.arms import ur_like_urdf
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def one_by_one(config: SweepConfig, task: SweepTask):
@@ -241,3 +245,32 @@ def test_progress_advances_per_batch(monkeypatch):
     run_sweep(config, workers=1, progress=True)
     # 5 runs in batches of at most 2: 1, 2 and 2
     assert updates == [("total", 5), ("update", 1), ("update", 2), ("update", 2), ("close", None)]
+
+
+def test_a_point_to_point_sweep_on_a_7_dof_arm_in_lockstep(caplog):
+    panda = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like.urdf"
+    reference = {
+        "kind": "point-to-point",
+        "start": [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8],
+        "target": [0.8, 0.3, -0.5, -1.5, 0.6, 1.2, -0.4],
+    }
+    config = SweepConfig(
+        urdf=str(panda), reference=reference, samples=3, seed=4, duration=0.2,
+        disturbance=(0.0, 0.5),
+    )  # fmt: skip
+    with caplog.at_level(logging.INFO, logger="tsmc_pin.sweep"):
+        batched = run_sweep(config, workers=1)
+    assert "4 runs in 1 lockstep batches" in caplog.text
+    _same(batched, run_sweep(config, workers=1, runner=one_by_one))
+
+
+def test_a_task_space_sweep_runs_one_by_one_and_says_why(caplog):
+    config = SweepConfig.from_toml(EXAMPLES / "panda_like_task_space_sweep.toml")
+    config = config.replace(samples=1, duration=0.1)
+    with caplog.at_level(logging.INFO, logger="tsmc_pin.sweep"):
+        result = run_sweep(config, workers=1)
+    assert "not in lockstep: a task-space reference: its rows need each run's tool path" in (
+        caplog.text
+    )
+    assert all("tool_position_iae" in row for row in result.rows + result.nominal)
+    _same(result, run_sweep(config, workers=1, runner=one_by_one))
