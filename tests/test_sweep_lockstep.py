@@ -274,3 +274,28 @@ def test_a_task_space_sweep_runs_one_by_one_and_says_why(caplog):
     )
     assert all("tool_position_iae" in row for row in result.rows + result.nominal)
     _same(result, run_sweep(config, workers=1, runner=one_by_one))
+
+
+def test_an_arm_with_mimic_joints_runs_one_by_one_and_says_why(tmp_path, caplog):
+    link = (
+        '<link name="{}"><inertial><origin xyz="0.1 0 0"/><mass value="1"/>'
+        '<inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>'
+    )
+    joint = (
+        '<joint name="{}" type="revolute"><parent link="{}"/><child link="{}"/>'
+        '<origin xyz="0 0.3 0"/><axis xyz="0 0 1"/>'
+        '<limit lower="-3" upper="3" effort="100" velocity="10"/>{}</joint>'
+    )
+    urdf = tmp_path / "mimic.urdf"
+    urdf.write_text(
+        '<robot name="mimic"><link name="base"/>'
+        + link.format("l1") + link.format("l2") + link.format("l3")
+        + joint.format("j1", "base", "l1", "") + joint.format("j2", "l1", "l2", "")
+        + joint.format("j3", "l2", "l3", '<mimic joint="j2"/>')
+        + "</robot>"
+    )  # fmt: skip
+    config = SweepConfig(urdf=str(urdf), samples=2, seed=1, duration=0.05, amplitude=0.1)
+    with caplog.at_level(logging.INFO, logger="tsmc_pin.sweep"):
+        result = run_sweep(config, workers=1)
+    assert "not in lockstep: the arm has mimic joints" in caplog.text
+    _same(result, run_sweep(config, workers=1, runner=one_by_one))

@@ -39,9 +39,10 @@ What runs in lockstep (:func:`lockstep_refusal` says why anything else does not)
 RK4 or semi-implicit Euler, the torque held over the step or re-evaluated at every RK4 stage
 (``control="continuous"``), a controller with a law on rows (TSMC, discontinuous TSMC,
 computed torque) on a model with inverse dynamics on rows (Pinocchio, the corrected closed
-form). Anything else -- continuous joints, another engine as the plant, a custom controller
--- is simulated sample by sample with :func:`~tsmc_pin.simulation.run` by the same call, with
-the same outcome. A sweep's runs go through :func:`tsmc_pin.sweep.runs.run_batch`.
+form). Anything else -- continuous joints, mimic joints, another engine as the plant, a
+custom controller -- is simulated sample by sample with :func:`~tsmc_pin.simulation.run` by
+the same call, with the same outcome. A sweep's runs go through
+:func:`tsmc_pin.sweep.runs.run_batch`.
 """
 
 from __future__ import annotations
@@ -256,6 +257,8 @@ def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) ->
         return f"the plant is a {type(plant).__name__}, not a PinocchioModel"
     if plant.nq != plant.nv:
         return "the arm has continuous joints (nq != nv)"
+    if plant.mimic is not None:
+        return "the arm has mimic joints (Pinocchio's ABA refuses them)"
     if options.integrator not in _STEPPERS:
         return f"no lockstep stepper for the integrator {options.integrator!r}"
     if not isinstance(controller, InverseDynamicsController):
