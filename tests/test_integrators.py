@@ -8,7 +8,12 @@ import pytest
 import tsmc_pin as tp
 from tsmc_pin.models.base import bind_forward
 from tsmc_pin.simulation import ModelPlant, Plant, SimulationOptions
-from tsmc_pin.simulation.integrators import INTEGRATOR_CLASSES, RK4, SemiImplicitEuler
+from tsmc_pin.simulation.integrators import (
+    INTEGRATOR_CLASSES,
+    RK4,
+    BogackiShampine,
+    SemiImplicitEuler,
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +39,9 @@ def _state(model, rng):
     return np.concatenate([q, rng.uniform(-2, 2, model.nv)])
 
 
-@pytest.mark.parametrize("integrator", [RK4(), SemiImplicitEuler()], ids=lambda i: i.name)
+@pytest.mark.parametrize(
+    "integrator", [RK4(), SemiImplicitEuler(), BogackiShampine()], ids=lambda i: i.name
+)
 def test_held_and_controlled_steps_agree_bit_for_bit(arm, integrator):
     rng = np.random.default_rng(5)
     for _ in range(20):
@@ -82,7 +89,50 @@ def test_rk4_uses_the_input_of_each_fraction_of_the_step(arm):
     np.testing.assert_array_equal(out, out_held)
 
 
-@pytest.mark.parametrize(("integrator", "order"), [(RK4(), 4), (SemiImplicitEuler(), 1)])
+def test_ode3_uses_the_input_of_each_fraction_and_its_tableau(arm):
+    """Stages at 0, h/2, 3h/4 and x' = x + h (2/9 k1 + 1/3 k2 + 4/9 k3), written out here."""
+    rng = np.random.default_rng(9)
+    x0 = _state(arm, rng)
+    inputs = [rng.uniform(-5, 5, arm.nv) for _ in BogackiShampine.fractions]
+    seen = []
+    stepper = _stepper(arm, BogackiShampine())
+    stepper.x[:] = x0
+    out = np.empty_like(x0)
+
+    def control(j, q, v):
+        seen.append(j)
+        return inputs[j]
+
+    stepper.controlled(out, control)
+    assert seen == [0, 1, 2]
+    h, n = 1e-3, arm.nv
+
+    def f(x, u):
+        return np.concatenate([x[n:], arm.forward_dynamics(x[:n], x[n:], u)])
+
+    k1 = f(x0, inputs[0])
+    k2 = f(x0 + 0.5 * h * k1, inputs[1])
+    k3 = f(x0 + 0.75 * h * k2, inputs[2])
+    expected = x0 + h * (2 / 9 * k1 + 1 / 3 * k2 + 4 / 9 * k3)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-13)
+
+
+def test_ode3_on_vectors_equals_ode3_on_the_group_of_the_same_arm(arm):
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        x0, u = _state(arm, rng), rng.uniform(-5, 5, arm.nv)
+        vector = _stepper(arm, BogackiShampine())
+        group = _stepper(arm, BogackiShampine(), group=True)
+        vector.x[:] = group.x[:] = x0
+        a, b = np.empty_like(x0), np.empty_like(x0)
+        vector.step(a, u)
+        group.step(b, u)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-15 * max(1.0, np.max(np.abs(a))))
+
+
+@pytest.mark.parametrize(
+    ("integrator", "order"), [(RK4(), 4), (SemiImplicitEuler(), 1), (BogackiShampine(), 3)]
+)
 def test_global_error_shrinks_with_the_integrators_order(arm, integrator, order):
     rng = np.random.default_rng(8)
     x0, u = _state(arm, rng), np.array([1.0, -0.5, 0.2])
@@ -156,4 +206,4 @@ def test_another_engine_plugs_in_as_a_plant(arm):
     assert result.metadata["loop"].startswith("lean")
     assert np.max(np.abs(result.e[-100:])) < 1e-2
     assert 0 < np.max(np.abs(result.q - reference.q)) < 1e-2  # another integrator, close
-    assert set(INTEGRATOR_CLASSES) == {"rk4", "euler"}
+    assert set(INTEGRATOR_CLASSES) == {"rk4", "euler", "ode3"}

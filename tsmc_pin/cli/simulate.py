@@ -18,6 +18,7 @@ from ..outputs import Output, describe
 from ..plots import figure_paths, plot_result
 from ..result import Result
 from ..scenario import Run, Scenario, load_scenario, renamed
+from ..simulation import INTEGRATORS
 from ..viz import check_replay
 from ._common import (
     add_gain_arguments,
@@ -94,9 +95,10 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--integrator",
-        choices=("rk4", "euler"),
+        choices=INTEGRATORS,
         default="rk4",
-        help="plant integrator (default: rk4)",
+        help="plant integrator: rk4 (default), euler (semi-implicit) or ode3 (Bogacki-Shampine, "
+        "Simulink's ode3)",
     )
     parser.add_argument(
         "--mass-scale",

@@ -75,7 +75,7 @@ class PaperScenario:
         seed: Seed of the noise.
         law: ``"derived"`` or ``"printed"`` form of the |ė| term.
         controller: ``"tsmc"`` (eq. 16), ``"tsmc-discontinuous"`` (eq. 14) or ``"ctc"``.
-        integrator: ``"rk4"`` or ``"euler"``.
+        integrator: ``"rk4"``, ``"euler"`` or ``"ode3"``.
         control: ``"zoh"`` (digital control held over each step) or ``"continuous"``
             (re-evaluated at every RK4 stage, like a continuous Simulink block).
         gains: Gains replacing the defaults of ``controller`` (name -> value).
@@ -285,6 +285,12 @@ SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
         "control re-evaluated at every RK4 stage (continuous block)",
         {"control": "continuous"},
     ),
+    ("integrator", "Bogacki-Shampine (Simulink's ode3), torque held", {"integrator": "ode3"}),
+    (
+        "integrator",
+        "ode3, control re-evaluated at every stage",
+        {"integrator": "ode3", "control": "continuous"},
+    ),
     ("combination", "q0 = 0.2, v0 = 0, 5 s (closest natural match)", {"q0": 0.2, "duration": 5.0}),
     ("noise", "noise seed 1", {"seed": 1}),
     ("noise", "no noise", {"noise": 0.0}),
@@ -303,6 +309,11 @@ SENSITIVITY_VARIANTS: tuple[tuple[str, str, dict[str, Any]], ...] = (
         "spread",
         "per-stage control, nominal plant, q0 = 0.1389 at rest (fit of the mean)",
         {"control": "continuous", "mass_scale": 1.0, "q0": 0.1389},
+    ),
+    (
+        "spread",
+        "ode3, per-stage control, nominal plant",
+        {"integrator": "ode3", "control": "continuous", "mass_scale": 1.0},
     ),
     (
         "spread",

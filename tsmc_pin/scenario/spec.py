@@ -104,7 +104,7 @@ class Scenario:
         reference_limits: ``"refuse"`` or ``"clip"`` a reference that leaves the joint limits.
         duration: Simulated time in [s]; None: the preset's.
         dt: Step and control period in [s].
-        integrator: ``"rk4"`` or ``"euler"``.
+        integrator: ``"rk4"``, ``"euler"`` or ``"ode3"``.
         control: ``"zoh"`` (held over each step, as on a robot) or ``"continuous"``.
         torque_limits: ``"urdf"`` (the description's efforts), a number, one per joint, or None.
         torque_check: With torque limits, a reference whose inverse dynamics needs more is

@@ -116,7 +116,8 @@ def simulate(
         disturbance: ``d(t) -> (nv,)`` external torque in [N m] added to the plant's input.
         torque_limits: Largest |tau| per joint in [N m]; the torque is clipped to it and the
             share of clipped steps is recorded in the metadata.
-        integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit).
+        integrator: ``"rk4"`` (default), ``"euler"`` (semi-implicit) or ``"ode3"``
+            (Bogacki-Shampine, Simulink's ode3).
         progress: Show a tqdm progress bar on stderr: True, or a number of seconds after which
             to show it (so short runs show none).
         control: ``"zoh"`` (default): the torque is computed once per step and held.

@@ -244,9 +244,54 @@ class SemiImplicitEuler(Integrator):
         return Stepper(x, step, run)
 
 
+class BogackiShampine(Integrator):
+    """Bogacki-Shampine's third-order Runge-Kutta at a fixed step, Simulink's ``ode3``: three
+    forward-dynamics calls a step at ``0, h/2, 3h/4``,
+    ``x' = x + h (2/9 k1 + 1/3 k2 + 4/9 k3)`` (the embedded second-order estimate that the
+    variable-step ``ode23`` uses to choose its step is not needed at a fixed step)."""
+
+    name = "ode3"
+    fractions = (0.0, 0.5, 0.75)
+    stages = 3
+    summary = "Bogacki-Shampine 3, Simulink's ode3 (three dynamics calls a step)"
+
+    def stepper(
+        self, forward: Forward, dt: float, nq: int, nv: int, integrate: Integrate | None = None
+    ) -> Stepper:
+        x = np.zeros(nq + nv)
+        q, v = x[:nq], x[nq:]
+        advance = np.add if integrate is None else integrate
+        slopes = np.zeros((3, 2 * nv))  # k_i = (v_i, a_i)
+        (v1, a1), (v2, a2), (v3, a3) = ((row[:nv], row[nv:]) for row in slopes)
+        weights = dt * np.array([2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0])
+        slope = np.empty(2 * nv)
+        h2, h34 = 0.5 * dt, 0.75 * dt
+        aba, model, data, option = forward
+
+        def run(x_next: FloatArray, control: StageControl) -> None:
+            v1[...] = v
+            a1[...] = aba(model, data, q, v, control(0, q, v), option)
+            q2, v2[...] = advance(q, h2 * v1), v + h2 * a1
+            a2[...] = aba(model, data, q2, v2, control(1, q2, v2), option)
+            q3, v3[...] = advance(q, h34 * v2), v + h34 * a2
+            a3[...] = aba(model, data, q3, v3, control(2, q3, v3), option)
+            np.dot(weights, slopes, slope)
+            x_next[:nq] = advance(q, slope[:nv])
+            x_next[nq:] = v + slope[nv:]
+            x[...] = x_next
+
+        def step(
+            x_next: FloatArray, u1: FloatArray, u2: FloatArray | None = None, u3: Any = None
+        ) -> None:
+            held = (u1, u1, u1) if u2 is None else (u1, u2, u3)
+            run(x_next, lambda j, q_, v_: held[j])
+
+        return Stepper(x, step, run)
+
+
 #: The integrators by name.
 INTEGRATOR_CLASSES: dict[str, type[Integrator]] = {
-    cls.name: cls for cls in (RK4, SemiImplicitEuler)
+    cls.name: cls for cls in (RK4, SemiImplicitEuler, BogackiShampine)
 }
 #: Their names, in the order help texts list them.
 INTEGRATORS: tuple[str, ...] = tuple(INTEGRATOR_CLASSES)

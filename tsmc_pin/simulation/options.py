@@ -16,7 +16,7 @@ from .integrators import INTEGRATOR_CLASSES, INTEGRATORS, Integrator
 
 logger = logging.getLogger(__name__)
 
-IntegratorName = Literal["rk4", "euler"]
+IntegratorName = Literal["rk4", "euler", "ode3"]
 Control = Literal["zoh", "continuous"]
 #: How the control is applied within a step: held (zero-order hold) or re-evaluated per stage.
 CONTROLS: tuple[str, ...] = ("zoh", "continuous")
@@ -52,7 +52,7 @@ class SimulationOptions:
     Attributes:
         duration: Simulated time in [s]; rounded to a whole number of steps.
         dt: Fixed step in [s] (the control period).
-        integrator: ``"rk4"`` or ``"euler"`` (semi-implicit).
+        integrator: ``"rk4"``, ``"euler"`` (semi-implicit) or ``"ode3"`` (Bogacki-Shampine).
         control: ``"zoh"`` (the torque held over each step) or ``"continuous"`` (re-evaluated
             at every stage of the integrator).
         noise: Half-width of the uniform measurement noise on q and q̇, scalar or per joint.
