@@ -49,6 +49,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "urdf": ("urdf", schema.PATH),
         "package_dirs": ("package_dirs", schema.PATHS),
         "xacro_args": ("xacro_args", schema.NAMED_VALUES),
+        "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
         "controller_model": ("controller_model", schema.STRING),
         "scale_inertia": ("scale_inertia", schema.BOOLEAN),
     },
@@ -131,6 +132,8 @@ class SweepConfig:
         urdf: URDF of the arm, or None for the paper's 3-DOF arm.
         package_dirs: Folders holding the packages of ``package://`` URIs.
         xacro_args: A xacro file's ``<xacro:arg>`` values, name -> value (``NAME:=VALUE``).
+        locked_joints: Joints held fixed in every run (a gripper's fingers), name -> position
+            in [rad] or [m]; a mimic joint of a locked joint follows it.
         controller: A registered controller (:data:`tsmc_pin.controllers.CONTROLLERS`:
             ``"tsmc"``, ``"tsmc-discontinuous"``, ``"ctc"``).
         controller_model: ``"pinocchio"`` (any arm) or ``"closed-form"`` (eq. 19; paper arm only)
@@ -181,6 +184,7 @@ class SweepConfig:
     urdf: str | None = None
     package_dirs: tuple[str, ...] = ()
     xacro_args: Mapping[str, str] = field(default_factory=dict)
+    locked_joints: Mapping[str, float] = field(default_factory=dict)
     controller: str = "tsmc"
     controller_model: str = "pinocchio"
     law: str = "derived"
@@ -293,6 +297,7 @@ class SweepConfig:
             urdf=self.urdf,
             package_dirs=self.package_dirs,
             xacro_args=self.xacro_args,
+            locked_joints=dict(self.locked_joints),
             controller=self.controller,
             law=self.law,
             gains=dict(self.gains),  # unset: the preset's (paper or arm defaults)
@@ -406,7 +411,8 @@ class SweepConfig:
         """Read a configuration from a TOML file.
 
         The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size),
-        ``[model]`` (urdf, package_dirs, xacro_args, controller_model, scale_inertia),
+        ``[model]`` (urdf, package_dirs, xacro_args, locked_joints, controller_model,
+        scale_inertia),
         ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
