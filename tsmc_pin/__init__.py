@@ -66,7 +66,7 @@ from .scenario import (
     mass_scales,
     torque_limits_from_urdf,
 )
-from .simulation import simulate
+from .simulation import MujocoOptions, MujocoPlant, simulate
 from .sweep import SweepConfig, SweepInterrupted, SweepResult, run_sweep
 from .viz import (
     ArmScene,
@@ -98,6 +98,8 @@ __all__ = [
     "MeshError",
     "MeshcatServer",
     "ModelError",
+    "MujocoOptions",
+    "MujocoPlant",
     "OutputError",
     "PaperModel",
     "PaperParameters",

@@ -49,6 +49,7 @@ from ..result import Result
 from .inputs import Disturbance, Reference, RunInputs
 from .integrators import INTEGRATORS, Stepper
 from .loops import run_general, run_lean
+from .mujoco_plant import MujocoOptions, MujocoPlant  # imports no mujoco (declares its schemes)
 from .options import (
     CONTROLS,
     DIVERGENCE_LIMIT,
@@ -70,6 +71,8 @@ __all__ = [
     "MAX_NOISE",
     "MAX_STEPS",
     "ModelPlant",
+    "MujocoOptions",
+    "MujocoPlant",
     "Plant",
     "SimulationOptions",
     "Stepper",

@@ -289,9 +289,55 @@ class BogackiShampine(Integrator):
         return Stepper(x, step, run)
 
 
-#: The integrators by name.
+#: tsmc_pin's own integrators by name (those a :class:`~tsmc_pin.simulation.ModelPlant` runs).
 INTEGRATOR_CLASSES: dict[str, type[Integrator]] = {
     cls.name: cls for cls in (RK4, SemiImplicitEuler, BogackiShampine)
 }
 #: Their names, in the order help texts list them.
 INTEGRATORS: tuple[str, ...] = tuple(INTEGRATOR_CLASSES)
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """An integration scheme as the options and the loop see it, whichever plant runs it.
+
+    Attributes:
+        name: Name in options, files and the command line.
+        fractions: Where in the step its stages sample the input, as fractions of ``h``.
+        stages: Dynamics evaluations a step (more than one: the control can be re-evaluated
+            within the step, ``control="continuous"``).
+        summary: One line for help texts.
+        plants: Which plant offers it, for the hint of a plant that does not.
+    """
+
+    name: str
+    fractions: tuple[float, ...]
+    stages: int
+    summary: str
+    plants: str = "Pinocchio plant"
+
+
+#: Every integrator name a plant may offer: tsmc_pin's own first, then those that another
+#: engine's plant runs itself, declared by its module with :func:`declare_scheme` (the MuJoCo
+#: plant's implicit schemes). A plant lists the ones it offers in ``Plant.integrators`` (the
+#: Pinocchio plant all of tsmc_pin's; the MuJoCo plant RK4, Euler and its own).
+SCHEMES: dict[str, Scheme] = {
+    cls.name: Scheme(cls.name, cls.fractions, cls.stages, cls.summary)
+    for cls in INTEGRATOR_CLASSES.values()
+}
+
+
+def declare_scheme(scheme: Scheme) -> None:
+    """Make an engine's own integrator a valid ``SimulationOptions.integrator``.
+
+    Declaring a name again is allowed when it describes the same scheme.
+
+    Raises:
+        ValueError: If the name is taken by a scheme that samples its inputs elsewhere.
+    """
+    existing = SCHEMES.get(scheme.name)
+    if existing is not None:
+        if (existing.fractions, existing.stages) != (scheme.fractions, scheme.stages):
+            raise ValueError(f"integrator {scheme.name!r} is already a different scheme")
+        return
+    SCHEMES[scheme.name] = scheme

@@ -12,11 +12,12 @@ from .. import bounds
 from .._validation import as_finite, as_seed
 from ..errors import ParameterError
 from ..models.base import FloatArray
-from .integrators import INTEGRATOR_CLASSES, INTEGRATORS, Integrator
+from .integrators import INTEGRATOR_CLASSES, INTEGRATORS, SCHEMES, Integrator
 
 logger = logging.getLogger(__name__)
 
-IntegratorName = Literal["rk4", "euler", "ode3"]
+#: tsmc_pin's integrators, and MuJoCo's implicit ones (a MuJoCo plant only; see ``SCHEMES``).
+IntegratorName = Literal["rk4", "euler", "ode3", "implicit", "implicitfast"]
 Control = Literal["zoh", "continuous"]
 #: How the control is applied within a step: held (zero-order hold) or re-evaluated per stage.
 CONTROLS: tuple[str, ...] = ("zoh", "continuous")
@@ -52,7 +53,10 @@ class SimulationOptions:
     Attributes:
         duration: Simulated time in [s]; rounded to a whole number of steps.
         dt: Fixed step in [s] (the control period).
-        integrator: ``"rk4"``, ``"euler"`` (semi-implicit) or ``"ode3"`` (Bogacki-Shampine).
+        integrator: ``"rk4"``, ``"euler"`` (semi-implicit) or ``"ode3"`` (Bogacki-Shampine),
+            tsmc_pin's, or a scheme an engine's plant runs itself
+            (:data:`~.integrators.SCHEMES`: MuJoCo's ``"implicit"`` and ``"implicitfast"``);
+            the plant refuses one it does not offer.
         control: ``"zoh"`` (the torque held over each step) or ``"continuous"`` (re-evaluated
             at every stage of the integrator).
         noise: Half-width of the uniform measurement noise on q and q̇, scalar or per joint.
@@ -77,8 +81,8 @@ class SimulationOptions:
     v0: Vector | None = None
 
     def __post_init__(self) -> None:
-        if self.integrator not in INTEGRATORS:
-            raise ParameterError("integrator", self.integrator, " or ".join(map(repr, INTEGRATORS)))
+        if self.integrator not in SCHEMES:
+            raise ParameterError("integrator", self.integrator, " or ".join(map(repr, SCHEMES)))
         if self.control not in CONTROLS:
             raise ParameterError("control", self.control, " or ".join(map(repr, CONTROLS)))
         duration, dt, _ = _steps(self.duration, self.dt)
@@ -101,12 +105,24 @@ class SimulationOptions:
 
     @property
     def integrator_class(self) -> type[Integrator]:
+        """tsmc_pin's implementation of :attr:`integrator`.
+
+        Raises:
+            ParameterError: For a scheme only another engine's plant runs.
+        """
+        if self.integrator not in INTEGRATOR_CLASSES:
+            raise ParameterError(
+                "integrator",
+                self.integrator,
+                " or ".join(map(repr, INTEGRATORS)),
+                hint=f"{self.integrator!r} is offered by the {SCHEMES[self.integrator].plants}",
+            )
         return INTEGRATOR_CLASSES[self.integrator]
 
     @property
     def continuous(self) -> bool:
         """Whether the control is re-evaluated within the step (an integrator with stages)."""
-        return self.control == "continuous" and self.integrator_class.stages > 1
+        return self.control == "continuous" and SCHEMES[self.integrator].stages > 1
 
     def warn_if_rounded(self) -> None:
         """Log a warning when ``duration`` is not a whole number of steps."""

@@ -16,7 +16,7 @@ from typing import Any
 
 from ..errors import ModelError, ParameterError
 from ..models.base import DynamicsModel, bind_forward
-from .integrators import INTEGRATOR_CLASSES, Stepper
+from .integrators import INTEGRATOR_CLASSES, SCHEMES, Stepper
 from .options import SimulationOptions
 
 
@@ -34,7 +34,7 @@ class Plant(ABC):
 
     def fractions(self, options: SimulationOptions) -> tuple[float, ...]:
         """Where in each step the stages sample their input (fractions of ``dt``)."""
-        return INTEGRATOR_CLASSES[options.integrator].fractions
+        return SCHEMES[options.integrator].fractions
 
     def check(self, options: SimulationOptions) -> None:
         """Refuse options the plant cannot honour.
@@ -43,8 +43,12 @@ class Plant(ABC):
             ParameterError: For an integrator the plant does not offer.
         """
         if options.integrator not in self.integrators:
+            scheme = SCHEMES[options.integrator]
             raise ParameterError(
-                "integrator", options.integrator, " or ".join(map(repr, self.integrators))
+                "integrator",
+                options.integrator,
+                " or ".join(map(repr, self.integrators)),
+                hint=f"{options.integrator!r} is offered by the {scheme.plants}",
             )
 
     @abstractmethod

@@ -1,0 +1,417 @@
+"""MuJoCo models of tsmc_pin arms, and Pinocchio models of MuJoCo ones.
+
+Two directions, so that one parser reads a description and the other engine gets the same
+numbers:
+
+* :func:`spec_from_pinocchio` writes an :class:`Any` from a :class:`pinocchio.Model`
+  (what tsmc_pin loaded from a URDF or xacro: locked and mimic joints folded, fixed links
+  merged, masses scaled): one MuJoCo body per Pinocchio joint, at the joint's placement in
+  its parent, with the joint's axis and the inertia Pinocchio attached to it.
+  :func:`add_collision_geometry` adds the description's ``<collision>`` shapes, attached
+  through Pinocchio's body frames, when contacts are asked for.
+* :func:`pinocchio_from_mujoco` writes a :class:`pinocchio.Model` from a compiled
+  :class:`Any` (an MJCF file: MuJoCo has then resolved its defaults, inertias
+  from geometry, fused bodies and frames).
+
+:mod:`mujoco` is imported by the functions that use it (:func:`_mujoco`), not with this
+module, so that ``import tsmc_pin`` does not need it.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..descriptions import check_urdf_file
+from ..errors import ModelError, UrdfError
+from ..models.pinocchio_model import PinocchioModel
+
+logger = logging.getLogger(__name__)
+
+#: The floor on the mass [kg] and principal inertias [kg m^2] of a moving body: MuJoCo refuses
+#: a moving body below ``mjMINVAL`` (1e-15) even when its subtree has mass, Pinocchio does not
+#: (a massless intermediate link, a point mass). Changes M by about 1e-15.
+TINY_INERTIA = 2e-15
+#: Largest collision mesh file read, in bytes.
+MAX_MESH_BYTES = 64 * 1024 * 1024
+#: Mesh formats MuJoCo reads itself; others (COLLADA, ...) are converted to STL with trimesh.
+MUJOCO_MESH_FORMATS = frozenset({".stl", ".obj", ".msh"})
+
+
+def _mujoco() -> Any:
+    """The :mod:`mujoco` module (the optional extra; the plant checks it is importable)."""
+    import mujoco
+
+    return mujoco
+
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+def joint_kind(joint: Any) -> tuple[str, np.ndarray, bool]:
+    """``(kind, axis, unbounded)`` of a one-DOF Pinocchio joint model.
+
+    ``kind`` is ``"hinge"`` or ``"slide"``, ``axis`` the axis in the joint frame and
+    ``unbounded`` True for a continuous joint (``q = (cos, sin)``).
+
+    Raises:
+        ModelError: For a joint MuJoCo has no hinge or slide for.
+    """
+    short = joint.shortname()
+    if short in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+        return "hinge", np.array(joint.extract().axis, dtype=float), "Unbounded" in short
+    if short == "JointModelPrismaticUnaligned":
+        return "slide", np.array(joint.extract().axis, dtype=float), False
+    for prefix, kind, unbounded in (
+        ("JointModelRUB", "hinge", True),
+        ("JointModelR", "hinge", False),
+        ("JointModelP", "slide", False),
+    ):
+        letter = short[len(prefix) :]
+        if short.startswith(prefix) and letter in _AXES:
+            return kind, np.array(_AXES[letter]), unbounded
+    raise ModelError(f"joint type {short} has no MuJoCo hinge or slide equivalent")
+
+
+def body_names(model: pin.Model) -> list[str]:
+    """The MuJoCo body name of each Pinocchio joint (index 1..): the link it moves, made
+    unique (``world`` is MuJoCo's)."""
+    taken = {"world"}
+    names = []
+    for index in range(1, model.njoints):
+        name = next(
+            (
+                str(f.name)
+                for f in model.frames
+                if f.parentJoint == index and f.type == pin.FrameType.BODY
+            ),
+            f"body_{model.names[index]}",
+        )
+        unique, count = name, 1
+        while unique in taken:
+            count += 1
+            unique = f"{name}_{count}"
+        taken.add(unique)
+        names.append(unique)
+    return names
+
+
+def _quat(rotation: np.ndarray) -> np.ndarray:
+    mujoco = _mujoco()
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, dtype=float).reshape(-1))
+    return quat
+
+
+def spec_from_pinocchio(model: pin.Model) -> Any:
+    """An MjSpec of a fixed-base Pinocchio model: one body per joint.
+
+    Each body sits at the joint's placement in its parent joint's frame, carries one hinge
+    (revolute or continuous joint, no range) or slide (prismatic) at its origin along the
+    joint's axis, and the inertia Pinocchio attached to the joint (mass, centre of mass,
+    rotational inertia about it), given explicitly: MuJoCo computes nothing from geometry.
+    The armature is Pinocchio's (both engines add it to M); gravity is the model's. Damping,
+    friction, joint ranges and actuators are left out: the plant sets what it is asked to.
+
+    Raises:
+        ModelError: For a joint that is not revolute, continuous or prismatic.
+    """
+    mujoco = _mujoco()
+    spec = mujoco.MjSpec()
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.balanceinertia = False
+    spec.compiler.boundmass = 0.0
+    spec.compiler.boundinertia = 0.0
+    spec.compiler.degree = False
+    spec.modelname = str(model.name) or "arm"
+    spec.option.gravity = np.array(model.gravity.linear, dtype=float)
+    bodies: dict[int, Any] = {0: spec.worldbody}
+    names = body_names(model)
+    for index in range(1, model.njoints):
+        joint = model.joints[index]
+        if joint.nv != 1:
+            raise ModelError(
+                f"joint {model.names[index]!r} has {joint.nv} degrees of freedom; the MuJoCo "
+                "plant takes revolute, continuous and prismatic joints"
+            )
+        kind, axis, _ = joint_kind(joint)
+        placement = model.jointPlacements[index]
+        body = bodies[model.parents[index]].add_body()
+        body.name = names[index - 1]
+        body.pos = np.array(placement.translation, dtype=float)
+        body.quat = _quat(placement.rotation)
+        _set_inertia(body, model.inertias[index])
+        mj_joint = body.add_joint()
+        mj_joint.name = str(model.names[index])
+        mj_joint.type = (
+            mujoco.mjtJoint.mjJNT_HINGE if kind == "hinge" else mujoco.mjtJoint.mjJNT_SLIDE
+        )
+        mj_joint.axis = axis
+        mj_joint.armature = float(model.armature[joint.idx_v])
+        lower = float(model.lowerPositionLimit[joint.idx_q])
+        upper = float(model.upperPositionLimit[joint.idx_q])
+        if joint.nq == 1 and -1e300 < lower < upper < 1e300:
+            mj_joint.range = [lower, upper]
+            mj_joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        else:
+            mj_joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        bodies[index] = body
+    return spec
+
+
+def _set_inertia(body: Any, inertia: pin.Inertia) -> None:
+    """The body's inertia, floored at :data:`TINY_INERTIA` where MuJoCo would refuse it."""
+    body.explicitinertial = True
+    body.mass = max(float(inertia.mass), TINY_INERTIA)
+    body.ipos = np.array(inertia.lever, dtype=float)
+    tensor = np.array(inertia.inertia, dtype=float)  # about the centre of mass, joint axes
+    values, vectors = np.linalg.eigh(tensor)
+    if values.min() < TINY_INERTIA:  # principal axes and moments given directly
+        if np.linalg.det(vectors) < 0:
+            vectors[:, 0] = -vectors[:, 0]
+        body.iquat = _quat(vectors)
+        body.inertia = np.maximum(values, TINY_INERTIA)
+        body.fullinertia = [np.nan, 0, 0, 0, 0, 0]
+    else:
+        i = tensor
+        body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+
+
+def add_collision_geometry(spec: Any, model: PinocchioModel) -> int:
+    """Add the URDF's ``<collision>`` shapes to a spec of :func:`spec_from_pinocchio`.
+
+    The URDF is read again through tsmc_pin's checked reader (its meshes resolved inside the
+    allowed folders). Each link is Pinocchio's body frame of that name: its joint is the
+    MuJoCo body the shape goes on (the world for links welded to the base), its placement
+    composed with the ``<origin>`` places it. Meshes go in from memory (MuJoCo opens no
+    file), converted to STL when MuJoCo cannot read the format; MuJoCo collides their convex
+    hulls. Returns the number of shapes added.
+
+    Raises:
+        ModelError: If the model was not loaded from a URDF file.
+        UrdfError: If the URDF or a mesh is refused, or a shape is not one MuJoCo has.
+    """
+    if model.urdf_path is None:
+        raise ModelError(
+            "contacts need the collision geometry of the description, and this model was "
+            "not loaded from a URDF file"
+        )
+    path, root, meshes = check_urdf_file(
+        model.urdf_path, model.package_dirs, frozenset(model.locked_joints)
+    )
+    pmodel = model.model
+    names = body_names(pmodel)
+    bodies = {0: spec.worldbody}
+    for index in range(1, pmodel.njoints):
+        bodies[index] = spec.body(names[index - 1])
+    assets: dict[tuple[Path, tuple[float, ...]], str] = {}
+    added = 0
+    for link in root.iter("link"):
+        name = str(link.get("name"))
+        if not pmodel.existFrame(name, pin.FrameType.BODY):
+            continue
+        frame = pmodel.frames[pmodel.getFrameId(name, pin.FrameType.BODY)]
+        for number, collision in enumerate(link.findall("collision")):
+            origin = collision.find("origin")
+            xyz, rpy = np.zeros(3), np.zeros(3)
+            if origin is not None:
+                xyz, rpy = _floats(origin, "xyz", "0 0 0"), _floats(origin, "rpy", "0 0 0")
+            place = frame.placement * pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
+            shape = collision.find("geometry")
+            if shape is None or len(shape) == 0:
+                continue
+            element = shape[0]
+            geom = bodies[frame.parentJoint].add_geom()
+            geom.name = f"{name}_collision{number}"
+            geom.pos = np.array(place.translation, dtype=float)
+            geom.quat = _quat(place.rotation)
+            geom.group = 3
+            _set_shape(spec, geom, element, path, meshes, assets, name)
+            added += 1
+    logger.debug("MuJoCo plant: %d collision shapes from %s", added, path)
+    return added
+
+
+def _set_shape(
+    spec: Any,
+    geom: Any,
+    element: Any,
+    path: Path,
+    meshes: dict[str, Path],
+    assets: dict[tuple[Path, tuple[float, ...]], str],
+    link: str,
+) -> None:
+    mujoco = _mujoco()
+
+    def number(key: str) -> float:
+        return float(_floats(element, key, "0")[0])
+
+    tag = element.tag
+    if tag == "box":
+        geom.type = mujoco.mjtGeom.mjGEOM_BOX
+        geom.size = _floats(element, "size", "0 0 0") / 2
+    elif tag in ("cylinder", "capsule"):
+        geom.type = (
+            mujoco.mjtGeom.mjGEOM_CYLINDER if tag == "cylinder" else mujoco.mjtGeom.mjGEOM_CAPSULE
+        )
+        geom.size = [number("radius"), number("length") / 2, 0.0]
+    elif tag == "sphere":
+        geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        geom.size = [number("radius"), 0.0, 0.0]
+    elif tag == "mesh":
+        file = meshes[str(element.get("filename"))]
+        scale = tuple(float(x) for x in _floats(element, "scale", "1 1 1"))
+        key = (file, scale)
+        if key not in assets:
+            asset, data = mesh_asset(file, len(assets))
+            mesh = spec.add_mesh()
+            mesh.name = f"mesh{len(assets)}"
+            mesh.file = asset
+            mesh.scale = np.array(scale)
+            spec.assets[asset] = data
+            assets[key] = mesh.name
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = assets[key]
+    else:
+        raise UrdfError(path, f"link {link!r}: collision geometry <{tag}> has no MuJoCo shape")
+
+
+def _floats(element: Any, attribute: str, default: str) -> np.ndarray:
+    """The numbers of an attribute of the checked tree (counts and values already checked)."""
+    return np.array([float(token) for token in element.get(attribute, default).split()])
+
+
+def mesh_asset(file: Path, index: int) -> tuple[str, bytes]:
+    """A mesh file as MuJoCo asset bytes under a generated name (STL if MuJoCo cannot read
+    the format).
+
+    Raises:
+        UrdfError: If the file is too large or cannot be read or converted.
+    """
+    try:
+        size = file.stat().st_size
+        if size > MAX_MESH_BYTES:
+            raise UrdfError(file, f"the collision mesh is {size} bytes, more than {MAX_MESH_BYTES}")
+        suffix = file.suffix.lower()
+        stem = re.sub(r"[^A-Za-z0-9_-]", "_", file.stem)[:60]  # MuJoCo's messages name it
+        if suffix in MUJOCO_MESH_FORMATS:
+            with open(file, "rb") as stream:
+                data = stream.read(MAX_MESH_BYTES + 1)[:MAX_MESH_BYTES]
+            return f"{index}_{stem}{suffix}", data
+        import trimesh
+
+        loaded = trimesh.load(file, force="mesh")
+        buffer = io.BytesIO()
+        loaded.export(buffer, file_type="stl")
+        return f"{index}_{stem}.stl", buffer.getvalue()
+    except UrdfError:
+        raise
+    except Exception as err:  # trimesh raises many types on broken files
+        raise UrdfError(file, f"the collision mesh cannot be read: {err}") from None
+
+
+def exclude_base_contacts(spec: Any) -> None:
+    """Exclude the contacts of each first moving body with the world.
+
+    MuJoCo filters contacts between a body and its parent, except when the parent is the
+    world; a first link overlapping the base it turns on would touch it at every step.
+    """
+    for body in spec.worldbody.bodies:
+        if body.first_joint() is not None:
+            pair = spec.add_exclude()
+            pair.bodyname1, pair.bodyname2 = "world", body.name
+
+
+def add_floor(spec: Any, height: float) -> str:
+    """A plane ``z = height`` on its own static body; returns the geom's name."""
+    mujoco = _mujoco()
+    holder = spec.worldbody.add_body()
+    holder.name = "tsmc_floor"
+    holder.mocap = True
+    floor = holder.add_geom()
+    floor.name = "tsmc_floor"
+    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size = [0.0, 0.0, 1.0]
+    floor.pos = [0.0, 0.0, float(height)]
+    return "tsmc_floor"
+
+
+def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
+    """A Pinocchio model of the hinge and slide trees of a compiled MuJoCo model.
+
+    MuJoCo has resolved defaults, inertias from geometry, fused bodies and frames, so the
+    model has MuJoCo's dynamics by construction: body placements, joint anchors and axes,
+    inertias, armature, joint ranges and gravity are copied (damping and frictionloss go to
+    ``model.damping`` and ``model.friction``, which Pinocchio's algorithms do not use).
+    Bodies without a joint are merged into their parent's joint; a body with several joints
+    becomes a chain. Only the trees that hold ``joints`` are kept (an MJCF scene's objects
+    are not the arm); Pinocchio's configuration 0 is MuJoCo's ``qpos0``.
+
+    Raises:
+        ModelError: If a kept joint is not a hinge or a slide.
+    """
+    mujoco = _mujoco()
+    model = pin.Model()
+    model.name = "mjcf"
+    model.gravity = pin.Motion(np.asarray(m.opt.gravity, dtype=float), np.zeros(3))
+    wanted = set(joints)
+    parent_joint = {0: 0}  # MuJoCo body -> the Pinocchio joint it moves with
+    in_joint = {0: pin.SE3.Identity()}  # the body's frame in that joint's frame
+    for b in range(1, m.nbody):
+        parent = int(m.body_parentid[b])
+        if parent not in parent_joint:  # below a body left out
+            continue
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, m.body_quat[b])
+        pose = in_joint[parent] * pin.SE3(rotation.reshape(3, 3), m.body_pos[b].copy())
+        jid = parent_joint[parent]
+        first, count = int(m.body_jntadr[b]), int(m.body_jntnum[b])
+        names = [m.joint(first + i).name for i in range(count)]
+        if count and not set(names) & wanted:
+            continue  # another tree (an object of the scene)
+        frame_in_joint = pose
+        for i in range(count):
+            j = first + i
+            kind = int(m.jnt_type[j])
+            if kind not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise ModelError(
+                    f"MuJoCo joint {names[i]!r} is not a hinge or a slide; the arm must be "
+                    "a fixed-base tree of hinge and slide joints"
+                )
+            axis = np.asarray(m.jnt_axis[j], dtype=float)
+            if i == 0:
+                placement = pose * pin.SE3(np.eye(3), m.jnt_pos[j].copy())
+            else:  # each further joint of a body in the frame the last one left
+                placement = pin.SE3(np.eye(3), (m.jnt_pos[j] - m.jnt_pos[j - 1]).copy())
+            joint_model = (
+                pin.JointModelRevoluteUnaligned(axis)
+                if kind == mujoco.mjtJoint.mjJNT_HINGE
+                else pin.JointModelPrismaticUnaligned(axis)
+            )
+            jid = model.addJoint(jid, joint_model, placement, names[i])
+            dof, iv, iq = int(m.jnt_dofadr[j]), model.joints[jid].idx_v, model.joints[jid].idx_q
+            model.armature[iv] = m.dof_armature[dof]
+            model.damping[iv] = m.dof_damping[dof]
+            model.friction[iv] = m.dof_frictionloss[dof]
+            if m.jnt_limited[j]:
+                model.lowerPositionLimit[iq] = m.jnt_range[j, 0] - m.qpos0[m.jnt_qposadr[j]]
+                model.upperPositionLimit[iq] = m.jnt_range[j, 1] - m.qpos0[m.jnt_qposadr[j]]
+            frame_in_joint = pin.SE3(np.eye(3), -m.jnt_pos[j].copy())
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, m.body_iquat[b])
+        axes = rotation.reshape(3, 3)
+        tensor = axes @ np.diag(m.body_inertia[b]) @ axes.T
+        inertia = pin.Inertia(float(m.body_mass[b]), m.body_ipos[b].copy(), tensor)
+        if jid:
+            model.appendBodyToJoint(jid, frame_in_joint.act(inertia), pin.SE3.Identity())
+        model.addFrame(pin.Frame(m.body(b).name, jid, frame_in_joint, pin.FrameType.BODY))
+        parent_joint[b] = jid
+        in_joint[b] = frame_in_joint
+    return model
