@@ -14,13 +14,14 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from _required import require
 
 import tsmc_pin as tp
 from tsmc_pin.errors import ModelError, ParameterError, SimulationDiverged, UrdfError
 from tsmc_pin.simulation import ModelPlant, MujocoOptions, MujocoPlant, SimulationOptions
 from tsmc_pin.simulation.integrators import SCHEMES
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = require("mujoco")
 
 from tsmc_pin.experiments.mujoco_check import (  # noqa: E402
     TRAJECTORY_ATOL,
@@ -549,26 +550,39 @@ def test_mjcf_plant_and_its_pinocchio_model_are_one_arm(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
-        ('<include file="other.xml"/>', "include"),
-        ('<asset><mesh name="m" file="../outside.stl"/></asset>', "outside the MJCF's folder"),
-        ('<compiler meshdir="/etc"/>', "outside the MJCF's folder"),
         ('<equality><joint joint1="j1" joint2="j3"/></equality>', "equality constraints"),
+        ("<tendon/>", None),  # an empty tendon section compiles to no tendon: accepted
     ],
 )
 def test_mjcf_refusals(tmp_path, extra, match):
+    if match is None:
+        assert MujocoPlant.from_mjcf(_mjcf(tmp_path, extra)).model.nv == 3
+        return
     with pytest.raises(ModelError, match=match):
         MujocoPlant.from_mjcf(_mjcf(tmp_path, extra))
 
 
+def test_mjcf_files_are_read_by_the_description_reader(tmp_path):
+    """The MJCF plant reads its file as every command does (tsmc_pin.descriptions.mjcf): an
+    include or a mesh only inside the allowed folders, handed to MuJoCo from memory."""
+    (tmp_path / "outside.xml").write_text("<mujoco/>")
+    inner = tmp_path / "arm"
+    inner.mkdir()
+    with pytest.raises(UrdfError, match="outside"):
+        MujocoPlant.from_mjcf(_mjcf(inner, '<include file="../outside.xml"/>'))
+    with pytest.raises(UrdfError, match="no such file"):
+        MujocoPlant.from_mjcf(_mjcf(tmp_path, '<include file="other.xml"/>'))
+
+
 def test_mjcf_refusals_of_the_file_and_the_joints(tmp_path):
-    with pytest.raises(ModelError, match="no such MJCF file"):
+    with pytest.raises(UrdfError, match="no such file"):
         MujocoPlant.from_mjcf(tmp_path / "none.xml")
-    (tmp_path / "robot.xml").write_text("<robot name='r'/>")
-    with pytest.raises(ModelError, match="needs <mujoco>"):
+    (tmp_path / "robot.xml").write_text("<robot name='r'><link name='a'/></robot>")
+    with pytest.raises(UrdfError, match="not MJCF"):
         MujocoPlant.from_mjcf(tmp_path / "robot.xml")
     with pytest.raises(ModelError, match="no joint named 'elbow'"):
         MujocoPlant.from_mjcf(_mjcf(tmp_path), joints=["j1", "elbow"])
-    with pytest.raises(ModelError, match="not a hinge or a slide"):
+    with pytest.raises(ModelError, match="free joint"):
         MujocoPlant.from_mjcf(_mjcf(tmp_path), joints=["j1", "ball_free"])
 
 

@@ -58,6 +58,7 @@ from .references import (
 from .result import Result
 from .scenario import (
     DEFAULT_GAINS,
+    PlantSpec,
     Run,
     Scenario,
     ScenarioConfig,
@@ -106,6 +107,7 @@ __all__ = [
     "PaperScenario",
     "ParameterError",
     "PinocchioModel",
+    "PlantSpec",
     "PointToPoint",
     "RecordedReference",
     "Reference",

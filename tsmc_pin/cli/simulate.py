@@ -18,7 +18,10 @@ from ..outputs import Output, describe
 from ..plots import figure_paths, plot_result
 from ..result import Result
 from ..scenario import Run, Scenario, load_scenario, renamed
-from ..simulation import INTEGRATORS
+from ..scenario.plant import ENGINES, PlantSpec
+from ..simulation import MujocoPlant
+from ..simulation.integrators import SCHEMES
+from ..simulation.mujoco_plant import CONTACTS
 from ..viz import check_replay
 from ._common import (
     add_gain_arguments,
@@ -95,10 +98,10 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--integrator",
-        choices=INTEGRATORS,
+        choices=tuple(SCHEMES),
         default="rk4",
         help="plant integrator: rk4 (default), euler (semi-implicit) or ode3 (Bogacki-Shampine, "
-        "Simulink's ode3)",
+        "Simulink's ode3; not on MuJoCo); implicit and implicitfast are MuJoCo's (--plant mujoco)",
     )
     parser.add_argument(
         "--mass-scale",
@@ -154,6 +157,7 @@ def register(subparsers: Any) -> None:
         metavar="N_M",
         help="clip |τ| to these limits (one, per joint, or 'urdf' for the URDF's effort limits)",
     )
+    add_plant_arguments(parser)
     add_gain_arguments(parser)
     add_reference_arguments(parser)
     parser.add_argument(
@@ -177,9 +181,147 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--plant`` and the MuJoCo plant's options (``[plant]`` of a scenario file)."""
+    group = parser.add_argument_group(
+        "plant (what the controller's model leaves out; --plant mujoco, docs/mujoco_plant.md)"
+    )
+    group.add_argument(
+        "--plant",
+        choices=ENGINES,
+        default="pinocchio",
+        help="the engine that simulates the arm: pinocchio (ABA, default) or mujoco "
+        '(pip install "tsmc_pin[mujoco]"); with none of the options below, MuJoCo is the '
+        "same arm to round-off",
+    )
+    for option, what in (
+        ("damping", "viscous damping added per joint [N m s/rad]"),
+        ("friction", "Coulomb friction added per joint [N m] (MuJoCo's frictionloss)"),
+        ("armature", "rotor inertia added to each joint's diagonal of M [kg m^2]"),
+    ):
+        group.add_argument(
+            f"--{option}",
+            nargs="+",
+            default=None,
+            metavar="X",
+            help=f"{what}: one for all, one per joint, or JOINT=X pairs",
+        )
+    group.add_argument(
+        "--actuator-limit",
+        nargs="+",
+        default=None,
+        metavar="N_M",
+        help="the plant's motors clamp the torque at these (one, per joint, JOINT=X pairs, or "
+        "'urdf' for the efforts); the controller does not know it",
+    )
+    group.add_argument(
+        "--plant-description",
+        action="store_true",
+        help="also apply the description's own damping and friction (URDF <dynamics>) and, "
+        "without --actuator-limit, its efforts as actuator limits",
+    )
+    group.add_argument(
+        "--contacts",
+        nargs="+",
+        choices=CONTACTS,
+        default=None,
+        help="simulate contacts: floor (a plane at --floor-height) and/or self (links with "
+        "one another); none by default",
+    )
+    group.add_argument(
+        "--floor-height",
+        type=finite_float,
+        default=None,
+        metavar="Z",
+        help="height of the floor plane in m, in the base frame (default: 0)",
+    )
+    group.add_argument(
+        "--joint-limits",
+        action="store_true",
+        help="enforce the description's position limits (MuJoCo limit constraints)",
+    )
+    group.add_argument(
+        "--held-inputs",
+        action="store_true",
+        help="hold the disturbance over each step instead of writing it at each RK4 stage "
+        "(faster; refuses --control continuous)",
+    )
+
+
+#: The MuJoCo plant's options on the command line: argparse name -> ``[plant]`` key.
+PLANT_OPTIONS: dict[str, str] = {
+    "damping": "damping",
+    "friction": "friction",
+    "armature": "armature",
+    "actuator_limit": "actuator_limits",
+    "plant_description": "description",
+    "contacts": "contacts",
+    "floor_height": "floor_height",
+    "joint_limits": "joint_limits",
+    "held_inputs": "stage_inputs",
+}
+
+
+def _per_joint(option: str, tokens: list[str], also: str = "") -> Any:
+    """Numbers (one, or one per joint) or ``JOINT=X`` pairs of a ``nargs="+"`` option."""
+    allowed = f"numbers (one, or one per joint) or JOINT=X pairs{also}"
+    try:
+        if all("=" in token for token in tokens):
+            pairs = [token.split("=", 1) for token in tokens]
+            named = {name: float(value) for name, value in pairs}
+            if len(named) != len(pairs) or "" in named:
+                raise ValueError
+            return named
+        return vector([float(token) for token in tokens])
+    except ValueError:
+        raise ParameterError(option, tokens, allowed) from None
+
+
+def plant_from_args(args: argparse.Namespace) -> PlantSpec:
+    """The plant the options describe.
+
+    Raises:
+        ParameterError: For a MuJoCo option without ``--plant mujoco``, or a refused value
+            (named by its option).
+    """
+    given = [
+        n for n in PLANT_OPTIONS if getattr(args, n) is not None and getattr(args, n) is not False
+    ]
+    if args.plant != "mujoco":
+        if given:
+            options = ", ".join(f"--{name.replace('_', '-')}" for name in given)
+            raise ParameterError("--plant", args.plant, f"mujoco for {options}")
+        return PlantSpec()
+    table: dict[str, Any] = {"engine": "mujoco"}
+    for name in ("damping", "friction", "armature"):
+        if getattr(args, name) is not None:
+            table[name] = _per_joint(f"--{name}", getattr(args, name))
+    if args.actuator_limit is not None:
+        limits = args.actuator_limit
+        table["actuator_limits"] = (
+            "urdf" if limits == ["urdf"] else _per_joint("--actuator-limit", limits, " or 'urdf'")
+        )
+    if args.contacts is not None:
+        table["contacts"] = tuple(args.contacts)
+    if args.floor_height is not None:
+        table["floor_height"] = args.floor_height
+    table["description"] = bool(args.plant_description)
+    table["joint_limits"] = bool(args.joint_limits)
+    table["stage_inputs"] = not args.held_inputs
+    try:
+        return PlantSpec.from_value(table)
+    except ParameterError as err:
+        raise renamed(err, OPTION_NAMES) from None
+
+
 #: How the messages name the scenario's fields that are options of their own here (the
 #: others keep the names the library gives them, as the API's messages do).
-OPTION_NAMES: dict[str, str] = {"controller_model": "--model", "xacro_args": "--xacro-arg"}
+OPTION_NAMES: dict[str, str] = {
+    "controller_model": "--model",
+    "xacro_args": "--xacro-arg",
+    **{key: f"--{name.replace('_', '-')}" for name, key in PLANT_OPTIONS.items()},
+    "plant engine": "--plant",
+}
 
 
 def _mass_scale(spec: list[str] | None) -> Any:
@@ -219,6 +361,11 @@ RUN_OPTION_DEFAULTS: dict[str, Any] = {
     "q0": None,
     "v0": None,
     "torque_limit": None,
+    "plant": "pinocchio",
+    **{
+        name: False if name in ("plant_description", "joint_limits", "held_inputs") else None
+        for name in PLANT_OPTIONS
+    },
     **{gain.name: None for gain in all_gains()},
 }
 
@@ -270,6 +417,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             noise=args.noise,
             seed=args.seed,
             preset="paper" if args.urdf is None else "arm",
+            plant=plant_from_args(args),
         )
     except ParameterError as err:
         raise renamed(err, OPTION_NAMES) from None
@@ -343,10 +491,33 @@ def task_space_table(task: dict[str, Any]) -> str:
     )  # fmt: skip
 
 
+def _plant_name(setup: Run) -> str:
+    """The plant in the report's first line: ``Pinocchio``, or MuJoCo and what it adds."""
+    plant = setup.plant
+    if not isinstance(plant, MujocoPlant):
+        return "Pinocchio"
+    added = [
+        name
+        for name, values in (
+            ("damping", plant.damping),
+            ("friction", plant.friction),
+            ("armature", plant.armature),
+        )
+        if np.any(values)
+    ]
+    if np.any(np.isfinite(plant.actuator_limits)):
+        added.append("actuator limits")
+    if plant.options.contacts:
+        added.append("contacts (" + ", ".join(plant.options.contacts) + ")")
+    if plant.options.joint_limits:
+        added.append("joint limits")
+    return f"MuJoCo {plant.mujoco_version}" + (f" with {', '.join(added)}" if added else "")
+
+
 def run(args: argparse.Namespace) -> int:
 
     setup = build_run(args)
-    plant, controller = setup.plant, setup.controller
+    plant, controller = setup.plant_model, setup.controller
     visuals = check_html_visuals(args.html, plant)
     kwargs = setup.kwargs
     if args.html is not None:  # the replay's size, before the run
@@ -356,7 +527,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "
         f"{plant.nv} DOF, {kwargs['duration']:g} s at dt = {kwargs['dt']:g} s, "
-        f"controller model {setup.controller_model}"
+        f"controller model {setup.controller_model}, plant {_plant_name(setup)}"
     )
     started = time.perf_counter()
     try:

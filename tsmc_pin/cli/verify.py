@@ -6,9 +6,14 @@ import argparse
 from typing import Any
 
 from .._text import printable
-from ..experiments.verification import verify
+from ..descriptions.resources import PAPER_URDF
+from ..errors import ModelError
+from ..experiments.mujoco_check import mujoco_checks
+from ..experiments.verification import VerificationReport, verify
 from ..io import write_json
+from ..models import PinocchioModel
 from ..outputs import Output, describe
+from ..simulation.mujoco_plant import import_mujoco
 from ._common import (
     add_lock_argument,
     add_urdf_arguments,
@@ -49,6 +54,14 @@ def register(subparsers: Any) -> None:
         help="seed of the random states (default: 0)",
     )
     parser.add_argument(
+        "--mujoco",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="cross-check MuJoCo against Pinocchio on the arm (M and C q̇ + G at the random "
+        "states, and a 10 s closed loop on either plant with RK4 and Euler): auto (default) "
+        'when mujoco is installed, on: required (pip install "tsmc_pin[mujoco]"), off',
+    )
+    parser.add_argument(
         "--json",
         type=str,
         default=None,
@@ -57,6 +70,34 @@ def register(subparsers: Any) -> None:
         "standard error)",
     )
     parser.set_defaults(func=run)
+
+
+def _mujoco_checks(args: argparse.Namespace, report: VerificationReport) -> str | None:
+    """Add the MuJoCo cross-checks to ``report`` (:func:`~tsmc_pin.experiments.mujoco_check.
+    mujoco_checks`) as ``--mujoco`` asks; the line to print when they are skipped.
+
+    Raises:
+        ModelError: With ``--mujoco on`` when mujoco cannot be imported (how to install it)
+            or the MuJoCo plant does not take the arm (``auto``: skipped, and said so).
+    """
+    if args.mujoco == "off":
+        return None
+    try:
+        import_mujoco()
+    except ModelError as err:
+        if args.mujoco == "on":
+            raise
+        return f"MuJoCo cross-check skipped: {err} ({err.hint})"
+    model = PinocchioModel.from_file(
+        args.urdf or PAPER_URDF, locked_joints=dict(args.lock) or None, **description_options(args)
+    )
+    try:
+        report.checks.extend(mujoco_checks(model, samples=args.samples, seed=args.seed))
+    except ModelError as err:  # an arm the MuJoCo plant does not take (a moving mimic joint)
+        if args.mujoco == "on":
+            raise
+        return f"MuJoCo cross-check skipped: {err}" + (f" ({err.hint})" if err.hint else "")
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         **description_options(args),
     )
+    mujoco_line = _mujoco_checks(args, report)
     print(
         f"Verification of {printable(report.urdf)}: {report.samples} random states, "
         f"seed {report.seed}"
@@ -84,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     print("(at each check's worst entry; a tolerance is 16 nv ε x the size of the terms compared)")
+    if mujoco_line:
+        print(mujoco_line)
     details = [(c.name, c.detail) for c in report.checks if c.detail]
     if report.bounds:
         b = report.bounds

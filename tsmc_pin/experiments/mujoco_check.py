@@ -8,7 +8,7 @@ Pinocchio plant is:
   (RNEA), at seeded random states
   (:func:`tsmc_pin.experiments.verification.sample_states`: positions over the joint ranges,
   speeds up to 50 rad/s). Tolerance: :data:`RTOL` times the largest
-  magnitude compared (round-off, whatever the arm's size);
+  magnitude compared or of the terms summed (round-off, whatever the arm's size);
 * **closed loop**: the same controller, reference, noise and step on either plant give the
   same trajectory to :data:`TRAJECTORY_ATOL` (1e-9 rad or m) over 10 s, with MuJoCo's RK4
   against tsmc_pin's and MuJoCo's Euler against tsmc_pin's semi-implicit Euler. A loop
@@ -34,7 +34,7 @@ from ..references.arm import default_reference
 from ..scenario.defaults import default_gains
 from ..simulation import SimulationOptions, run
 from ..simulation.mujoco_plant import MujocoPlant, import_mujoco
-from .verification import Check, sample_states
+from .verification import Check, TermScales, sample_states
 
 logger = logging.getLogger(__name__)
 
@@ -96,32 +96,49 @@ def mujoco_checks(
 def dynamics_checks(
     plant: Any, model: PinocchioModel, samples: int, seed: int, version: str = "MuJoCo"
 ) -> list[Check]:
-    """M and the bias of ``plant`` against CRBA and RNEA of ``model`` at random states."""
+    """M and the bias of ``plant`` against CRBA and RNEA of ``model`` at random states.
+
+    The tolerance is :data:`RTOL` times the size of what is compared: the largest magnitude
+    of Pinocchio's values or of the terms they sum (:class:`~.verification.TermScales`: T^M
+    for M, T at zero acceleration for the bias), whichever is larger, so a bias that is zero
+    by cancellation (a joint whose axis is vertical, its body on the axis) is held to the
+    size of its terms, not to zero.
+    """
     q, v = sample_states(model, samples, seed)
+    scales = TermScales(model)
     mj_m, mj_b, pin_m, pin_b = [], [], [], []
+    terms_m = terms_b = 0.0
     for qi, vi in zip(q, v):
         mass, bias = plant.mass_and_bias(qi, vi)
         mj_m.append(mass)
         mj_b.append(bias)
         pin_m.append(model.mass_matrix(qi))
         pin_b.append(model.nonlinear_effects(qi, vi))
+        scales.at(qi)
+        terms_m = max(terms_m, float(np.max(scales.mass_matrix())))
+        terms_b = max(terms_b, float(np.max(scales.torque(vi, np.zeros_like(vi)))))
     return [
         _scaled(
-            f"{version} vs Pinocchio: M(q) (mj_fullM vs CRBA)", np.array(mj_m), np.array(pin_m)
+            f"{version} vs Pinocchio: M(q) (mj_fullM vs CRBA)",
+            np.array(mj_m),
+            np.array(pin_m),
+            terms_m,
         ),
         _scaled(
             f"{version} vs Pinocchio: C(q,q̇)q̇ + G(q) (qfrc_bias vs RNEA)",
             np.array(mj_b),
             np.array(pin_b),
+            terms_b,
         ),
     ]
 
 
-def _scaled(name: str, value: np.ndarray, reference: np.ndarray) -> Check:
-    """A check whose tolerance is :data:`RTOL` times the largest magnitude compared."""
+def _scaled(name: str, value: np.ndarray, reference: np.ndarray, terms: float) -> Check:
+    """A check whose tolerance is :data:`RTOL` times the larger of the largest magnitude
+    compared and the largest term scale."""
     error = np.abs(value - reference)
     magnitude = float(np.max(np.abs(reference)))
-    scale = max(magnitude, np.finfo(float).tiny)
+    scale = max(magnitude, terms, np.finfo(float).tiny)
     max_abs = float(np.max(error)) if np.all(np.isfinite(error)) else float("inf")
     tolerance = RTOL * scale
     return Check(
@@ -130,7 +147,7 @@ def _scaled(name: str, value: np.ndarray, reference: np.ndarray) -> Check:
         tolerance,
         bool(max_abs <= tolerance),
         max_abs / scale,
-        detail=f"{len(value)} states; largest |value| {magnitude:.4g}",
+        detail=f"{len(value)} states; largest |value| {magnitude:.4g}, of its terms {terms:.4g}",
         error=max_abs,
         ratio=max_abs / tolerance,
     )

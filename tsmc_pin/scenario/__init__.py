@@ -3,6 +3,7 @@ line or a file) builds a :class:`Run` (plant, controller, reference, options).
 
 * :mod:`.spec`: :class:`Scenario` and :class:`Run`, and the defaults of unset values by preset;
 * :mod:`.files`: scenario TOML files (:class:`ScenarioConfig`, :func:`load_scenario`);
+* :mod:`.plant`: the plant's engine and options (:class:`PlantSpec`: Pinocchio or MuJoCo);
 * :mod:`.defaults`: what works on any arm (duration, TSMC gains, torque limits from the
   description, per-link mass uncertainty).
 """
@@ -16,13 +17,16 @@ from .defaults import (
     torque_limits_from_urdf,
 )
 from .files import ScenarioConfig, load_scenario
+from .plant import ENGINES, PlantSpec
 from .spec import PRESETS, Run, Scenario, renamed
 
 __all__ = [
     "DEFAULT_DURATION",
     "DEFAULT_GAINS",
+    "ENGINES",
     "PAPER_GAINS",
     "PRESETS",
+    "PlantSpec",
     "Run",
     "Scenario",
     "ScenarioConfig",

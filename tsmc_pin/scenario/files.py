@@ -34,6 +34,11 @@ A user's experiment on their own arm is one file they can commit::
     noise = 1e-4
     seed = 0
 
+    [plant]                            # leave out for Pinocchio's ABA (see scenario.plant)
+    engine = "mujoco"
+    damping = 0.5                      # one, per joint, or { joint = value }
+    contacts = ["floor"]
+
 The tables and keys follow those of ``tsmc-pin sweep --config`` where they mean the same. A
 file is untrusted input: it is read by :func:`tsmc_pin.io.read_toml` (a regular file, size
 capped) and checked against a JSON Schema (:mod:`tsmc_pin.schema`: booleans and strings are not
@@ -54,6 +59,7 @@ from ..controllers import all_gains
 from ..errors import ParameterError
 from ..io import read_toml
 from ..references import reference_spec
+from .plant import PLANT_FIELD_NAMES, PLANT_TABLE
 from .spec import Run, Scenario, renamed
 
 #: Keys of each table, as ``key -> (Scenario field, type)`` (see :mod:`tsmc_pin.schema`).
@@ -111,6 +117,7 @@ FIELD_NAMES: dict[str, str] = {
     "reference key": "[reference] key",
     "reference": "[reference]",
     "locked joint": "[model] locked_joints",
+    **PLANT_FIELD_NAMES,
 }
 
 
@@ -118,6 +125,7 @@ def _schema() -> dict[str, Any]:
     """The JSON Schema of a scenario file (:mod:`tsmc_pin.schema`)."""
     tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in TABLES.items()}
     tables["controller"].update({gain.name: schema.NUMBERS for gain in all_gains()})
+    tables["plant"] = PLANT_TABLE
     return schema.table_schema(tables)
 
 
@@ -165,6 +173,9 @@ class ScenarioConfig(Scenario):
         gains: dict[str, Any] = {}
         reference: dict[str, Any] = {}
         for table, content in data.items():
+            if table == "plant":
+                kwargs["plant"] = dict(content)
+                continue
             for key, value in content.items():
                 if table == "controller" and key not in TABLES["controller"]:
                     gains[key] = value

@@ -54,13 +54,16 @@ from ..references.checks import check_reference_limits, check_reference_torques
 from ..result import Result
 from ..simulation import (
     CONTROLS,
-    INTEGRATORS,
     MAX_NOISE,
+    Plant,
     SimulationOptions,
+    as_plant,
     check_run_size,
     check_step,
 )
+from ..simulation.integrators import SCHEMES
 from . import defaults
+from .plant import PlantSpec
 
 #: The presets of unset values (see the module docstring).
 PRESETS: tuple[str, ...] = ("arm", "paper")
@@ -117,6 +120,10 @@ class Scenario:
         noise: Half-width of the uniform measurement noise on q and q̇; None: the preset's.
         seed: Seed of the noise and of random mass factors.
         preset: ``"arm"`` or ``"paper"``: the defaults of unset values.
+        plant: The plant's engine and what it adds (:class:`~tsmc_pin.scenario.plant.PlantSpec`,
+            or what :meth:`PlantSpec.from_value` reads: ``"mujoco"``, a
+            :class:`~tsmc_pin.simulation.MujocoOptions`, a ``[plant]`` table); None: Pinocchio's
+            ABA on the description with the plant's mass scales.
 
     Raises:
         ParameterError: If a value is refused (InvalidGainError for a gain, when built).
@@ -145,8 +152,10 @@ class Scenario:
     noise: float | None = None
     seed: int = 0
     preset: str = "arm"
+    plant: Any = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "plant", PlantSpec.from_value(self.plant))
         spec = controller_spec(self.controller)
         spec.check_gain_names(self.gains, "gain")
         if self.law is not None and spec.laws and self.law not in spec.laws:
@@ -166,8 +175,8 @@ class Scenario:
         if self.preset == "paper" and self.urdf is not None:
             raise ParameterError("preset", "paper", "'arm' for an arm other than the paper's")
         check_step(self.duration, self.dt)
-        if self.integrator not in INTEGRATORS:
-            raise ParameterError("integrator", self.integrator, " or ".join(map(repr, INTEGRATORS)))
+        if self.integrator not in SCHEMES:
+            raise ParameterError("integrator", self.integrator, " or ".join(map(repr, SCHEMES)))
         if self.control not in CONTROLS:
             raise ParameterError("control", self.control, " or ".join(map(repr, CONTROLS)))
         if self.noise is not None:
@@ -280,7 +289,7 @@ class Scenario:
         scale: Any = PAPER_DEFAULTS["mass_scale"] if paper else 1.0
         if self.mass_scale is not None:
             scale = defaults.mass_scales(model, self.mass_scale, seed=self.seed)
-        plant = model.with_mass_scale(scale, scale_inertia=self.scale_inertia)
+        plant = self.plant.build(model.with_mass_scale(scale, scale_inertia=self.scale_inertia))
         limits = self.torque_limits
         if isinstance(limits, str):
             if limits != "urdf":
@@ -305,6 +314,7 @@ class Scenario:
             q0=self._start("q0", reference),
             v0=self._start("v0", reference),
         )
+        as_plant(plant).check(options)  # an integrator or control the plant cannot honour
         return Run(
             self, model, plant, controller, reference, options, model_choice, scale,
             warnings=tuple(warnings),
@@ -355,7 +365,8 @@ class Run:
         scenario: What it was built from (a :class:`Scenario`, or the paper's
             :class:`~tsmc_pin.PaperScenario`).
         model: The arm as described (nominal, locks applied): its names, limits, visuals.
-        plant: The "true" dynamics (the model with the plant's mass scales).
+        plant: The "true" dynamics: the model with the plant's mass scales, or a
+            :class:`~tsmc_pin.simulation.Plant` of another engine built from it (MuJoCo).
         controller: The controller, on its nominal model.
         reference: ``ref(t) -> (x, v, a)``.
         options: The simulation settings.
@@ -367,7 +378,7 @@ class Run:
 
     scenario: Any
     model: PinocchioModel
-    plant: DynamicsModel
+    plant: DynamicsModel | Plant
     controller: Controller
     reference: Any
     options: SimulationOptions
@@ -391,6 +402,11 @@ class Run:
             progress=progress,
             **self.kwargs,
         )
+
+    @property
+    def plant_model(self) -> DynamicsModel:
+        """The plant's model (its sizes, names, masses and description files)."""
+        return as_plant(self.plant).model
 
     def replace(self, **changes: Any) -> Run:
         """A copy with some parts changed (e.g. another plant, controller or options)."""

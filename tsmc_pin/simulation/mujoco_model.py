@@ -1,17 +1,13 @@
-"""MuJoCo models of tsmc_pin arms, and Pinocchio models of MuJoCo ones.
+"""MuJoCo models of tsmc_pin arms.
 
-Two directions, so that one parser reads a description and the other engine gets the same
-numbers:
-
-* :func:`spec_from_pinocchio` writes an :class:`Any` from a :class:`pinocchio.Model`
-  (what tsmc_pin loaded from a URDF or xacro: locked and mimic joints folded, fixed links
-  merged, masses scaled): one MuJoCo body per Pinocchio joint, at the joint's placement in
-  its parent, with the joint's axis and the inertia Pinocchio attached to it.
-  :func:`add_collision_geometry` adds the description's ``<collision>`` shapes, attached
-  through Pinocchio's body frames, when contacts are asked for.
-* :func:`pinocchio_from_mujoco` writes a :class:`pinocchio.Model` from a compiled
-  :class:`Any` (an MJCF file: MuJoCo has then resolved its defaults, inertias
-  from geometry, fused bodies and frames).
+:func:`spec_from_pinocchio` writes a :class:`mujoco.MjSpec` from a :class:`pinocchio.Model`
+(what tsmc_pin loaded from a URDF, xacro or MJCF file: locked joints folded, fixed links
+merged, masses scaled): one MuJoCo body per Pinocchio joint, at the joint's placement in its
+parent, with the joint's axis and the inertia Pinocchio attached to it.
+:func:`add_collision_geometry` adds a URDF's ``<collision>`` shapes, attached through
+Pinocchio's body frames, when contacts are asked for. The other direction, a
+:class:`pinocchio.Model` from a compiled MJCF file, is the description reader's
+(:func:`tsmc_pin.descriptions.mjcf.pinocchio_from_mujoco`).
 
 :mod:`mujoco` is imported by the functions that use it (:func:`_mujoco`), not with this
 module, so that ``import tsmc_pin`` does not need it.
@@ -22,7 +18,6 @@ from __future__ import annotations
 import io
 import logging
 import re
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +131,13 @@ def spec_from_pinocchio(model: pin.Model) -> Any:
     names = body_names(model)
     for index in range(1, model.njoints):
         joint = model.joints[index]
+        if joint.nv == 0 and "Mimic" in joint.shortname():
+            raise ModelError(
+                f"joint {model.names[index]!r} mimics another joint; the MuJoCo plant has no "
+                "mimic joints (a MuJoCo equality constraint would not be the same dynamics)",
+                hint="lock the joint it follows (--lock NAME=VALUE, locked_joints=) to simulate "
+                "the arm on MuJoCo",
+            )
         if joint.nv != 1:
             raise ModelError(
                 f"joint {model.names[index]!r} has {joint.nv} degrees of freedom; the MuJoCo "
@@ -203,8 +205,16 @@ def add_collision_geometry(spec: Any, model: PinocchioModel) -> int:
             "contacts need the collision geometry of the description, and this model was "
             "not loaded from a URDF file"
         )
+    if getattr(model, "description_format", "urdf") == "mjcf":
+        raise ModelError(
+            "contacts need the collision geometry of a URDF or xacro description; for an MJCF "
+            "file's own geoms build the plant with MujocoPlant.from_mjcf"
+        )
     path, root, meshes = check_urdf_file(
-        model.urdf_path, model.package_dirs, frozenset(model.locked_joints)
+        model.urdf_path,
+        model.package_dirs,
+        frozenset(model.locked_joints),
+        getattr(model, "xacro_args", None) or None,
     )
     pmodel = model.model
     names = body_names(pmodel)
@@ -341,77 +351,3 @@ def add_floor(spec: Any, height: float) -> str:
     floor.size = [0.0, 0.0, 1.0]
     floor.pos = [0.0, 0.0, float(height)]
     return "tsmc_floor"
-
-
-def pinocchio_from_mujoco(m: Any, joints: Sequence[str]) -> pin.Model:
-    """A Pinocchio model of the hinge and slide trees of a compiled MuJoCo model.
-
-    MuJoCo has resolved defaults, inertias from geometry, fused bodies and frames, so the
-    model has MuJoCo's dynamics by construction: body placements, joint anchors and axes,
-    inertias, armature, joint ranges and gravity are copied (damping and frictionloss go to
-    ``model.damping`` and ``model.friction``, which Pinocchio's algorithms do not use).
-    Bodies without a joint are merged into their parent's joint; a body with several joints
-    becomes a chain. Only the trees that hold ``joints`` are kept (an MJCF scene's objects
-    are not the arm); Pinocchio's configuration 0 is MuJoCo's ``qpos0``.
-
-    Raises:
-        ModelError: If a kept joint is not a hinge or a slide.
-    """
-    mujoco = _mujoco()
-    model = pin.Model()
-    model.name = "mjcf"
-    model.gravity = pin.Motion(np.asarray(m.opt.gravity, dtype=float), np.zeros(3))
-    wanted = set(joints)
-    parent_joint = {0: 0}  # MuJoCo body -> the Pinocchio joint it moves with
-    in_joint = {0: pin.SE3.Identity()}  # the body's frame in that joint's frame
-    for b in range(1, m.nbody):
-        parent = int(m.body_parentid[b])
-        if parent not in parent_joint:  # below a body left out
-            continue
-        rotation = np.empty(9)
-        mujoco.mju_quat2Mat(rotation, m.body_quat[b])
-        pose = in_joint[parent] * pin.SE3(rotation.reshape(3, 3), m.body_pos[b].copy())
-        jid = parent_joint[parent]
-        first, count = int(m.body_jntadr[b]), int(m.body_jntnum[b])
-        names = [m.joint(first + i).name for i in range(count)]
-        if count and not set(names) & wanted:
-            continue  # another tree (an object of the scene)
-        frame_in_joint = pose
-        for i in range(count):
-            j = first + i
-            kind = int(m.jnt_type[j])
-            if kind not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
-                raise ModelError(
-                    f"MuJoCo joint {names[i]!r} is not a hinge or a slide; the arm must be "
-                    "a fixed-base tree of hinge and slide joints"
-                )
-            axis = np.asarray(m.jnt_axis[j], dtype=float)
-            if i == 0:
-                placement = pose * pin.SE3(np.eye(3), m.jnt_pos[j].copy())
-            else:  # each further joint of a body in the frame the last one left
-                placement = pin.SE3(np.eye(3), (m.jnt_pos[j] - m.jnt_pos[j - 1]).copy())
-            joint_model = (
-                pin.JointModelRevoluteUnaligned(axis)
-                if kind == mujoco.mjtJoint.mjJNT_HINGE
-                else pin.JointModelPrismaticUnaligned(axis)
-            )
-            jid = model.addJoint(jid, joint_model, placement, names[i])
-            dof, iv, iq = int(m.jnt_dofadr[j]), model.joints[jid].idx_v, model.joints[jid].idx_q
-            model.armature[iv] = m.dof_armature[dof]
-            model.damping[iv] = m.dof_damping[dof]
-            model.friction[iv] = m.dof_frictionloss[dof]
-            if m.jnt_limited[j]:
-                model.lowerPositionLimit[iq] = m.jnt_range[j, 0] - m.qpos0[m.jnt_qposadr[j]]
-                model.upperPositionLimit[iq] = m.jnt_range[j, 1] - m.qpos0[m.jnt_qposadr[j]]
-            frame_in_joint = pin.SE3(np.eye(3), -m.jnt_pos[j].copy())
-        rotation = np.empty(9)
-        mujoco.mju_quat2Mat(rotation, m.body_iquat[b])
-        axes = rotation.reshape(3, 3)
-        tensor = axes @ np.diag(m.body_inertia[b]) @ axes.T
-        inertia = pin.Inertia(float(m.body_mass[b]), m.body_ipos[b].copy(), tensor)
-        if jid:
-            model.appendBodyToJoint(jid, frame_in_joint.act(inertia), pin.SE3.Identity())
-        model.addFrame(pin.Frame(m.body(b).name, jid, frame_in_joint, pin.FrameType.BODY))
-        parent_joint[b] = jid
-        in_joint[b] = frame_in_joint
-    return model

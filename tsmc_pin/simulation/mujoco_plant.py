@@ -18,15 +18,15 @@ MuJoCo plant simulates the same arm with what that model leaves out, when asked:
 
 With none of them (the default), MuJoCo's M and :math:`C\dot q + G` equal Pinocchio's to
 round-off, and a closed-loop run gives the trajectory of the Pinocchio plant
-(:mod:`tsmc_pin.simulation.mujoco_check` measures both).
+(:mod:`tsmc_pin.experiments.mujoco_check` measures both).
 
 **Building.** From a :class:`~tsmc_pin.PinocchioModel` (a URDF or xacro read by tsmc_pin:
 its checks, locked and mimic joints, mass scales, ``package://`` folders): the MuJoCo model
 is written from the Pinocchio model (:func:`~.mujoco_model.spec_from_pinocchio`), never from
 the file by MuJoCo's own URDF reader. From an MJCF file (:meth:`MujocoPlant.from_mjcf`):
-MuJoCo compiles the file, and the plant's Pinocchio model is written from the compiled model
-(:func:`~.mujoco_model.pinocchio_from_mujoco`), so the controller can use it as its nominal
-model.
+MuJoCo compiles the file as the description reader checks it, and the plant's Pinocchio
+model is written from the compiled model (:func:`tsmc_pin.descriptions.mjcf.
+pinocchio_from_mujoco`), so the controller can use it as its nominal model.
 
 **Inputs within a step.** MuJoCo's RK4 holds ``qfrc_applied`` (and ``ctrl``) over its four
 stages: the torque held over the step is the zero-order hold of the loop. A disturbance, or
@@ -62,11 +62,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lxml import etree
 
 from .._validation import as_finite
-from ..descriptions.xml import _DECLARATION, MAX_URDF_BYTES
-from ..errors import ModelError, ParameterError
+from ..descriptions import mjcf
+from ..descriptions.reading import read_description
+from ..errors import ModelError, ParameterError, UrdfError
 from ..models.base import FloatArray
 from ..models.pinocchio_model import PinocchioModel
 from . import mujoco_model
@@ -327,6 +327,7 @@ class MujocoPlant(Plant):
         options: MujocoOptions | None = None,
         *,
         joints: Sequence[str] | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
         **changes: Any,
     ) -> MujocoPlant:
         """A plant of an arm described in MJCF; its :attr:`model` is the controller's model.
@@ -335,22 +336,27 @@ class MujocoPlant(Plant):
         :class:`~tsmc_pin.PinocchioModel` is written from the compiled model, so both
         engines have the same dynamics. The file's actuators are removed (a position servo
         would add its own forces) and their force ranges kept as the description's efforts.
-        The file may name other files only inside its own folder (no ``<include>``).
+        The file is read by the description reader (:func:`tsmc_pin.descriptions.mjcf.
+        read_mjcf`: its includes and meshes only inside the allowed folders, handed to MuJoCo
+        from memory), and its Pinocchio model written by
+        :func:`tsmc_pin.descriptions.mjcf.pinocchio_from_mujoco`.
 
         Args:
             path: The MJCF file.
             options: As for :class:`MujocoPlant`.
             joints: The arm's joints; default: every joint of the file (all must be hinges
                 or slides). Other jointed bodies (a scene's objects) move on their own.
+            package_dirs: Folders the file's includes and meshes may also be in.
             **changes: Fields of :class:`MujocoOptions`.
 
         Raises:
-            ModelError: If MuJoCo refuses the file, it names a file outside its folder, has
-                equality constraints or tendons, or a joint that is not a hinge or slide.
+            UrdfError: If the description reader refuses the file (see docs/refuses.md).
+            ModelError: If MuJoCo refuses the file, it has equality constraints or tendons,
+                or a joint that is not a hinge or slide.
         """
         settings = _settings(options, changes)
         mujoco = import_mujoco()
-        spec = _read_mjcf(mujoco, Path(path))
+        spec = _read_mjcf(mujoco, path, package_dirs)
         compiled = _compile(spec)
         if compiled.neq or compiled.ntendon:
             raise ModelError(
@@ -368,8 +374,12 @@ class MujocoPlant(Plant):
                 raise ModelError(f"{path}: no joint named {name!r} in the MJCF")
         if not joints:
             raise ModelError(f"{path}: the MJCF has no hinge or slide joint")
-        pmodel = PinocchioModel(mujoco_model.pinocchio_from_mujoco(compiled, joints))
-        efforts = _actuator_efforts(mujoco, compiled, pmodel.joint_names)
+        try:
+            built = mjcf.pinocchio_from_mujoco(compiled, joints)
+        except UrdfError as err:
+            raise ModelError(f"{path}: {err.reason}") from None
+        pmodel = PinocchioModel(built, urdf_path=Path(path), description_format="mjcf")
+        efforts = pmodel.effort_limits  # the actuators' (mjcf.actuator_efforts)
         for actuator in list(spec.actuators):
             spec.delete(actuator)
         plant = cls.__new__(cls)
@@ -576,65 +586,21 @@ def _compile(spec: Any) -> Any:
         raise ModelError(f"MuJoCo refuses the model: {' '.join(str(err).split())}") from None
 
 
-def _actuator_efforts(mujoco: Any, m: Any, joints: Sequence[str]) -> FloatArray:
-    """The largest torque the compiled model's actuators apply to each joint: a force range,
-    else gear × control range for a motor; inf for a joint without such an actuator."""
-    efforts = np.full(len(joints), np.inf)
-    for a in range(m.nu):
-        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-            continue
-        name = m.joint(int(m.actuator_trnid[a, 0])).name
-        if name not in joints:
-            continue
-        if m.actuator_forcelimited[a]:
-            effort = float(np.max(np.abs(m.actuator_forcerange[a])))
-        elif m.actuator_ctrllimited[a] and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE:
-            effort = abs(float(m.actuator_gear[a, 0])) * float(
-                np.max(np.abs(m.actuator_ctrlrange[a]))
-            )
-        else:
-            continue
-        i = list(joints).index(name)
-        efforts[i] = min(efforts[i], effort)
-    return efforts
+def _read_mjcf(mujoco: Any, path: str | Path, package_dirs: Any) -> Any:
+    """An MjSpec of an MJCF file as the description reader checks it (files from memory).
 
-
-def _read_mjcf(mujoco: Any, path: Path) -> Any:
-    """An MjSpec of an MJCF file that names no file outside its folder."""
+    Raises:
+        UrdfError: If the reader refuses the file, or it is not MJCF.
+        ModelError: If MuJoCo refuses it.
+    """
+    file, root, found = read_description(path, package_dirs)
+    if found != "mjcf":
+        raise UrdfError(file, f"the file is {found}, not MJCF: build the plant with MujocoPlant")
+    files = mjcf.read_mjcf(file, root, package_dirs)
     try:
-        data = path.read_bytes()[: MAX_URDF_BYTES + 1] if path.is_file() else None
-    except OSError as err:
-        raise ModelError(f"{path}: cannot read: {err.strerror or err}") from None
-    if data is None:
-        raise ModelError(f"{path}: no such MJCF file")
-    if len(data) > MAX_URDF_BYTES:
-        raise ModelError(f"{path}: the file is larger than {MAX_URDF_BYTES} bytes")
-    text = data.decode("utf-8", errors="replace")
-    if _DECLARATION.search(text):
-        raise ModelError(f"{path}: the file declares a DOCTYPE or entities")
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    try:
-        root = etree.fromstring(data, parser)
-    except etree.XMLSyntaxError as err:
-        raise ModelError(f"{path}: not well-formed XML: {err}") from None
-    if root.tag != "mujoco":
-        raise ModelError(f"{path}: the root element is <{root.tag}>, an MJCF needs <mujoco>")
-    folder = path.resolve().parent
-    for element in root.iter():
-        if element.tag in ("include", "extension", "plugin"):
-            raise ModelError(f"{path}: <{element.tag}> is not accepted in an MJCF plant")
-        for key, value in element.attrib.items():
-            is_file = key.startswith("file") or (element.tag == "compiler" and key.endswith("dir"))
-            if is_file and value:
-                target = (folder / value).resolve()
-                if not (target == folder or folder in target.parents):
-                    raise ModelError(
-                        f"{path}: <{element.tag} {key}={value!r}> points outside the MJCF's folder"
-                    )
-    try:
-        return mujoco.MjSpec.from_file(str(path))
+        return mujoco.MjSpec.from_string(files.text, assets=files.assets)
     except (ValueError, RuntimeError) as err:
-        raise ModelError(f"{path}: MuJoCo refuses the MJCF: {' '.join(str(err).split())}") from None
+        raise ModelError(f"{file}: MuJoCo refuses the MJCF: {' '.join(str(err).split())}") from None
 
 
 def _contact_groups(mujoco: Any, m: Any, contacts: tuple[str, ...]) -> None:

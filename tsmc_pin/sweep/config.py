@@ -20,8 +20,9 @@ from ..errors import ParameterError
 from ..io import read_toml
 from ..outputs import check_file_name
 from ..references import reference_spec
-from ..scenario import Scenario
+from ..scenario import Scenario, renamed
 from ..scenario.files import reference_kind_table
+from ..scenario.plant import PLANT_FIELD_NAMES, PLANT_TABLE, PlantSpec
 from ..simulation import MAX_NOISE
 
 logger = logging.getLogger(__name__)
@@ -81,6 +82,7 @@ def _schema() -> dict[str, Any]:
     """The JSON Schema of a sweep file (:mod:`tsmc_pin.schema`)."""
     tables = {t: {k: kind for k, (_, kind) in keys.items()} for t, keys in _TABLES.items()}
     tables["controller"].update({gain.name: schema.NUMBERS for gain in all_gains()})
+    tables["plant"] = PLANT_TABLE
     return schema.table_schema(
         tables, open_tables={"gains": schema.NUMBERS, "grid": schema.NUMBERS}
     )
@@ -92,6 +94,8 @@ def _field_name(table: str, key: str) -> str:
         return f"gain {key!r}"
     if table == "grid":
         return f"grid {key!r}"
+    if table == "plant":
+        return f"[plant] {key}"
     return _TABLES[table][key][0]
 
 
@@ -137,7 +141,7 @@ class SweepConfig:
         controller: A registered controller (:data:`tsmc_pin.controllers.CONTROLLERS`:
             ``"tsmc"``, ``"tsmc-discontinuous"``, ``"ctc"``).
         controller_model: ``"pinocchio"`` (any arm) or ``"closed-form"`` (eq. 19; paper arm only)
-            for the nominal model the law is computed on. The plant is always Pinocchio.
+            for the nominal model the law is computed on.
         law: ``"derived"`` or ``"printed"`` form of the TSMC's |ė| term.
         gains: Base gains, by name (scalar or one value per joint); unset gains take the
             controller's defaults as ``simulate`` does: the paper's on the paper arm, its
@@ -175,6 +179,10 @@ class SweepConfig:
         batch_size: Runs a worker advances together in one lockstep batch
             (:func:`~tsmc_pin.simulation.lockstep.simulate_batch`), or None to choose it under
             the memory limit (see :func:`tsmc_pin.sweep.execution.batch_count`).
+        plant: The plant's engine and options (a ``[plant]`` table, see
+            :class:`~tsmc_pin.scenario.plant.PlantSpec`); None: Pinocchio's ABA. Each sample's
+            mass factors scale the description the MuJoCo plant is built from, and its
+            disturbance is added to the MuJoCo plant's input as to Pinocchio's.
 
     Raises:
         ParameterError: If a value is out of range or a gain is unknown to the controller.
@@ -211,9 +219,11 @@ class SweepConfig:
     nominal: bool = True
     keep_trajectories: bool = False
     batch_size: int | None = None
+    plant: Any = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        set_(self, "plant", PlantSpec.from_value(self.plant))
         check_file_name("name", self.name)  # it names the default output folder
         spec = controller_spec(self.controller)
         spec.check_gain_names(self.gains, "gain")
@@ -313,6 +323,7 @@ class SweepConfig:
             scale_inertia=self.scale_inertia,
             noise=0.0,
             preset="paper" if self.urdf is None else "arm",
+            plant=self.plant,
         )
 
     # Shape of the sweep.
@@ -356,6 +367,7 @@ class SweepConfig:
         data = dataclasses.asdict(self)
         data["gains"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.gains.items()}
         data["grid"] = {k: list(v) for k, v in self.grid.items()}
+        data["plant"] = self.plant.to_dict()
         return data
 
     # Reading TOML.
@@ -381,6 +393,9 @@ class SweepConfig:
             if table in ("gains", "grid"):
                 kwargs.setdefault(table, {}).update(content)
                 continue
+            if table == "plant":
+                kwargs["plant"] = dict(content)
+                continue
             for key, value in content.items():
                 if table == "controller" and key not in _TABLES["controller"]:
                     kwargs.setdefault("gains", {})[key] = value
@@ -403,6 +418,8 @@ class SweepConfig:
             )
         try:
             return cls(**kwargs)
+        except ParameterError as err:  # the [plant] table's keys named as in the file
+            raise renamed(err, PLANT_FIELD_NAMES) from None
         except TypeError as err:  # a wrongly typed value the checks did not anticipate
             raise ParameterError("sweep configuration", kwargs, str(err)) from None
 
@@ -412,7 +429,8 @@ class SweepConfig:
 
         The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size),
         ``[model]`` (urdf, package_dirs, xacro_args, locked_joints, controller_model,
-        scale_inertia),
+        scale_inertia), ``[plant]`` (engine and the MuJoCo plant's options, see
+        :mod:`tsmc_pin.scenario.plant`),
         ``[controller]``
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,

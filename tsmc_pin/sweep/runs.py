@@ -147,8 +147,8 @@ def task_run(config: SweepConfig, task: SweepTask, uncertainty: Draw) -> Run:
     base = base_run(config)
     run = base
     if task.sample != NOMINAL:
-        plant = base.model.with_mass_scale(
-            uncertainty.mass_scale, scale_inertia=config.scale_inertia
+        plant = config.plant.build(
+            base.model.with_mass_scale(uncertainty.mass_scale, scale_inertia=config.scale_inertia)
         )
         noise = config.noise if uncertainty.noise_seed is not None else 0.0
         run = run.replace(
@@ -182,7 +182,7 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     bodies, nv = len(plant_nominal.body_names), plant_nominal.nv
     uncertainty = draw(config, task, bodies, nv)
     run = task_run(config, task, uncertainty)
-    plant = run.plant
+    plant = run.plant_model
     status = "ok"
     try:
         result = run.simulate()
