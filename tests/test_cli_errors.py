@@ -328,7 +328,7 @@ def test_ctrl_c_during_a_sweep_saves_the_finished_runs(tmp_path: Path) -> None:
     config = Path(__file__).parents[1] / "examples" / "paper_monte_carlo.toml"
     out = tmp_path / "sweep"
     argv = ["sweep", "--config", str(config), "--samples", "2000", "--duration", "0.5"]
-    argv += ["--workers", "1", "--output", str(out), "--no-plots"]
+    argv += ["--workers", "1", "--output", str(out), "--no-plots", "--batch-size", "16"]
     # Interrupted once a run has finished (the progress bar counts it), however long the
     # first one takes on a loaded machine.
     done = _interrupt(argv, r"paper-monte-carlo:.*\| *[1-9][0-9]*/[0-9]+", tmp_path)

@@ -31,7 +31,18 @@ ROOT = Path(__file__).resolve().parents[1]
 TSMC_PIN = [sys.executable, "-m", "tsmc_pin"]
 CONFIG = ROOT / "examples" / "paper_monte_carlo.toml"
 #: Small but not tiny: 401 runs of 0.5 s, about 5 s of work per worker on an idle machine.
-SWEEP = ["sweep", "--config", str(CONFIG), "--samples", "400", "--duration", "0.5"]
+# Small batches: a lockstep batch is the unit of work, and the signals must land mid-sweep.
+SWEEP = [
+    "sweep",
+    "--config",
+    str(CONFIG),
+    "--samples",
+    "400",
+    "--duration",
+    "0.5",
+    "--batch-size",
+    "8",
+]
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="signals and /proc: Linux")
 
