@@ -533,7 +533,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nload average: start {report['machine']['load_start'][0]:.1f}, "
           f"end {report['machine']['load_end'][0]:.1f}")  # fmt: skip
     if args.json:
-        from tsmc_pin.io import write_json
+        from tsmc_pin.fileio import write_json
 
         write_json(args.json, report)
         print(f"written to {args.json}")

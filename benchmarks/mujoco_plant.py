@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         figure(json.loads(Path(args.replot).read_text())["rows"], Path(args.png or "speed.png"))
         return 0
     from tsmc_pin import _jit
-    from tsmc_pin.io import write_json
+    from tsmc_pin.fileio import write_json
 
     repeats = args.repeats or (1 if args.quick else 7)
     duration = args.duration or (0.2 if args.quick else 5.0)

@@ -473,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
             f"speed-up {s['speedup']:.2f}x; identical rows: {s['identical']}"
         )
     if args.json:
-        from tsmc_pin.io import write_json
+        from tsmc_pin.fileio import write_json
 
         write_json(args.json, report)
         print(f"\nwritten to {args.json}")

@@ -22,7 +22,7 @@ import numpy as np
 
 import tsmc_pin as tp
 from tsmc_pin.controllers import controller_spec
-from tsmc_pin.io import write_json
+from tsmc_pin.fileio import write_json
 from tsmc_pin.simulation import MujocoPlant
 
 PANDA_LIKE = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like.urdf"

@@ -18,7 +18,7 @@ import numpy as np
 
 import tsmc_pin.experiments.paper as sc
 from tsmc_pin.experiments.theory import disturbance_equilibrium, tsm_time
-from tsmc_pin.io import write_json
+from tsmc_pin.fileio import write_json
 
 #: After the transient: the sliding phase from e = 0.2 rad reaches 0.01 rad in 2.3 s.
 START = 3.0

@@ -17,7 +17,7 @@ import tsmc_pin.experiments.paper as sc
 from tsmc_pin import PAPER_URDF
 from tsmc_pin.controllers import TSMC, DiscontinuousTSMC, reaching_law_residual
 from tsmc_pin.experiments.theory import finite_time_report, reaching_law_check, surface_start
-from tsmc_pin.io import write_json
+from tsmc_pin.fileio import write_json
 from tsmc_pin.models import PaperModel, PinocchioModel
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.simulation import simulate

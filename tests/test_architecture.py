@@ -114,7 +114,7 @@ LAYERS = [
         "_validation",
         "_jit",
         "bounds",
-        "io",
+        "fileio",
         "outputs",
         "schema",
     },

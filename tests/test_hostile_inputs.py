@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 import tsmc_pin as tp
 from tsmc_pin.cli import main
-from tsmc_pin.io import MAX_TOML_BYTES, read_input, read_toml
+from tsmc_pin.fileio import MAX_TOML_BYTES, read_input, read_toml
 from tsmc_pin.result import INFLATION_FLOOR, Result
 from tsmc_pin.scenario import ScenarioConfig, load_scenario
 from tsmc_pin.sweep import SweepConfig, check_size

@@ -20,7 +20,7 @@ import pytest
 from _patching import replace_everywhere
 
 import tsmc_pin as tp
-from tsmc_pin import io as tio
+from tsmc_pin import fileio as tio
 from tsmc_pin._text import printable
 from tsmc_pin.cli import main
 from tsmc_pin.errors import OutputError, ParameterError

@@ -10,7 +10,7 @@ import pytest
 from tsmc_pin import PAPER_URDF, PinocchioModel
 from tsmc_pin.controllers import TSMC, ComputedTorque
 from tsmc_pin.errors import InputError, OutputError, ParameterError
-from tsmc_pin.io import to_jsonable
+from tsmc_pin.fileio import to_jsonable
 from tsmc_pin.references import PAPER_REFERENCE
 from tsmc_pin.result import Result
 from tsmc_pin.simulation import simulate

@@ -4,7 +4,7 @@ A command that would compute for minutes and then fail to write its result loses
 each command of the CLI describes what it will write, as :class:`Output` values, and calls
 :func:`check_outputs` before its first step. For every file that the outputs would write (the
 ``.json`` beside a result's ``.npz``, each figure in a ``--plots`` folder, each file of a sweep's
-folder) it applies the rule of the writer itself, :func:`tsmc_pin.io.check_output_file`, and
+folder) it applies the rule of the writer itself, :func:`tsmc_pin.fileio.check_output_file`, and
 across them it refuses
 
 * two outputs that would write the same file (``--json run.json --save run.npz``: the summary
@@ -29,7 +29,7 @@ from typing import Any
 
 from ._text import printable
 from .errors import OutputError, ParameterError
-from .io import STREAMS, check_output_file
+from .fileio import STREAMS, check_output_file
 
 #: What ``-`` stands for: standard output.
 STDOUT = "-"

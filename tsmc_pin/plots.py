@@ -5,7 +5,7 @@ sliding variable (when the controller has one); for a task-space reference two m
 tool's position against the desired one and its position and orientation errors. Each has
 one panel per joint (up to :data:`MAX_PANELS`; more joints share one panel). matplotlib is
 imported here only, with the Agg backend through :class:`matplotlib.figure.Figure` (no
-pyplot, no global state). The figures of a run are one unit (:func:`tsmc_pin.io.atomic_paths`):
+pyplot, no global state). The figures of a run are one unit (:func:`tsmc_pin.fileio.atomic_paths`):
 all are published together, or none, and a figure of an older run that this one does not have
 (``sliding.png``) is removed with them. Joint names are drawn as plain text, never as
 matplotlib math.
@@ -23,8 +23,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from .errors import ParameterError
-from .io import atomic_paths
-from .io import save_figure as save
+from .fileio import atomic_paths
+from .fileio import save_figure as save
 from .models.base import FloatArray
 from .result import Result
 
@@ -305,6 +305,6 @@ def sweep_heatmap(result: SweepData, metric: str = "iae", stat: str = "worst") -
 
 
 def save_figure(fig: Any, path: str | Path) -> Path:
-    """Write a figure as PNG (atomically: :func:`tsmc_pin.io.save_figure`)."""
+    """Write a figure as PNG (atomically: :func:`tsmc_pin.fileio.save_figure`)."""
 
     return save(fig, Path(path).expanduser(), dpi=SWEEP_DPI)

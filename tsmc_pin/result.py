@@ -18,7 +18,7 @@ import numpy as np
 
 from . import bounds, metrics
 from .errors import InputError, ParameterError
-from .io import atomic_paths, json_text, open_input, to_jsonable
+from .fileio import atomic_paths, json_text, open_input, to_jsonable
 from .models.base import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -237,7 +237,7 @@ class Result:
     def save(self, path: str | Path) -> Path:
         """Write the arrays to ``path`` (``.npz``) and the summary to the ``.json`` beside it.
 
-        The two files are one unit (:func:`tsmc_pin.io.atomic_paths`): both are published
+        The two files are one unit (:func:`tsmc_pin.fileio.atomic_paths`): both are published
         together, or neither is and the previous pair stays. Returns the ``.npz`` path.
 
         Raises:
@@ -263,7 +263,7 @@ class Result:
     def load(cls, path: str | Path, *, max_bytes: int | None = None) -> Result:
         """Read a result written by :meth:`save`, checking it as untrusted input.
 
-        The file is opened by :func:`tsmc_pin.io.open_input` (a regular file no larger than
+        The file is opened by :func:`tsmc_pin.fileio.open_input` (a regular file no larger than
         the memory limit) and every member's ``.npy`` header is checked before any array is
         decoded: float64 arrays of the expected ranks whose declared sizes fit the memory
         limit (:mod:`tsmc_pin.bounds`) and agree with the archive's, an archive that does not

@@ -6,8 +6,8 @@ import argparse
 from typing import Any
 
 from .._text import printable
+from ..fileio import write_json
 from ..inspection import inspect_urdf
-from ..io import write_json
 from ..outputs import Output, describe
 from ._common import (
     add_lock_argument,

@@ -12,7 +12,7 @@ from .._text import printable
 from ..descriptions.resources import PAPER_URDF
 from ..experiments.evidence import evidence
 from ..experiments.paper import PAPER_IAE, iae_ratio, iae_spread, paper_scenario, sensitivity_study
-from ..io import write_json
+from ..fileio import write_json
 from ..outputs import describe
 from ..plots import plot_result
 from ._common import finite_float, format_table, nonnegative_int

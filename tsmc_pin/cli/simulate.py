@@ -13,7 +13,7 @@ from .._text import printable
 from .._validation import check_range
 from ..controllers import CONTROLLERS, all_gains
 from ..errors import ParameterError, RunInterrupted, SimulationDiverged
-from ..io import write_json
+from ..fileio import write_json
 from ..outputs import Output, describe
 from ..plots import figure_paths, plot_result
 from ..result import Result

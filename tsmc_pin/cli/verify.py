@@ -10,7 +10,7 @@ from ..descriptions.resources import PAPER_URDF
 from ..errors import ModelError
 from ..experiments.mujoco_check import mujoco_checks
 from ..experiments.verification import VerificationReport, verify
-from ..io import write_json
+from ..fileio import write_json
 from ..models import PinocchioModel
 from ..outputs import Output, describe
 from ..simulation.mujoco_plant import import_mujoco

@@ -45,7 +45,7 @@ import numpy as np
 
 from .._validation import as_finite
 from ..errors import InputError, ParameterError
-from ..io import read_input
+from ..fileio import read_input
 from ..models.base import DynamicsModel, FloatArray
 from ..result import Result
 from .limits import JointLimits

@@ -40,7 +40,7 @@ A user's experiment on their own arm is one file they can commit::
     contacts = ["floor"]
 
 The tables and keys follow those of ``tsmc-pin sweep --config`` where they mean the same. A
-file is untrusted input: it is read by :func:`tsmc_pin.io.read_toml` (a regular file, size
+file is untrusted input: it is read by :func:`tsmc_pin.fileio.read_toml` (a regular file, size
 capped) and checked against a JSON Schema (:mod:`tsmc_pin.schema`: booleans and strings are not
 numbers, unknown tables and keys are refused) before it becomes a
 :class:`~tsmc_pin.scenario.Scenario` (preset ``"arm"``: values left out take the defaults of
@@ -57,7 +57,7 @@ from typing import Any
 from .. import schema
 from ..controllers import all_gains
 from ..errors import ParameterError
-from ..io import read_toml
+from ..fileio import read_toml
 from ..references import reference_spec
 from .plant import PLANT_FIELD_NAMES, PLANT_TABLE
 from .spec import Run, Scenario, renamed
@@ -203,7 +203,7 @@ class ScenarioConfig(Scenario):
 
         Raises:
             InputError: If the file is missing, not a regular file, too large or not TOML
-                (see :func:`tsmc_pin.io.read_toml`).
+                (see :func:`tsmc_pin.fileio.read_toml`).
             ParameterError: If :meth:`from_dict` refuses it.
         """
         source = Path(path).expanduser()

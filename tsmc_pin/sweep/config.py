@@ -17,7 +17,7 @@ from .. import schema
 from ..controllers import all_gains, controller_spec
 from ..descriptions.xacro_files import check_xacro_args
 from ..errors import ParameterError
-from ..io import read_toml
+from ..fileio import read_toml
 from ..outputs import check_file_name
 from ..references import reference_spec
 from ..scenario import Scenario, renamed
@@ -440,7 +440,7 @@ class SweepConfig:
 
         Raises:
             InputError: If the file is missing, not a regular file, too large or not TOML
-                (see :func:`tsmc_pin.io.read_toml`).
+                (see :func:`tsmc_pin.fileio.read_toml`).
             ParameterError: If :meth:`from_dict` refuses it.
         """
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import bounds
 from ..errors import ParameterError, RunInterrupted
-from ..io import deferred_interrupts
+from ..fileio import deferred_interrupts
 from ..models.base import DynamicsModel
 from ..simulation import check_run_size, lockstep
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask

@@ -16,7 +16,7 @@ from .. import _jit, bounds
 from .. import plots as plotting
 from .._version import __version__
 from ..errors import InputError
-from ..io import atomic_paths, json_text, open_input
+from ..fileio import atomic_paths, json_text, open_input
 from ..models.base import FloatArray
 from .config import PERCENTILES, SweepConfig
 
@@ -142,9 +142,10 @@ class SweepResult:
         """Write ``runs.csv``, ``nominal.csv``, ``sweep.json`` (configuration and summary), if
         kept ``trajectories.npz``, and the plots into ``directory``.
 
-        The folder holds one sweep. The data files are one unit (:func:`tsmc_pin.io.atomic_paths`):
-        published together or not at all, and the files of :data:`FILES` that this sweep does
-        not write (an older sweep's ``trajectories.npz`` or figures) are removed with them.
+        The folder holds one sweep. The data files are one unit
+        (:func:`tsmc_pin.fileio.atomic_paths`): published together or not at all, and the files
+        of :data:`FILES` that this sweep does not write (an older sweep's ``trajectories.npz``
+        or figures) are removed with them.
         The figures are drawn afterwards from the saved sweep and published together: a figure
         that cannot be drawn never costs the data, and an old figure never stays beside new data.
 
@@ -231,7 +232,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
     """Read a ``runs.csv`` written by :meth:`SweepResult.save` back into rows (exact floats).
 
-    The file is opened by :func:`tsmc_pin.io.open_input`: a regular file of at most a tenth
+    The file is opened by :func:`tsmc_pin.fileio.open_input`: a regular file of at most a tenth
     of the memory limit (its rows take about ten times its size in memory).
 
     Raises:

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._types import FloatArray
 from ..descriptions.resources import urdf_dir
-from ..io import atomic_path
+from ..fileio import atomic_path
 
 logger = logging.getLogger(__name__)
 

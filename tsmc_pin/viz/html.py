@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..io import atomic_open, check_output_file
+from ..fileio import atomic_open, check_output_file
 from .page import SceneRecorder, scene_html
 from .scene import ArmScene
 from .server import import_meshcat
@@ -190,7 +190,7 @@ def _model_name(model: DynamicsModel) -> str:
 def check_output_path(path: str | Path, suffixes: Sequence[str] = (".html", ".htm")) -> Path:
     """Refuse an HTML output path that cannot be written or lacks an HTML suffix.
 
-    The rules are those of every output (:func:`tsmc_pin.io.check_output_file`): a folder, a
+    The rules are those of every output (:func:`tsmc_pin.fileio.check_output_file`): a folder, a
     FIFO, a device, a read-only file, a dangling link... are refused.
 
     Raises:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import tsmc_pin as tp
-from tsmc_pin import io as tio
+from tsmc_pin import fileio as tio
 
 
 def _leftovers(folder: Path) -> list[str]:
@@ -170,7 +170,7 @@ def test_killed_writer_leaves_no_partial_target(tmp_path: Path) -> None:
     script = textwrap.dedent(
         f"""
         import os, sys
-        from tsmc_pin.io import atomic_open
+        from tsmc_pin.fileio import atomic_open
         with atomic_open({str(target)!r}, "wb") as stream:
             stream.write(b"x" * 100000)
             stream.flush()
