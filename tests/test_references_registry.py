@@ -72,7 +72,7 @@ def test_every_kind_has_a_summary_and_described_parameters() -> None:
         ({**P2P, "velocity_scale": 0}, "velocity_scale = 0 .* in \\(0, 1\\]"),
         ({**P2P, "velocity_scale": 1.5}, "velocity_scale"),
         ({**P2P, "max_velocity": [1.0, 2.0]}, "max_velocity .* a number or 7 numbers"),
-        ({**P2P, "max_velocity": -1}, "max_velocity = -1 .* > 0"),
+        ({**P2P, "max_velocity": -1}, "max_velocity = -1 .* in \\(0, 1e\\+09\\]"),
         ({**P2P, "limits": "warn"}, "limits = 'warn' .* 'refuse' or 'clip'"),
         (
             {"kind": "waypoints", "points": [list(READY)]},

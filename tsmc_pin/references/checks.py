@@ -288,7 +288,9 @@ def _times(duration: Any, dt: Any) -> FloatArray:
         raise ParameterError("duration", duration, "> 0 [s]")
     if dt <= 0:
         raise ParameterError("dt", dt, "> 0 [s]")
-    steps = min(max(1, math.ceil(duration / dt - 1e-9)), MAX_CHECK_SAMPLES)
+    # duration / dt overflows to inf for a finite duration of 1e308 s: cap before ceil.
+    steps = max(1, math.ceil(min(duration / dt, MAX_CHECK_SAMPLES + 1.0) - 1e-9))
+    steps = min(steps, MAX_CHECK_SAMPLES)
     return np.linspace(0.0, duration, steps + 1)
 
 

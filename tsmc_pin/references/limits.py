@@ -33,6 +33,10 @@ ACCELERATION_TIME = 0.5
 JERK_TIME = 0.1
 #: Default share of each limit a trajectory uses.
 DEFAULT_SCALE = 0.5
+#: Largest velocity, acceleration or jerk limit that may be given (in its unit): far beyond any
+#: arm, and small enough that the derived limits and Ruckig's arithmetic stay finite.
+MAX_LIMIT = 1e9
+_BOUND: dict[str, Any] = {"high": MAX_LIMIT, "high_inclusive": True}
 
 PerJoint = float | Sequence[float] | FloatArray
 
@@ -123,13 +127,17 @@ class JointLimits:
             fallback = np.array([FALLBACK_VELOCITY[kind] for kind in joint_kinds(model)])
             speeds = np.where(np.isfinite(speeds), speeds, fallback)
         else:
-            speeds = check_range("velocity", velocity, n, low=0.0)
+            speeds = check_range("velocity", velocity, n, low=0.0, **_BOUND)
         accelerations = (
             speeds / ACCELERATION_TIME
             if acceleration is None
-            else check_range("acceleration", acceleration, n, low=0.0)
+            else check_range("acceleration", acceleration, n, low=0.0, **_BOUND)
         )
-        jerks = accelerations / JERK_TIME if jerk is None else check_range("jerk", jerk, n, low=0.0)
+        jerks = (
+            accelerations / JERK_TIME
+            if jerk is None
+            else check_range("jerk", jerk, n, low=0.0, **_BOUND)
+        )
         lower, upper = model.position_limits
         names = tuple(model.joint_names) if len(model.joint_names) == n else ()
         return cls(
@@ -197,6 +205,8 @@ VELOCITY_PARAMETERS = (
         "per-joint",
         "speed limits instead of the URDF's",
         low=0.0,
+        high=MAX_LIMIT,
+        high_inclusive=True,
         unit="rad/s or m/s",
     ),
 )
@@ -207,6 +217,8 @@ ACCELERATION_PARAMETERS = (
         "per-joint",
         f"acceleration limits instead of max_velocity / {ACCELERATION_TIME:g} s",
         low=0.0,
+        high=MAX_LIMIT,
+        high_inclusive=True,
         unit="rad/s² or m/s²",
     ),
 )
@@ -217,6 +229,8 @@ JERK_PARAMETERS = (
         "per-joint",
         f"jerk limits instead of max_acceleration / {JERK_TIME:g} s",
         low=0.0,
+        high=MAX_LIMIT,
+        high_inclusive=True,
         unit="rad/s³ or m/s³",
     ),
 )

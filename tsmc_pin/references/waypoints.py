@@ -90,9 +90,21 @@ def _segment(
     trajectory = ruckig.Trajectory(n)
     try:
         status = generator.calculate(problem, trajectory)
-    except RuntimeError as err:  # ruckig.RuckigError
+    except (RuntimeError, ruckig.RuckigError) as err:
+        # Its message ends with the whole input (" input: inp.current_position = ..."):
+        # the reason is what comes before.
+        reason = str(err).split(" input:", 1)[0].strip()
         raise ParameterError(
-            "waypoints", x1, f"a state Ruckig can reach ({err})".replace(" ()", "")
+            "waypoints", x1, f"a state Ruckig can reach ({reason}; check the limits)"
+        ) from None
+    except ValueError:
+        # A status the Python enum does not know: -101, the trajectory would last longer
+        # than Ruckig computes (its ErrorTrajectoryDuration), with limits far too small.
+        raise ParameterError(
+            "waypoints",
+            x1,
+            "a state Ruckig can reach within its longest trajectory (the velocity, "
+            "acceleration or jerk limits are too small)",
         ) from None
     if status not in (ruckig.Result.Working, ruckig.Result.Finished):
         raise ParameterError("waypoints", x1, f"a state Ruckig can reach (it returned {status})")

@@ -280,8 +280,16 @@ class Scenario:
         reference = self._reference(model, duration)
         end = float(getattr(reference, "duration", math.inf))
         if self.duration is None and math.isfinite(end):  # the whole move, and a settling
+            try:  # before the ceil: a reference of 1e308 s overflows it
+                check_step(end + defaults.SETTLE_TIME, self.dt)
+            except ParameterError as err:
+                raise ParameterError(
+                    "the reference's duration",
+                    f"{end:.6g} s",
+                    f"a run (it and {defaults.SETTLE_TIME:g} s to settle) of {err.allowed}",
+                    hint="shorten the reference (end_time, its limits), or give the duration",
+                ) from None
             duration = math.ceil((end + defaults.SETTLE_TIME) / self.dt - 1e-9) * float(self.dt)
-            check_step(duration, self.dt)
             check_run_size(model.nq, model.nv, duration, self.dt, continuous=continuous)
         spec = controller_spec(self.controller)
         cmodel: DynamicsModel = PaperModel("corrected") if model_choice == "closed-form" else model
