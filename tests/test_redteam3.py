@@ -100,3 +100,71 @@ def test_joint_limits_from_python_refuse_a_huge_velocity():
     model = tp.PinocchioModel.from_urdf(PANDA)
     with pytest.raises(tp.ParameterError, match="velocity = 1e\\+308"):
         tp.JointLimits.from_model(model, velocity=1e308)
+
+
+# xacro expressions that build huge values from small text (each was 0.4 to 3 GB of memory and
+# 2 to 30 s, or minutes of CPU for factorial(10**7); ten times the numbers exhaust memory).
+
+XACRO = """<?xml version="1.0"?>
+<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:property name="p" value="{expression}"/>
+  <link name="base"><visual><geometry><box size="1 1 1"/></geometry>
+    <material name="m${{p}}"/></visual></link>
+  <link name="l1"><inertial><mass value="1"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+</robot>
+"""
+
+
+def _xacro(tmp_path: Path, expression: str) -> Path:
+    path = tmp_path / "arm.urdf.xacro"
+    path.write_text(XACRO.format(expression=expression.replace('"', "&quot;")))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("expression", "message"),
+    [
+        ("${'x'.center(10**9)}", "a string of 1000000000 characters is too long"),
+        ("${'x'.rjust(10**9)}", "a string of 1000000000 characters is too long"),
+        ("${'0'.zfill(10**9)}", "a string of 1000000000 characters is too long"),
+        ("${('a'*10**6).replace('a', 'a'*100)}", "a string of 100000000 characters"),
+        ("${'%*s' % (10**9, 'x')}", "characters is too long"),
+        ("${'%.1000000000f' % 1.0}", "characters is too long"),
+        (
+            "${(lambda f: f(f, 'a', 40))(lambda f, s, n: s if n == 0 else f(f, s+s, n-1))}",
+            "a sequence of 16777216 items is too long",
+        ),
+        ("${factorial(10**7) % 7}", "factorial(10000000,) is too large"),
+        ("${math.comb(10**6, 5*10**5)}", "comb(1000000, 500000) is too large"),
+        ("${python.str([[0]*10**4]*10**4)}", "characters is too long"),
+        ("${[[0]*10**4]*10**4}", "a value of more than 10000000 items is too long"),
+        ("${python.sum([[0]*10**4]*10**4, [])}", "a sequence of 100000000 items is too long"),
+    ],
+)
+def test_xacro_expressions_that_would_exhaust_memory_are_refused(
+    tmp_path, capfd, expression, message
+):
+    line = _refused(["inspect", "--urdf", str(_xacro(tmp_path, expression))], capfd)
+    assert "xacro: " in line and message in line, line
+
+
+def test_the_bounded_xacro_functions_give_what_stock_xacro_gives(tmp_path):
+    import xacro
+    from lxml import etree
+
+    from tsmc_pin.descriptions.xacro_files import expand_xacro
+
+    expression = (
+        "${python.sum([1.5, 2.5])}_${factorial(5)}_${'%5.2f' % 3.14159}_${'ab'.center(6)}_"
+        "${','.join(['a', 'b'])}_${'a-b'.replace('-', '+')}_${python.sum([[1], [2]], [])}_"
+        "${python.str((1, 'x'))}_${comb(5, 2)}_${'%s-%d' % ('a', 3)}"
+    )
+    path = _xacro(tmp_path, expression)
+    ours = etree.fromstring(expand_xacro(path.resolve(), path.read_text()).encode())
+    stock = etree.fromstring(xacro.process_file(str(path)).toxml().encode())
+    name = ours.find("link/visual/material").get("name")
+    assert name == stock.find("link/visual/material").get("name")
+    assert name == "m4.0_120_ 3.14_  ab  _a,b_a+b_[1, 2]_(1, 'x')_10_a-3"

@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import functools
 import io
+import itertools
 import logging
 import math
 import re
@@ -402,6 +404,10 @@ SAFE_ATTRIBUTES = frozenset(
     startswith strip swapcase title upper zfill get keys values items real imag conjugate
     is_integer bit_length""".split()
 )
+#: String methods whose result can be far longer than the string (bounded before the call).
+_GROWING_METHODS = frozenset({"center", "ljust", "rjust", "zfill", "join", "replace"})
+#: Integer functions whose result can have millions of digits (bounded before the call).
+_INTEGER_FUNCTIONS = (math.factorial, math.comb, math.perm, math.prod, math.lcm)
 #: Entries of xacro's namespaces no expression may reach.
 _DENIED_NAMES = frozenset({"type", "vars"})
 
@@ -500,9 +506,25 @@ class _Guard(ast.NodeTransformer):
 
     def visit_BinOp(self, node: ast.BinOp) -> Any:
         self.generic_visit(node)
-        for op, name in ((ast.Pow, "pow"), (ast.Mult, "mul"), (ast.LShift, "lshift")):
+        for op, name in (
+            (ast.Pow, "pow"),
+            (ast.Mult, "mul"),
+            (ast.LShift, "lshift"),
+            (ast.Add, "add"),
+            (ast.Mod, "mod"),
+        ):
             if isinstance(node.op, op):
                 return self._call(name, node.left, node.right)
+        return node
+
+    def visit_FormattedValue(self, node: ast.FormattedValue) -> Any:
+        self.generic_visit(node)
+        if node.format_spec is None:
+            return node
+        spec = node.format_spec
+        node.format_spec = None
+        node.value = self._call("format", node.value, spec, ast.Constant(node.conversion))
+        node.conversion = -1
         return node
 
     def visit_comprehension(self, node: ast.comprehension) -> Any:
@@ -529,9 +551,11 @@ class _Runtime:
                 raise XacroRefused(f"{name!r} is not available in tsmc_pin's xacro expressions")
             if name == "range":
                 return self.range
-            return getattr(obj, name)
+            return self.guarded(getattr(obj, name))
         if isinstance(obj, (str, int, float, complex, list, tuple, dict, set, frozenset)):
             if name in SAFE_ATTRIBUTES and not isinstance(obj, type):
+                if isinstance(obj, str) and name in _GROWING_METHODS:
+                    return functools.partial(self.string_method, obj, name)
                 return getattr(obj, name)
         raise XacroRefused(
             f"attribute {name!r} of a {type(obj).__name__} is not available in tsmc_pin's "
@@ -565,6 +589,142 @@ class _Runtime:
                 raise XacroRefused("an integer product is too large")
         return a * b
 
+    def add(self, a: Any, b: Any) -> Any:
+        if isinstance(a, (str, bytes, list, tuple)) and isinstance(b, (str, bytes, list, tuple)):
+            if len(a) + len(b) > MAX_XACRO_SEQUENCE:
+                raise XacroRefused(f"a sequence of {len(a) + len(b)} items is too long")
+        return a + b
+
+    def mod(self, a: Any, b: Any) -> Any:
+        if isinstance(a, (str, bytes)):  # printf-style formatting: its widths and precisions
+            text = a if isinstance(a, str) else a.decode("latin-1")
+            values = b if isinstance(b, tuple) else (b,)
+            specs = re.findall(r"%[-#0 +]*(\d*)(?:\.(\d*))?", text)
+            sizes = [int(number) for spec in specs for number in spec if number]
+            if "*" in text:
+                sizes += [abs(v) for v in values if isinstance(v, int)]
+            self.text_size(len(text) + sum(sizes) + sum(self.size(v) for v in values))
+        return a % b
+
+    def format(self, value: Any, spec: str, conversion: int) -> str:
+        """``f"{value!r:spec}"``: the spec's width and precision bounded."""
+        if conversion != -1:
+            value = {ord("s"): str, ord("r"): repr, ord("a"): ascii}[conversion](value)
+        self.text_size(sum(int(n) for n in re.findall(r"\d+", spec)) + self.size(value))
+        return format(value, spec)
+
+    def string_method(self, text: str, name: str, *args: Any, **kwargs: Any) -> Any:
+        """A string method that can make a longer string, its result's length bounded first."""
+        if name in ("center", "ljust", "rjust", "zfill"):
+            width = args[0] if args else kwargs.get("width", 0)
+            if isinstance(width, int):
+                self.text_size(width)
+        elif name == "join" and args:
+            items = list(self.iter(args[0]))
+            total = sum(len(i) if isinstance(i, (str, bytes)) else 0 for i in items)
+            self.text_size(total + len(text) * max(0, len(items) - 1))
+            return text.join(items)
+        elif name == "replace" and len(args) >= 2:
+            old, new = args[0], args[1]
+            if isinstance(old, str) and isinstance(new, str):
+                count = len(text) + 1 if old == "" else text.count(old)
+                self.text_size(len(text) + count * max(0, len(new) - len(old)))
+        return getattr(text, name)(*args, **kwargs)
+
+    def text_size(self, size: int) -> None:
+        if size > MAX_XACRO_SEQUENCE:
+            raise XacroRefused(f"a string of {size} characters is too long")
+
+    def size(self, value: Any) -> int:
+        """The items and characters of ``value``, nested containers counted through (a list
+        of 10**7 references to one list of 10**7 items is short, its text is not); each
+        container is walked once, and the count stops past :data:`MAX_XACRO_SEQUENCE`."""
+        memo: dict[int, int] = {}
+        containers = (list, tuple, set, frozenset, dict)
+
+        def count(item: Any) -> int:
+            if isinstance(item, (str, bytes)):
+                return len(item)
+            if not isinstance(item, containers):
+                return 1
+            known = memo.get(id(item))
+            if known is not None:
+                return known
+            memo[id(item)] = MAX_XACRO_SEQUENCE + 1  # a cycle counts as too long
+            children = [*item.keys(), *item.values()] if isinstance(item, dict) else item
+            total = len(children)
+            for child in children:
+                if isinstance(child, (str, bytes, *containers)):
+                    total += count(child)
+                    if total > MAX_XACRO_SEQUENCE:
+                        break
+            memo[id(item)] = total
+            return total
+
+        try:
+            return count(value)
+        except RecursionError:
+            return MAX_XACRO_SEQUENCE + 1
+
+    def checked(self, value: Any) -> Any:
+        """An expression's result, which xacro turns into text, bounded."""
+        if isinstance(value, (list, tuple, set, frozenset, dict)):
+            size = self.size(value)
+            if size > MAX_XACRO_SEQUENCE:
+                raise XacroRefused(f"a value of more than {MAX_XACRO_SEQUENCE} items is too long")
+        return value
+
+    def guarded(self, value: Any) -> Any:
+        """``value``, or its bounded stand-in when it is a function that can build huge
+        results (``str``, ``repr`` of nested lists; ``factorial``, ``comb``, ``perm``,
+        ``prod``, ``lcm``; ``sum`` of lists)."""
+        if value is str or value is repr:
+            return functools.partial(self.stringify, value)
+        if value is sum:
+            return self.sum
+        if any(value is function for function in _INTEGER_FUNCTIONS):
+            return functools.partial(self.integer_function, value)
+        return value
+
+    def stringify(self, function: Any, *args: Any, **kwargs: Any) -> Any:
+        if args and not isinstance(args[0], (str, bytes)):
+            self.text_size(3 * self.size(args[0]))
+        return function(*args, **kwargs)
+
+    def sum(self, iterable: Any, start: Any = 0) -> Any:
+        if not isinstance(start, (list, tuple)):  # numbers: the built-in's own summation
+            return sum(iterable, start)
+        items = list(self.iter(iterable))  # sum(lists, []) copies quadratically: chain them
+        length = len(start) + sum(len(i) if isinstance(i, (list, tuple)) else 0 for i in items)
+        if length > MAX_XACRO_SEQUENCE:
+            raise XacroRefused(f"a sequence of {length} items is too long")
+        if all(type(item) is type(start) for item in items):
+            return type(start)(itertools.chain(start, *items))
+        return sum(items, start)  # mixed types: the built-in's own error
+
+    def integer_function(self, function: Any, *args: Any) -> Any:
+        """``math.factorial``, ``comb``, ``perm``, ``prod``, ``lcm`` with the result's bits
+        estimated first (n! has about n log2 n bits)."""
+        numbers = [a for a in args if isinstance(a, int)]
+        if function is math.prod or function is math.lcm:
+            items = list(self.iter(args[0])) if function is math.prod and args else numbers
+            bits = sum(abs(int(i)).bit_length() for i in items if isinstance(i, int))
+            args = (items, *args[1:]) if function is math.prod else args
+        elif function is math.factorial and numbers:
+            n = numbers[0]
+            bits = n * math.log2(n) if n > 1 else 0
+        elif numbers:  # comb(n, k), perm(n, k): at most k log2 n bits
+            n = numbers[0]
+            k = numbers[1] if len(numbers) > 1 else n
+            if function is math.comb:
+                k = min(k, n - k)
+            bits = max(k, 0) * math.log2(n) if n > 1 else 0
+        else:
+            bits = 0
+        if bits > MAX_XACRO_INT_BITS:
+            raise XacroRefused(f"{function.__name__}{tuple(args)!r:.60} is too large")
+        return function(*args)
+
     def lshift(self, a: Any, b: Any) -> Any:
         if isinstance(b, int) and b > MAX_XACRO_INT_BITS:
             raise XacroRefused(f"<< {b} is too large")
@@ -588,7 +748,18 @@ class _Runtime:
     def helpers(self) -> dict[str, Any]:
         return {
             f"_tsmc_{name}": getattr(self, name)
-            for name in ("getattr", "getitem", "pow", "mul", "lshift", "iter", "tick")
+            for name in (
+                "getattr",
+                "getitem",
+                "pow",
+                "mul",
+                "lshift",
+                "add",
+                "mod",
+                "format",
+                "iter",
+                "tick",
+            )
         }
 
 
@@ -601,13 +772,14 @@ class _Scope(dict):  # type: ignore[type-arg]
         self.symbols = symbols
         self.extra = dict(helpers)
         self.extra["range"] = runtime.range
+        self.runtime = runtime
 
     def __getitem__(self, key: str) -> Any:
         if key == "__builtins__":
             return {}
         if key in self.extra:
             return self.extra[key]
-        return self.symbols[key]
+        return self.runtime.guarded(self.symbols[key])
 
 
 def guarded_eval(expression: str, symbols: Any, runtime: _Runtime) -> Any:
@@ -619,7 +791,7 @@ def guarded_eval(expression: str, symbols: Any, runtime: _Runtime) -> Any:
     tree = _Guard().visit(check_expression(expression))
     code = compile(ast.fix_missing_locations(tree), "<expression>", "eval")
     scope = _Scope(symbols, runtime.helpers(), runtime)
-    return eval(code, scope)  # checked and guarded above
+    return runtime.checked(eval(code, scope))  # checked and guarded above
 
 
 @contextlib.contextmanager
