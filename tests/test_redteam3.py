@@ -168,3 +168,72 @@ def test_the_bounded_xacro_functions_give_what_stock_xacro_gives(tmp_path):
     name = ours.find("link/visual/material").get("name")
     assert name == stock.find("link/visual/material").get("name")
     assert name == "m4.0_120_ 3.14_  ab  _a,b_a+b_[1, 2]_(1, 'x')_10_a-3"
+
+
+# MJCF files whose few bytes make MuJoCo compile for minutes.
+
+MJCF = """<mujoco model="m">
+  {assets}
+  <worldbody>
+    <body name="l1"><joint name="j1" type="hinge" axis="0 0 1" range="-1 1"/>
+      <geom type="capsule" size="0.05" fromto="0 0 0 0.3 0 0"/>
+      {inside}
+    </body>
+  </worldbody>
+  <actuator><motor joint="j1" ctrlrange="-1 1"/></actuator>
+</mujoco>
+"""
+NESTED = (
+    '<replicate count="1000" euler="0 0 1"><replicate count="1000" offset="0.1 0 0">'
+    '<body><geom type="sphere" size="0.01"/></body></replicate></replicate>'
+)
+
+
+@pytest.mark.parametrize(
+    ("inside", "message"),
+    [
+        # was: 432 s and 14.8 GB of memory in MuJoCo's compiler, deaf to SIGTERM
+        (NESTED, "makes more than 10000 elements"),
+        (
+            '<replicate count="30000" offset="0.001 0 0"><geom type="sphere" size="0.01"/>'
+            "</replicate>",
+            "<replicate count='30000'> makes more than 10000 elements",
+        ),
+        (
+            '<replicate count="1e400"><geom type="sphere" size="0.01"/></replicate>',
+            "makes more than 10000 elements",
+        ),
+        (
+            '<flexcomp type="grid" count="100 100 100" spacing=".1 .1 .1" name="f"/>',
+            "<flexcomp count='100 100 100'> makes more than 10000 elements",
+        ),
+    ],
+)
+def test_mjcf_elements_that_multiply_are_bounded_before_mujoco(tmp_path, capfd, inside, message):
+    pytest.importorskip("mujoco")
+    path = tmp_path / "arm.xml"
+    path.write_text(MJCF.format(assets="", inside=inside))
+    line = _refused(["simulate", "--urdf", str(path)], capfd)
+    assert message in line, line
+
+
+def test_a_small_replicate_still_loads(tmp_path):
+    pytest.importorskip("mujoco")
+    import tsmc_pin as tp
+
+    path = tmp_path / "arm.xml"
+    inside = '<replicate count="10" offset="0.01 0 0"><geom type="sphere" size="0.01"/></replicate>'
+    path.write_text(MJCF.format(assets="", inside=inside))
+    model = tp.PinocchioModel.from_file(path)
+    assert model.nv == 1
+
+
+def test_one_mjcf_file_included_a_thousand_times_is_refused_quickly(tmp_path, capfd):
+    # was: 1000 copies inlined, each insert walking the siblings (204 s for 200 copies)
+    pytest.importorskip("mujoco")
+    (tmp_path / "big.xml").write_text("<mujoco>" + "<default/>" * 1000 + "</mujoco>")
+    includes = '<include file="big.xml"/>' * 999
+    path = tmp_path / "arm.xml"
+    path.write_text(MJCF.format(assets=includes, inside=""))
+    line = _refused(["simulate", "--urdf", str(path)], capfd)
+    assert "the MJCF file and its includes hold more than 200000 elements" in line

@@ -54,7 +54,7 @@ from .built import LoadedDescription, native_stderr, pinocchio_reason
 from .folders import MeshFolders, _unique, lexical_path
 from .mesh_files import LIMITS, read
 from .reading import read_description
-from .xml import canonical_text, parse_xml, read_urdf_text
+from .xml import MAX_XML_TAGS, canonical_text, parse_xml, read_urdf_text
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -70,6 +70,12 @@ MESH_FORMATS = (".stl", ".obj", ".msh")
 DROPPED_ASSETS = ("texture", "hfield", "skin")
 #: Elements refused: they would make MuJoCo read files or load code tsmc_pin does not check.
 REFUSED_ELEMENTS = ("model", "plugin", "extension", "flexcomp")
+#: Most elements that ``<replicate>``, ``<composite>`` and ``<flexcomp>`` may make: MuJoCo's
+#: compile time grows with the square of a replicate's count (10 000 geoms: 2.9 s; 30 000:
+#: 61 s; 1000 x 1000 nested: 7 min and 15 GB, from 300 bytes of XML).
+MAX_MJCF_GENERATED = 10_000
+#: Elements that make copies of their content, or elements of their own, with ``count``.
+_GENERATORS = ("replicate", "composite", "flexcomp")
 
 _MUJOCO_HINT = "pip install mujoco (MuJoCo compiles the file; Pinocchio's MJCF reader cannot)"
 
@@ -109,6 +115,7 @@ def read_mjcf(
     folders = MeshFolders.of(path.parent, package_dirs)
     files = MjcfFiles(path, root)
     count = _inline_includes(path, root, folders, 0)
+    _check_expanded_size(path, root)
     for tag in REFUSED_ELEMENTS:
         found = next((e for e in root.iter(tag) if tag != "flexcomp" or e.get("file")), None)
         if found is not None:
@@ -151,6 +158,7 @@ def read_mjcf(
 def _inline_includes(path: Path, root: Any, folders: MeshFolders, count: int) -> int:
     """Replace every ``<include file>`` by the children of the file's ``<mujoco>``, in place.
     File names are relative to the main file's folder (MuJoCo's rule)."""
+    elements = sum(1 for _ in root.iter())
     for _ in range(MAX_MJCF_FILES + 1):
         include = next(root.iter("include"), None)
         if include is None:
@@ -171,12 +179,63 @@ def _inline_includes(path: Path, root: Any, folders: MeshFolders, count: int) ->
         inner = parse_xml(included, text)
         if inner.tag != "mujoco":
             raise UrdfError(included, f"an included MJCF file has root <{inner.tag}>, not <mujoco>")
-        parent = include.getparent()
-        position = list(parent).index(include)
-        parent.remove(include)
-        for offset, child in enumerate(list(inner)):
-            parent.insert(position + offset, child)
+        elements += sum(1 for _ in inner.iter())  # one file included 1000 times: 1000 copies
+        if elements > MAX_XML_TAGS:
+            raise UrdfError(
+                path, f"the MJCF file and its includes hold more than {MAX_XML_TAGS} elements"
+            )
+        for child in list(inner):  # addprevious: insert(position) walks the siblings
+            include.addprevious(child)
+        include.getparent().remove(include)
     raise UrdfError(path, f"the MJCF file includes more than {MAX_MJCF_FILES} files")
+
+
+def _count(element: Any) -> float:
+    """The product of an element's ``count`` (``"1000"``, ``"10 10 10"``); 1 when absent."""
+    product = 1.0
+    for word in (element.get("count") or "1").split():
+        try:
+            value = float(word)
+        except ValueError:
+            return 1.0  # MuJoCo refuses it itself
+        product *= max(value, 1.0) if math.isfinite(value) else math.inf
+    return product
+
+
+def _check_expanded_size(path: Path, root: Any) -> None:
+    """Refuse a file whose includes, replicates, composites and flexcomps make more elements
+    than MuJoCo compiles in reasonable time and memory, before MuJoCo sees it.
+
+    Raises:
+        UrdfError: Naming the bound.
+    """
+    total = 0.0
+    generated = 0.0
+    stack: list[tuple[Any, float]] = [(root, 1.0)]
+    while stack:
+        element, copies = stack.pop()
+        if not isinstance(element.tag, str):
+            continue
+        total += copies
+        inside = copies
+        if element.tag in _GENERATORS:
+            count = _count(element)
+            inside = copies * count
+            subtree = max(sum(1 for _ in element.iter()) - 1, 1)
+            made = count - 1 if element.tag == "replicate" else count  # a replicate is 1 copy
+            generated += copies * made * subtree
+            if generated > MAX_MJCF_GENERATED:
+                raise UrdfError(
+                    path,
+                    f"<{element.tag} count={clip(element.get('count') or '', 40)!r}> makes more "
+                    f"than {MAX_MJCF_GENERATED} elements",
+                    hint="MuJoCo's compile time grows with the square of the count",
+                )
+        if total > MAX_XML_TAGS:
+            raise UrdfError(
+                path, f"the MJCF file and its includes hold more than {MAX_XML_TAGS} elements"
+            )
+        stack.extend((child, inside) for child in element)
 
 
 def _compiler_dirs(root: Any) -> dict[str, Any]:
