@@ -237,3 +237,55 @@ def test_one_mjcf_file_included_a_thousand_times_is_refused_quickly(tmp_path, ca
     path.write_text(MJCF.format(assets=includes, inside=""))
     line = _refused(["simulate", "--urdf", str(path)], capfd)
     assert "the MJCF file and its includes hold more than 200000 elements" in line
+
+
+def test_an_f_string_width_in_a_xacro_expression_is_bounded():
+    from tsmc_pin.descriptions import xacro_files
+
+    runtime = xacro_files._Runtime(xacro_files._Budget(), (dict,))
+    symbols = {"a": "x", "b": 3.14159}
+    assert xacro_files.guarded_eval("f'{a!r:>6}|{b:.2f}|{a}'", symbols, runtime) == "   'x'|3.14|x"
+    with pytest.raises(xacro_files.XacroRefused, match="1000000001 characters is too long"):
+        xacro_files.guarded_eval("f'{a:>1000000000}'", symbols, runtime)
+
+
+# Recorded CSV files as spreadsheets and hostile writers make them.
+
+JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+READY = "0,-0.3,0,-2.2,0,2,0.8"
+
+
+def test_a_csv_with_a_byte_order_mark_is_read(tmp_path, capfd):
+    # was: `the header needs exactly one time column 't' (got ['\ufefft', ...])`: Excel's
+    # "CSV UTF-8" starts with one
+    path = tmp_path / "rec.csv"
+    rows = "".join(f"{k * 0.1:.1f},{READY}\n" for k in range(10))
+    path.write_text("\ufefft," + ",".join(JOINTS) + "\n" + rows, encoding="utf-8")
+    assert (
+        main(
+            [
+                "simulate",
+                "--urdf",
+                str(PANDA),
+                "--reference",
+                "file",
+                "--path",
+                str(path),
+                "--duration",
+                "0.05",
+            ]
+        )
+        == 0
+    )
+
+
+def test_a_csv_header_of_millions_of_columns_is_refused_at_once(tmp_path, capfd):
+    # was: 16.5 s and 980 MB before the refusal, and without a t column the message held
+    # the whole header (44 MB on one line)
+    path = tmp_path / "wide.csv"
+    path.write_text(",".join(f"c{i}" for i in range(1_000_000)) + "\n")
+    line = _refused(
+        ["simulate", "--urdf", str(PANDA), "--reference", "file", "--path", str(path)], capfd
+    )
+    assert "line 1 has 1000000 columns, more than the 22 of a model of 7 joints" in line
+    assert len(line) < 300

@@ -609,7 +609,13 @@ class _Runtime:
     def format(self, value: Any, spec: str, conversion: int) -> str:
         """``f"{value!r:spec}"``: the spec's width and precision bounded."""
         if conversion != -1:
-            value = {ord("s"): str, ord("r"): repr, ord("a"): ascii}[conversion](value)
+            value = (
+                repr(value)
+                if conversion == ord("r")
+                else ascii(value)
+                if conversion == ord("a")
+                else str(value)
+            )
         self.text_size(sum(int(n) for n in re.findall(r"\d+", spec)) + self.size(value))
         return format(value, spec)
 
@@ -706,6 +712,7 @@ class _Runtime:
         """``math.factorial``, ``comb``, ``perm``, ``prod``, ``lcm`` with the result's bits
         estimated first (n! has about n log2 n bits)."""
         numbers = [a for a in args if isinstance(a, int)]
+        bits: float
         if function is math.prod or function is math.lcm:
             items = list(self.iter(args[0])) if function is math.prod and args else numbers
             bits = sum(abs(int(i)).bit_length() for i in items if isinstance(i, int))

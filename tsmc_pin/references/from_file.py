@@ -219,6 +219,7 @@ def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[Any, ...]:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise InputError(source, f"not UTF-8 text (byte {err.start})") from None
+    text = text.removeprefix("\ufeff")  # the byte order mark of spreadsheets' "CSV UTF-8"
     lines = [
         (number, line)
         for number, line in enumerate(text.splitlines(), start=1)
@@ -228,6 +229,13 @@ def read_csv(path: str | Path, model_names: Sequence[str]) -> tuple[Any, ...]:
         raise InputError(source, "the file has no header line")
     header_line, header = lines[0]
     columns = [name.strip() for name in header.split(",")]
+    widest = 1 + 3 * len(model_names)  # t, and q, v:, a: of every joint
+    if len(columns) > widest:
+        raise InputError(
+            source,
+            f"line {header_line} has {len(columns)} columns, more than the {widest} of a "
+            f"model of {len(model_names)} joints (t, and q, v:, a: of each joint)",
+        )
     if len(set(columns)) != len(columns):
         twice = sorted({c for c in columns if columns.count(c) > 1})
         raise InputError(source, f"line {header_line}: column {twice[0]!r} appears twice")
