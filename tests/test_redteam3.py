@@ -289,3 +289,27 @@ def test_a_csv_header_of_millions_of_columns_is_refused_at_once(tmp_path, capfd)
     )
     assert "line 1 has 1000000 columns, more than the 22 of a model of 7 joints" in line
     assert len(line) < 300
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--linear-speed", "5e-324"), ("--angular-speed", "5e-324")]
+)
+def test_a_task_space_speed_of_the_smallest_float_is_refused_naming_it(option, value, capfd):
+    # was: internal error, OverflowError (5e-324); 1e-300 was refused as `--ik-step = 0.01`
+    line = _refused(
+        [
+            "simulate",
+            "--urdf",
+            str(PANDA),
+            "--reference",
+            "task-space",
+            "--positions",
+            "0.5",
+            "0",
+            "0.4",
+            option,
+            value,
+        ],
+        capfd,
+    )
+    assert f"{option} = 5e-324 is not allowed: expected at most 200000 IK samples" in line

@@ -92,6 +92,8 @@ MAX_SLOWDOWN = 20.0
 MIN_SEGMENT_TIME = 0.1
 #: Largest number of IK samples a reference may need (duration / ik_step).
 MAX_IK_SAMPLES = 200_000
+#: Default time step in [s] between the IK samples of a line.
+DEFAULT_IK_STEP = 0.01
 #: Levenberg-Marquardt damping of pink's frame task (scaled by the squared error, so it acts
 #: only far from a target): with 1e-6 the best attempt at an unreachable target stops 1.9 m
 #: short of [1.5, 0, 0.5] on the Panda-like arm, with 1 it stops 0.569 m short, against
@@ -174,7 +176,7 @@ class TaskSpaceReference(SplineReference):
         limits: JointLimits | None = None,
         linear_speed: float = 0.1,
         angular_speed: float = 0.5,
-        ik_step: float = 0.01,
+        ik_step: float = DEFAULT_IK_STEP,
         seed: int = 0,
     ) -> None:
         import pinocchio as pin
@@ -224,18 +226,27 @@ class TaskSpaceReference(SplineReference):
             (p0, R0), (p1, R1) = poses[i], poses[i + 1]
             solver.check_reachable(q, p1, R1, target=i)
             rotation = pin.log3(R0.T @ R1)
-            length = max(
-                QUINTIC_PEAK_VELOCITY * float(np.linalg.norm(p1 - p0)) / self.linear_speed,
+            linear = QUINTIC_PEAK_VELOCITY * float(np.linalg.norm(p1 - p0)) / self.linear_speed
+            angular = (
                 0.0
                 if self.free
-                else QUINTIC_PEAK_VELOCITY * float(np.linalg.norm(rotation)) / self.angular_speed,
-                MIN_SEGMENT_TIME,
+                else QUINTIC_PEAK_VELOCITY * float(np.linalg.norm(rotation)) / self.angular_speed
             )
-            count = max(2, math.ceil(length / self.ik_step))
-            if count * (len(points) - i) > MAX_IK_SAMPLES:
+            length = max(linear, angular, MIN_SEGMENT_TIME)
+            samples = max(2.0, length / self.ik_step)  # inf for a speed of 5e-324
+            if not samples * (len(points) - i) <= MAX_IK_SAMPLES:
+                # Name what makes the line long: a tiny speed, else the IK step.
+                name, value = ("ik_step", self.ik_step)
+                if length > MAX_IK_SAMPLES * DEFAULT_IK_STEP:
+                    name = "linear_speed" if linear >= angular else "angular_speed"
+                    value = getattr(self, name)
                 raise ParameterError(
-                    "ik_step", self.ik_step, f"at most {MAX_IK_SAMPLES} IK samples in all"
+                    name,
+                    value,
+                    f"at most {MAX_IK_SAMPLES} IK samples in all (line {i} would last "
+                    f"{length:.3g} s, sampled every {self.ik_step:g} s)",
                 )
+            count = max(2, math.ceil(samples))
             segment = CartesianSegment(t0, length, p0, p1, R0, rotation)
             s = _quintic(np.linspace(0.0, 1.0, count + 1))
             targets_p, targets_R = segment.at(s)
