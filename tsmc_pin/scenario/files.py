@@ -62,22 +62,27 @@ from ..references import reference_spec
 from .plant import PLANT_FIELD_NAMES, PLANT_TABLE
 from .spec import Run, Scenario, renamed
 
+#: A table's keys as ``key -> (field, type)`` (see :mod:`tsmc_pin.schema`).
+Keys = dict[str, tuple[str, dict[str, Any]]]
+#: The ``[model]`` keys that name the description, shared with sweep files.
+DESCRIPTION_KEYS: Keys = {
+    "urdf": ("urdf", schema.PATH),
+    "package_dirs": ("package_dirs", schema.PATHS),
+    "xacro_args": ("xacro_args", schema.NAMED_VALUES),
+    "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
+}
+#: The ``[controller]`` keys besides its gains, shared with sweep files.
+CONTROLLER_KEYS: Keys = {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)}
+#: The keys of a sinusoid ``[reference]``, shared with sweep files.
+SINUSOID_TABLE: Keys = {
+    key: (key, schema.NUMBERS) for key in ("offset", "amplitude", "omega", "phase")
+}
+
 #: Keys of each table, as ``key -> (Scenario field, type)`` (see :mod:`tsmc_pin.schema`).
-TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
-    "model": {
-        "urdf": ("urdf", schema.PATH),
-        "package_dirs": ("package_dirs", schema.PATHS),
-        "xacro_args": ("xacro_args", schema.NAMED_VALUES),
-        "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
-    },
-    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
-    "reference": {
-        "offset": ("offset", schema.NUMBERS),
-        "amplitude": ("amplitude", schema.NUMBERS),
-        "omega": ("omega", schema.NUMBERS),
-        "phase": ("phase", schema.NUMBERS),
-        "limits": ("reference_limits", schema.STRING),
-    },
+TABLES: dict[str, Keys] = {
+    "model": dict(DESCRIPTION_KEYS),
+    "controller": dict(CONTROLLER_KEYS),
+    "reference": {**SINUSOID_TABLE, "limits": ("reference_limits", schema.STRING)},
     "simulation": {
         "duration": ("duration", schema.NUMBER),
         "dt": ("dt", schema.NUMBER),
@@ -107,7 +112,7 @@ TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "seed": ("seed", schema.INTEGER),
     },
 }
-_REFERENCE_KEYS = ("offset", "amplitude", "omega", "phase")
+_REFERENCE_KEYS = tuple(SINUSOID_TABLE)
 #: How the messages name each field: its table and key.
 FIELD_NAMES: dict[str, str] = {
     field: f"[{table}] {key}" for table, keys in TABLES.items() for key, (field, _) in keys.items()

@@ -21,7 +21,12 @@ from ..fileio import read_toml
 from ..outputs import check_file_name
 from ..references import reference_spec
 from ..scenario import Scenario, renamed
-from ..scenario.files import reference_kind_table
+from ..scenario.files import (
+    CONTROLLER_KEYS,
+    DESCRIPTION_KEYS,
+    SINUSOID_TABLE,
+    reference_kind_table,
+)
 from ..scenario.plant import PLANT_FIELD_NAMES, PLANT_TABLE, PlantSpec
 from ..simulation import MAX_NOISE
 
@@ -47,14 +52,11 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "batch_size": ("batch_size", schema.INTEGER),
     },
     "model": {
-        "urdf": ("urdf", schema.PATH),
-        "package_dirs": ("package_dirs", schema.PATHS),
-        "xacro_args": ("xacro_args", schema.NAMED_VALUES),
-        "locked_joints": ("locked_joints", schema.NAMED_NUMBERS),
+        **DESCRIPTION_KEYS,
         "controller_model": ("controller_model", schema.STRING),
         "scale_inertia": ("scale_inertia", schema.BOOLEAN),
     },
-    "controller": {"name": ("controller", schema.STRING), "law": ("law", schema.STRING)},
+    "controller": dict(CONTROLLER_KEYS),
     "simulation": {
         "duration": ("duration", schema.NUMBER),
         "dt": ("dt", schema.NUMBER),
@@ -63,12 +65,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "q0": ("q0", schema.NUMBERS),
         "v0": ("v0", schema.NUMBERS),
     },
-    "reference": {
-        "offset": ("offset", schema.NUMBERS),
-        "amplitude": ("amplitude", schema.NUMBERS),
-        "omega": ("omega", schema.NUMBERS),
-        "phase": ("phase", schema.NUMBERS),
-    },
+    "reference": dict(SINUSOID_TABLE),
     "uncertainty": {
         "mass_scale": ("mass_scale", schema.RANGE),
         "noise": ("noise", schema.NUMBER),
