@@ -107,6 +107,7 @@ def test_no_import_cycles():
 LAYERS = [
     # Errors and the checks every untrusted input goes through.
     {
+        "_registry",
         "_text",
         "_types",
         "_version",

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
+from .._registry import Registry
 from .._validation import check_range, interval
 from ..errors import ParameterError
 from ..models.base import DynamicsModel, FloatArray
@@ -181,9 +181,10 @@ class ControllerSpec:
         return self.cls(model, **values)
 
 
-_REGISTRY: dict[str, ControllerSpec] = {}
+_SPECS: Registry[ControllerSpec] = Registry("a controller")
+_REGISTRY = _SPECS.items
 #: The registered controllers by name, in registration order (read-only).
-CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType(_REGISTRY)
+CONTROLLERS: Mapping[str, ControllerSpec] = _SPECS.view
 
 
 def register(spec: ControllerSpec) -> ControllerSpec:
@@ -192,10 +193,7 @@ def register(spec: ControllerSpec) -> ControllerSpec:
     Raises:
         ValueError: If a controller of that name is registered already.
     """
-    if spec.name in _REGISTRY:
-        raise ValueError(f"a controller named {spec.name!r} is registered already")
-    _REGISTRY[spec.name] = spec
-    return spec
+    return _SPECS.register(spec)
 
 
 def controller_spec(name: str, where: str = "controller") -> ControllerSpec:
@@ -204,10 +202,7 @@ def controller_spec(name: str, where: str = "controller") -> ControllerSpec:
     Raises:
         ParameterError: If there is none, listing the registered names.
     """
-    try:
-        return _REGISTRY[name]
-    except (KeyError, TypeError):
-        raise ParameterError(where, name, ", ".join(_REGISTRY)) from None
+    return _SPECS.lookup(name, where)
 
 
 def all_gains() -> Iterator[GainSpec]:

@@ -18,11 +18,11 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
 
+from .._registry import Registry
 from .._validation import interval
 from ..errors import ParameterError
 from ..models.base import DynamicsModel
@@ -345,9 +345,10 @@ class ReferenceSpec:
         return error
 
 
-_REGISTRY: dict[str, ReferenceSpec] = {}
+_SPECS: Registry[ReferenceSpec] = Registry("a reference")
+_REGISTRY = _SPECS.items
 #: The registered kinds of reference by name, in registration order (read-only).
-REFERENCES: Mapping[str, ReferenceSpec] = MappingProxyType(_REGISTRY)
+REFERENCES: Mapping[str, ReferenceSpec] = _SPECS.view
 
 
 def register(spec: ReferenceSpec) -> ReferenceSpec:
@@ -356,10 +357,7 @@ def register(spec: ReferenceSpec) -> ReferenceSpec:
     Raises:
         ValueError: If a kind of that name is registered already.
     """
-    if spec.name in _REGISTRY:
-        raise ValueError(f"a reference named {spec.name!r} is registered already")
-    _REGISTRY[spec.name] = spec
-    return spec
+    return _SPECS.register(spec)
 
 
 def reference_spec(name: str, where: str = "reference kind") -> ReferenceSpec:
@@ -368,10 +366,7 @@ def reference_spec(name: str, where: str = "reference kind") -> ReferenceSpec:
     Raises:
         ParameterError: If there is none, listing the registered names.
     """
-    try:
-        return _REGISTRY[name]
-    except (KeyError, TypeError):
-        raise ParameterError(where, name, ", ".join(_REGISTRY)) from None
+    return _SPECS.lookup(name, where)
 
 
 #: The kind of a ``[reference]`` table without a ``kind`` key.
