@@ -114,6 +114,7 @@ LAYERS = [
         "errors",
         "_validation",
         "_jit",
+        "_jit_kernels",
         "bounds",
         "fileio",
         "outputs",
