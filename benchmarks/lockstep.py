@@ -15,7 +15,11 @@ Three ways to run it, interleaved round by round (``--repeats``):
 
 * ``serial``: :func:`tsmc_pin.simulate` once per sample (``--serial-runs`` of them timed,
   scaled to the job), as a sweep's runner does;
-* ``lockstep``: :func:`tsmc_pin.simulation.lockstep.simulate_batch` of all the samples;
+* ``lockstep``: :func:`tsmc_pin.simulation.lockstep.simulate_batch` of all the samples, on the
+  compiled dynamics (``dynamics="compiled"``, :mod:`tsmc_pin.models.compiled_tree`; the default
+  with numba);
+* ``lockstep-pin``: the same on Pinocchio's ABA (``dynamics="pinocchio"``, bit for bit the
+  serial runs);
 * ``mujoco``: MuJoCo's batch (``mujoco.batch.Batch``, one thread) on the MuJoCo model of the
   same URDF (contacts, limits, damping and armature off; RK4 at the same step, the torque in
   ``qfrc_applied`` held over the step), per-sample masses through ``expand("body_mass")``;
@@ -27,13 +31,15 @@ Three ways to run it, interleaved round by round (``--repeats``):
 Every figure is CPU time (``time.process_time``, what "per core" means, robust to the other
 jobs of a shared machine), min and median over the rounds; ``x MuJoCo`` is MuJoCo's CPU time
 over the method's, best over best and the median of the per-round ratios. The serial runs
-timed are checked to be the lockstep's samples bit for bit.
+timed are checked to be the ``lockstep-pin`` samples bit for bit, and the largest relative
+difference of the compiled ``lockstep``'s IAE from theirs is reported.
 
 ``--monte-carlo``: the 1000-sample Monte Carlo of ``examples/paper_monte_carlo.toml`` as a user
 runs it, ``tsmc-pin sweep --config ... --workers N`` for each of ``--workers``: the wall time
 of the command and the CPU time of it and its worker processes, the tables identical across
 worker counts, and the first rows checked against ``tsmc_pin.sweep.run_simulation`` (one run
-at a time, bit for bit).
+at a time): the largest relative difference of their numbers (the sweep runs the compiled
+dynamics with numba).
 
 ``--against DIR``: one 10 s ``simulate()`` run of this tree against the checkout ``DIR`` (for
 instance the branch before a change), in fresh processes alternated round by round.
@@ -107,9 +113,15 @@ def run_serial(job: Job, count: int) -> np.ndarray:
     return np.array(rows)
 
 
-def run_lockstep(job: Job) -> np.ndarray:
-    outcomes = simulate_batch(job.plant, job.controller, job.reference, job.options, job.samples)
+def run_lockstep(job: Job, dynamics: str = "auto") -> np.ndarray:
+    outcomes = simulate_batch(
+        job.plant, job.controller, job.reference, job.options, job.samples, dynamics=dynamics
+    )
     return np.array([o.iae for o in outcomes])
+
+
+def run_lockstep_pinocchio(job: Job) -> np.ndarray:
+    return run_lockstep(job, "pinocchio")
 
 
 class MujocoLoop:
@@ -247,8 +259,9 @@ def measure_job(arm: str, size: int, duration: float, repeats: int, serial_runs:
     job = Job(arm, size, duration, shared)
     warm = Job(arm, 2, 0.01, shared)  # numba's laws compiled (or loaded), imports done
     run_lockstep(warm)
+    run_lockstep_pinocchio(warm)
     run_serial(warm, 1)
-    methods = ["serial", "lockstep"] + (["mujoco"] if mujoco else [])
+    methods = ["serial", "lockstep", "lockstep-pin"] + (["mujoco"] if mujoco else [])
     cpu: dict[str, list[float]] = {m: [] for m in methods}
     wall: dict[str, list[float]] = {m: [] for m in methods}
     iae: dict[str, np.ndarray] = {}
@@ -259,6 +272,8 @@ def measure_job(arm: str, size: int, duration: float, repeats: int, serial_runs:
                 c, w = c * size / serial_runs, w * size / serial_runs
             elif method == "lockstep":
                 value, c, w = timed(run_lockstep, job)
+            elif method == "lockstep-pin":
+                value, c, w = timed(run_lockstep_pinocchio, job)
             else:
                 value, c, w = timed(run_mujoco, job)
             cpu[method].append(c)
@@ -269,8 +284,14 @@ def measure_job(arm: str, size: int, duration: float, repeats: int, serial_runs:
         "serial_runs_timed": serial_runs, "methods": {},
     }  # fmt: skip
     out["serial_equals_lockstep"] = bool(
-        np.array_equal(iae["serial"], iae["lockstep"][:serial_runs])
+        np.array_equal(iae["serial"], iae["lockstep-pin"][:serial_runs])
     )
+    # The issue's "equal to 1e-12": absolute in rad s (IAE of order 1 or below), relative above.
+    ref = iae["lockstep-pin"]
+    out["compiled_iae_diff"] = float(
+        np.max(np.abs(iae["lockstep"] - ref) / np.maximum(1.0, np.abs(ref)))
+    )
+    out["compiled_iae_rel_diff"] = float(np.max(np.abs(iae["lockstep"] - ref) / np.abs(ref)))
     for method in methods:
         steps = size * job.steps
         row = {
@@ -356,9 +377,23 @@ def measure_monte_carlo(config_path: Path, samples: int | None, workers: list[in
     by_run = {row["run"]: row for row in rows}
     checked = config.tasks()[: check + 1]
     out["rows_checked"] = len(checked)
-    out["rows_equal_to_run_simulation"] = sum(
-        sw.run_simulation(config, task).row == by_run[task.run] for task in checked
-    )
+    # The largest relative difference of a row's numbers from run_simulation's, apart for
+    # the noise-free nominal row (see tests/test_sweep_lockstep.py, NOMINAL_TOLERANCE).
+    worst = {"rows": 0.0, "nominal": 0.0}
+    same = 0
+    for task in checked:
+        want, got = sw.run_simulation(config, task).row, by_run[task.run]
+        same += want == got
+        kind = "nominal" if want["sample"] == -1 else "rows"
+        for key, value in want.items():
+            if isinstance(value, float) and np.isfinite(value) and value != got[key]:
+                rel = abs(got[key] - value) / max(abs(value), 1e-300)
+                worst[kind] = max(worst[kind], rel)
+            elif not isinstance(value, float):
+                assert got[key] == value, (key, got, want)
+    out["rows_equal_to_run_simulation"] = same
+    out["rows_max_rel_diff"] = worst["rows"]
+    out["nominal_max_rel_diff"] = worst["nominal"]
     return out
 
 
@@ -458,7 +493,10 @@ def print_job(r: dict[str, Any]) -> None:
             f"{v['us_per_sample_step']:7.2f} {v['us_per_sample_step_median']:7.2f} "
             f"{v['runs_per_cpu_s']:11.1f}   {ratio}"
         )
-    print(f"  serial runs equal to the lockstep's bit for bit: {r['serial_equals_lockstep']}")
+    print(f"  serial runs equal to lockstep-pin's bit for bit: {r['serial_equals_lockstep']}; "
+          f"compiled lockstep's IAE against them: largest difference "
+          f"{r['compiled_iae_diff']:.1e} rad s "
+          f"({r['compiled_iae_rel_diff']:.1e} relative)")  # fmt: skip
     if "mujoco_iae_rel_diff" in r:
         print(f"  MuJoCo's IAE against the lockstep's: largest relative difference "
               f"{r['mujoco_iae_rel_diff']:.1e}")  # fmt: skip
@@ -525,8 +563,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  tsmc-pin sweep --workers {count}: {v['wall_s']:.1f} s wall, "
                   f"{v['cpu_s']:.1f} s CPU (the engine: {v['engine_s']:.1f} s)")  # fmt: skip
         print(f"  tables identical across worker counts: {mc['identical_across_workers']}; rows "
-              f"equal to tsmc_pin.sweep.run_simulation: {mc['rows_equal_to_run_simulation']}/"
-              f"{mc['rows_checked']}")  # fmt: skip
+              f"against tsmc_pin.sweep.run_simulation: {mc['rows_equal_to_run_simulation']}/"
+              f"{mc['rows_checked']} equal, largest relative difference "
+              f"{mc['rows_max_rel_diff']:.1e} (noisy runs), "
+              f"{mc['nominal_max_rel_diff']:.1e} (the nominal run)")  # fmt: skip
     if args.against is not None:
         report["one_run"] = measure_one_run(args.against, 1 if args.quick else args.against_rounds)
     report["machine"]["load_end"] = os.getloadavg()

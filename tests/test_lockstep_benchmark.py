@@ -27,14 +27,17 @@ def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
         ("paper", False), ("paper", True), ("panda", False), ("panda", True)
     ]  # fmt: skip
     for job in jobs:
-        assert job["serial_equals_lockstep"] is True
-        assert {"serial", "lockstep"} <= set(job["methods"])
+        assert job["serial_equals_lockstep"] is True  # Pinocchio's ABA: bit for bit
+        assert job["compiled_iae_diff"] < 1e-12  # the compiled dynamics, in rad s
+        assert {"serial", "lockstep", "lockstep-pin"} <= set(job["methods"])
         assert all(m["runs_per_cpu_s"] > 0 for m in job["methods"].values())
         if report["machine"]["mujoco"] is not None:  # the same equations, two libraries
             assert job["mujoco_iae_rel_diff"] < 1e-8
     mc = report["monte_carlo"]
     assert mc["runs"] == 9 and mc["identical_across_workers"] is True
-    assert mc["rows_equal_to_run_simulation"] == mc["rows_checked"] == 4
+    assert mc["rows_checked"] == 4
+    assert mc["rows_max_rel_diff"] < 1e-12  # noisy runs; the nominal is noise-free:
+    assert mc["nominal_max_rel_diff"] < 1e-4  # see tests/test_sweep_lockstep.py
     assert set(mc["workers"]) == {"1", "2"}
     assert all(w["wall_s"] > 0 and w["cpu_s"] > 0 for w in mc["workers"].values())
     one_run = report["one_run"]  # this tree against itself

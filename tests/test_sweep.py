@@ -436,7 +436,9 @@ def test_the_nominal_run_is_the_run_simulate_makes(urdf):
     from tsmc_pin.scenario import Scenario
 
     path = None if urdf is None else str(tp.urdf_dir() / urdf)
-    config = SweepConfig(urdf=path, samples=0, duration=1.0, amplitude=0.1)
+    # Pinocchio's ABA, as simulate(): a noise-free run's last digits follow any last-bit
+    # change of its dynamics (tests/test_sweep_lockstep.py, NOMINAL_TOLERANCE).
+    config = SweepConfig(urdf=path, samples=0, duration=1.0, amplitude=0.1, dynamics="pinocchio")
     row = run_sweep(config, workers=1).nominal[0]
     model = tp.PinocchioModel.from_urdf(path or tp.PAPER_URDF)
     from tsmc_pin.sweep.runs import sweep_reference

@@ -1,7 +1,8 @@
 """Sweeps in lockstep batches (issue 12): ``run_sweep`` groups its tasks into batches that go
-through :func:`tsmc_pin.simulation.lockstep.simulate_batch`; the rows must be, bit for bit, the
-rows of the same tasks run one by one, on one worker, two worker processes and a Dask cluster,
-whatever the batch size."""
+through :func:`tsmc_pin.simulation.lockstep.simulate_batch`; the rows must be the rows of the
+same tasks run one by one -- bit for bit on Pinocchio's ABA (``dynamics = "pinocchio"``, or
+without numba), to 1e-12 on the compiled dynamics -- and, bit for bit, the same on one
+worker, two worker processes and a Dask cluster, whatever the batch size."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import tsmc_pin as tp
 from tsmc_pin import PAPER_URDF, PinocchioModel, bounds
 from tsmc_pin.cli import main
 from tsmc_pin.errors import ParameterError
+from tsmc_pin.models import compiled_tree
 from tsmc_pin.sweep import (
     SweepConfig,
     SweepInterrupted,
@@ -78,6 +80,44 @@ def _same(a, b):
     assert a.nominal == b.nominal
 
 
+#: Whether the default (``dynamics = "auto"``) batches run the compiled dynamics here.
+COMPILED = compiled_tree.kernels() is not None
+
+
+#: A nominal run (no noise, no disturbance) tracks to ~1e-7 rad, where the TSMC term
+#: sig(ė)^(2-γ) is not Lipschitz (a difference δ in ė becomes ~δ^(1/2) in the acceleration):
+#: any last-bit change of the run moves its state by ~1e-10 rad and a torque by ~1e-3 N m.
+#: Measured on the Panda-like point-to-point row (test_a_noise_free_run_follows_the_last_bit):
+#: compiled vs Pinocchio's dynamics q 1.25e-10 rad, torque_max 1.29e-3 N m (5.6e-5 relative),
+#: IAE 1.35e-12 (of 6.5e-7); simulate()'s own numba vs numpy laws, both on Pinocchio's ABA,
+#: q 1.04e-10, torque_max 1.29e-3, IAE 1.1e-12. Noise-free rows are held to that spread
+#: (1e-4 relative); rows with measurement noise to 1e-12.
+NOMINAL_TOLERANCE = 1e-4
+
+
+def _close(a, b, tolerance=1e-12):
+    """The rows of ``a`` are those of ``b``: the same runs, statuses and draws, every number
+    within ``tolerance`` of ``b``'s (relative above 1; :data:`NOMINAL_TOLERANCE` for nominal
+    runs), infinities equal."""
+    for got, want in zip([*a.rows, *a.nominal], [*b.rows, *b.nominal], strict=True):
+        assert got.keys() == want.keys()
+        tol = NOMINAL_TOLERANCE if want["sample"] == -1 else tolerance
+        for key, value in want.items():
+            if isinstance(value, float) and math.isfinite(value):
+                assert abs(got[key] - value) <= tol * max(1.0, abs(value)), (key, got, want)
+            else:
+                assert got[key] == value, (key, got, want)
+    assert len(a.rows) == len(b.rows) and len(a.nominal) == len(b.nominal)
+
+
+def _one_by_one_rows(a, b):
+    """The lockstep sweep ``a`` has the one-by-one rows ``b``: exactly on Pinocchio's ABA."""
+    if COMPILED and a.config.dynamics != "pinocchio":
+        _close(a, b)
+    else:
+        _same(a, b)
+
+
 @pytest.mark.parametrize("name", sorted(CONFIGS))
 def test_lockstep_rows_are_the_one_by_one_rows(name, today, caplog):
     config, before = CONFIGS[name], today[name]
@@ -92,11 +132,39 @@ def test_lockstep_rows_are_the_one_by_one_rows(name, today, caplog):
         serial = run_sweep(config, workers=1)
     assert "12 runs in 1 lockstep batches of up to 12" in caplog.text
     assert serial.backend == "serial"
-    _same(serial, before)
-    _same(run_sweep(config.replace(batch_size=5), workers=1), before)  # 3 batches of 4
+    _one_by_one_rows(serial, before)
+    _same(run_sweep(config.replace(batch_size=5), workers=1), serial)  # 3 batches of 4
     pool = run_sweep(config, workers=2)
     assert pool.backend == "processes" and pool.workers == 2
-    _same(pool, before)
+    _same(pool, serial)
+    exact = run_sweep(config.replace(dynamics="pinocchio", batch_size=5), workers=1)
+    _same(exact, before)  # Pinocchio's ABA: the one-by-one rows bit for bit
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba is not installed")
+def test_a_noise_free_run_follows_the_last_bit(monkeypatch):
+    """Why noise-free rows get NOMINAL_TOLERANCE: simulate()'s numba and numpy laws (one last
+    bit apart, both on Pinocchio's ABA) move the nominal row of this sweep as much as the
+    compiled dynamics do, while the noisy rows agree to 1e-12 either way."""
+    panda = tp.urdf_dir() / "examples" / "demo_arm_description" / "urdf" / "panda_like.urdf"
+    reference = {
+        "kind": "point-to-point",
+        "start": [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8],
+        "target": [0.8, 0.3, -0.5, -1.5, 0.6, 1.2, -0.4],
+    }
+    config = SweepConfig(urdf=str(panda), reference=reference, samples=2, seed=4, duration=0.2)
+    compiled = run_sweep(config, workers=1)
+    pinocchio = run_sweep(config.replace(dynamics="pinocchio"), workers=1)
+    monkeypatch.setenv("TSMC_PIN_JIT", "0")
+    numpy_laws = run_sweep(config.replace(dynamics="pinocchio"), workers=1)
+    for key in ("torque_max", "iae"):
+        spread = abs(numpy_laws.nominal[0][key] - pinocchio.nominal[0][key])
+        moved = abs(compiled.nominal[0][key] - pinocchio.nominal[0][key])
+        assert spread > 1e-13  # the law itself: not determined to the last bit
+        assert moved < 10 * spread
+        assert moved < NOMINAL_TOLERANCE * abs(pinocchio.nominal[0][key])
+    _close(compiled, pinocchio)
+    _close(numpy_laws, pinocchio)
 
 
 def test_lockstep_rows_on_a_dask_cluster(today):
@@ -107,13 +175,14 @@ def test_lockstep_rows_on_a_dask_cluster(today):
         for name, config in CONFIGS.items():
             dask = run_sweep(config.replace(batch_size=7), scheduler=cluster.scheduler_address)
             assert dask.backend == "dask" and dask.workers == 2
-            _same(dask, today[name])
+            _same(dask, run_sweep(config, workers=1))
+            _one_by_one_rows(dask, today[name])
 
 
 def test_kept_trajectories_are_the_one_by_one_runs():
     config = CONFIGS["diverging"].replace(samples=2, keep_trajectories=True)
     before = run_sweep(config, workers=1, runner=one_by_one)
-    after = run_sweep(config, workers=1)
+    after = run_sweep(config.replace(dynamics="pinocchio"), workers=1)
     _same(after, before)
     assert sorted(after.trajectories) == sorted(before.trajectories) == list(range(6))
     for run, arrays in before.trajectories.items():
@@ -205,6 +274,85 @@ def test_the_batch_size_option_reaches_the_sweep(tmp_path, capsys, caplog):
     capsys.readouterr()
 
 
+def test_the_dynamics_of_a_sweep_from_its_file_and_the_command_line(tmp_path, capsys):
+    """``[sweep] dynamics`` and ``--dynamics`` choose the batches' dynamics; the file's value
+    is overridden by the option, recorded in sweep.json, and the Pinocchio rows are the
+    one-by-one rows bit for bit."""
+    config = tmp_path / "c.toml"
+    config.write_text(
+        "[sweep]\nname = 'd'\nsamples = 3\ndynamics = 'pinocchio'\n[simulation]\nduration = 0.05\n"
+    )
+    loaded = SweepConfig.from_toml(config)
+    assert loaded.dynamics == "pinocchio"
+    argv = ["sweep", "--config", str(config), "--workers", "1", "--no-plots", "--no-progress"]
+    assert main([*argv, "--output", str(tmp_path / "file")]) == 0
+    report = json.loads((tmp_path / "file" / "sweep.json").read_text())
+    assert report["config"]["dynamics"] == "pinocchio"
+    assert report["environment"]["compiled_dynamics"] is COMPILED
+    run_sweep(loaded, workers=1, runner=one_by_one).save(tmp_path / "again", plots=False)
+    assert (tmp_path / "file" / "runs.csv").read_text() == (
+        tmp_path / "again" / "runs.csv"
+    ).read_text()
+    assert main([*argv, "--dynamics", "auto", "--output", str(tmp_path / "auto")]) == 0
+    report = json.loads((tmp_path / "auto" / "sweep.json").read_text())
+    assert report["config"]["dynamics"] == "auto"
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("where", "value"), [("file", "'fast'"), ("file", "1"), ("option", "fast")]
+)
+def test_a_bad_dynamics_is_exit_2_before_any_run(tmp_path, capsys, where, value):
+    config = tmp_path / "c.toml"
+    text = "[sweep]\nsamples = 2\n"
+    if where == "file":
+        text += f"dynamics = {value}\n"
+    config.write_text(text)
+    argv = ["sweep", "--config", str(config), "--no-plots", "--output", str(tmp_path / "out")]
+    if where == "option":  # argparse's choices
+        with pytest.raises(SystemExit) as stop:
+            main([*argv, "--dynamics", value])
+        assert stop.value.code == 2
+    else:
+        assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "dynamics" in err  # one line naming it
+    if "fast" in value:  # and the allowed values
+        assert "'auto'" in err and "'compiled'" in err and "'pinocchio'" in err
+    else:
+        assert "dynamics = 1 is not allowed: expected a string" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_compiled_dynamics_refused_where_they_cannot_run(tmp_path):
+    """``dynamics="compiled"`` on an arm with a continuous joint names the joint kind; an
+    unknown value is refused; ``"auto"`` runs it on Pinocchio's ABA, one by one."""
+    from tsmc_pin.simulation import SimulationOptions
+    from tsmc_pin.simulation.lockstep import BatchSample, simulate_batch
+
+    urdf = tmp_path / "ur.urdf"
+    urdf.write_text(ur_like_urdf())
+    plant = PinocchioModel.from_urdf(urdf)
+    controller = tp.TSMC(plant)
+    options = SimulationOptions(duration=0.01)
+    reference = tp.Sinusoid(0.1, 1.0, 0.0)
+    with pytest.raises(ParameterError, match="not every joint is one revolute or prismatic"):
+        simulate_batch(plant, controller, reference, options, [BatchSample()], dynamics="compiled")
+    with pytest.raises(ParameterError, match="'auto' or 'compiled' or 'pinocchio'"):
+        simulate_batch(plant, controller, reference, options, [BatchSample()], dynamics="fast")
+    (outcome,) = simulate_batch(plant, controller, reference, options, [BatchSample()])
+    assert outcome.engine == "serial"
+
+
+def test_a_sweep_asking_for_compiled_dynamics_it_cannot_have_is_refused_up_front(tmp_path):
+    urdf = tmp_path / "ur.urdf"
+    urdf.write_text(ur_like_urdf())  # continuous joints: one by one, on Pinocchio's ABA
+    config = SweepConfig(urdf=str(urdf), samples=2, duration=0.05, dynamics="compiled")
+    with pytest.raises(ParameterError, match="the runs cannot go in lockstep: the arm has cont"):
+        run_sweep(config, workers=1)
+    assert run_sweep(config.replace(dynamics="auto"), workers=1).runs == 3
+
+
 def test_ctrl_c_keeps_the_finished_batches(monkeypatch):
     config = CONFIGS["limits"].replace(grid={}, samples=10, duration=0.05, batch_size=3)
     full = run_sweep(config, workers=1)
@@ -261,7 +409,7 @@ def test_a_point_to_point_sweep_on_a_7_dof_arm_in_lockstep(caplog):
     with caplog.at_level(logging.INFO, logger="tsmc_pin.sweep"):
         batched = run_sweep(config, workers=1)
     assert "4 runs in 1 lockstep batches" in caplog.text
-    _same(batched, run_sweep(config, workers=1, runner=one_by_one))
+    _one_by_one_rows(batched, run_sweep(config, workers=1, runner=one_by_one))
 
 
 def test_a_task_space_sweep_runs_one_by_one_and_says_why(caplog):

@@ -10,6 +10,7 @@ from typing import Any
 from .._text import printable
 from ..errors import ParameterError
 from ..outputs import Output
+from ..simulation.lockstep import DYNAMICS
 from ..sweep import (
     DATA_FILES,
     FIGURE_FILES,
@@ -80,6 +81,14 @@ def register(subparsers: Any) -> None:
         "limit, at most 512; overrides the file)",
     )
     parser.add_argument(
+        "--dynamics",
+        choices=DYNAMICS,
+        default=None,
+        help="the lockstep batches' dynamics: compiled (numba; equal to one-by-one runs to "
+        "about 1e-13), pinocchio (Pinocchio's ABA, one-by-one runs bit for bit) or auto "
+        "(compiled when numba is installed; the default; overrides the file)",
+    )
+    parser.add_argument(
         "--scheduler",
         type=str,
         default=None,
@@ -118,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
         changes["keep_trajectories"] = True
     if args.batch_size is not None:
         changes["batch_size"] = args.batch_size
+    if args.dynamics is not None:
+        changes["dynamics"] = args.dynamics
     if changes:
         config = config.replace(**changes)
     if args.scheduler is not None:

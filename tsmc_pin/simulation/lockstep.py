@@ -4,24 +4,31 @@ A sweep runs the loop of :func:`~tsmc_pin.simulate` for hundreds of samples that
 in their plant's masses, their gains, their noise seed, their disturbance or their initial
 state. :func:`simulate_batch` advances a batch of them step by step together, so that the
 Python cost of a step is paid once per batch instead of once per sample, and every sample
-gets the numbers :func:`~tsmc_pin.simulate` computes for it, **bit for bit**, whatever the size
-of the batch and the sample's place in it (so a sweep's table does not depend on how its
-samples were batched or on the number of workers):
+gets the numbers :func:`~tsmc_pin.simulate` computes for it -- to rounding on the compiled
+dynamics (the default with numba), bit for bit on Pinocchio's -- whatever the size of the
+batch and the sample's place in it (so a sweep's table does not depend on how its samples
+were batched or on the number of workers):
 
-* **plants**: one ABA call per chunk of samples on a Pinocchio model holding their arms side
-  by side, each with its own inertias, or ``pin.abaInParallel`` when they share one plant
-  (:mod:`.stacked`); both are the plant's own ABA in the world convention, bit for bit;
+* **plants** (``dynamics="compiled"``): the compiled ABA of
+  :mod:`tsmc_pin.models.compiled_tree`, every row on its own plant, and the whole RK4 step of
+  every row in one call (:class:`~.stacked.CompiledForward`); equal to the serial run to
+  ~1e-13 (a noise-free TSMC run follows any last-bit change more, see docs/performance.md);
+* **plants** (``dynamics="pinocchio"``, or without numba): one ABA call per chunk of samples on
+  a Pinocchio model holding their arms side by side, each with its own inertias, or
+  ``pin.abaInParallel`` when they share one plant (:mod:`.stacked`); both are the plant's own
+  ABA in the world convention, bit for bit;
 * **the law**: the controller's acceleration law on ``(samples, nv)`` arrays with the gains
   of each sample (:meth:`~tsmc_pin.controllers.InverseDynamicsController._bind_rows`: the
   same function as a single run's law, numba's or numpy's as a single run would use), and the
-  inverse dynamics of the nominal model for all samples in one call
-  (:meth:`~tsmc_pin.DynamicsModel._inverse_rows`: ``pin.rneaInParallel``, or the closed form
-  on rows);
-* **RK4**: each sample's four stages are rows of its own ``(5, 3 nv)`` block, as in the
-  lean loop, and :math:`x + \tfrac{h}{6}(k_1 + 2k_2 + 2k_3 + k_4)` is one matrix-vector
-  product per sample (one ``np.matmul`` over the batch). Never one BLAS call across the
-  batch: BLAS treats the last columns of a product apart, so a sample's last bits would
-  depend on its place;
+  inverse dynamics of the nominal model for all samples in one call (the compiled RNEA of a
+  Pinocchio model, or :meth:`~tsmc_pin.DynamicsModel._inverse_rows`: ``pin.rneaInParallel``,
+  or the closed form on rows);
+* **RK4**: on the compiled dynamics, the four stages and the combination of every row in one
+  compiled call (the lean loop's stage states and weights). On Pinocchio's, each sample's
+  four stages are rows of its own ``(5, 3 nv)`` block, as in the lean loop, and
+  :math:`x + \tfrac{h}{6}(k_1 + 2k_2 + 2k_3 + k_4)` is one matrix-vector product per sample
+  (one ``np.matmul`` over the batch). Never one BLAS call across the batch: BLAS treats the
+  last columns of a product apart, so a sample's last bits would depend on its place;
 * **inputs**: the reference is shared; the noise is drawn per sample from its seed by blocks
   of rows (``PCG64.advance`` starts the velocity stream where a single run's starts: no
   ``samples x steps`` array is held), the disturbance is sampled by blocks;
@@ -60,6 +67,7 @@ from .. import bounds
 from .._validation import as_seed, as_vector, check_range
 from ..controllers.base import Controller, InverseDynamicsController
 from ..errors import ModelError, ParameterError, SimulationDiverged
+from ..models import compiled_tree
 from ..models.base import FloatArray
 from ..models.pinocchio_model import PinocchioModel
 from . import run
@@ -67,7 +75,7 @@ from .inputs import Disturbance, Reference, sample_disturbance, sample_reference
 from .loops import BLOCK
 from .options import DIVERGENCE_LIMIT, MAX_NOISE, SimulationOptions
 from .recorder import divergence_cause, first_bad_row, joint_names
-from .stacked import PooledForward, StackedForward
+from .stacked import CompiledForward, PooledForward, StackedForward
 
 logger = logging.getLogger(__name__)
 
@@ -78,11 +86,14 @@ StageControl = Callable[[int, FloatArray, FloatArray], FloatArray]
 #: Largest automatic batch size: the cost per sample-step is within 2-3 % of its flat level
 #: from 128 samples on (docs/performance.md); larger batches only hold more memory.
 MAX_BATCH = 512
+#: The values of ``simulate_batch(dynamics=)``.
+DYNAMICS = ("auto", "compiled", "pinocchio")
 #: Rows of noise drawn at a time per sample (two generator calls per sample and draw).
 NOISE_ROWS = 512
 _LIMIT2 = DIVERGENCE_LIMIT**2
 
 __all__ = [
+    "DYNAMICS",
     "MAX_BATCH",
     "BatchSample",
     "Divergence",
@@ -142,7 +153,8 @@ class SampleOutcome:
     """What a sweep needs of one sample: the row metrics of its run, or of its partial run.
 
     The metrics are those of the :class:`~tsmc_pin.Result` :func:`~tsmc_pin.simulate` returns
-    for the sample (of ``SimulationDiverged.result`` when it diverged), bit for bit.
+    for the sample (of ``SimulationDiverged.result`` when it diverged): bit for bit on
+    Pinocchio's dynamics, to rounding on the compiled ones (see :attr:`dynamics`).
 
     Attributes:
         iae: ``Result.iae()``, per joint in [rad s].
@@ -151,6 +163,8 @@ class SampleOutcome:
         diverged: Where the sample diverged, or None.
         trajectory: When asked for, ``t, q, v, e, tau`` as the result holds them.
         engine: ``"lockstep"``, or ``"serial"`` for a batch simulated sample by sample.
+        dynamics: The plant's ABA: ``"compiled"`` (:mod:`tsmc_pin.models.compiled_tree`, equal
+            to the serial run to rounding) or ``"pinocchio"`` (bit for bit).
     """
 
     iae: FloatArray
@@ -159,6 +173,7 @@ class SampleOutcome:
     diverged: Divergence | None = None
     trajectory: dict[str, FloatArray] | None = None
     engine: str = "lockstep"
+    dynamics: str = "pinocchio"
 
     @property
     def status(self) -> str:
@@ -181,13 +196,14 @@ def simulate_batch(
     keep_trajectories: bool = False,
     batch_size: int | None = None,
     progress: Callable[[int], None] | None = None,
+    dynamics: str = "auto",
 ) -> list[SampleOutcome]:
     """Simulate every sample of ``samples`` as :func:`~tsmc_pin.simulate` would, in lockstep.
 
     Sample ``i`` is the run ``simulate(plant.with_mass_scale(mass_scale), controller_i,
     reference, ..., noise=noise_i, seed=seed_i, disturbance=d_i, q0=q0_i, v0=v0_i)`` with the
     batch's duration, step, integrator, control and torque limits (``options``), and its
-    outcome holds that run's metrics bit for bit. The samples are run in batches of
+    outcome holds that run's metrics (see ``dynamics``). The samples are run in batches of
     ``batch_size`` one after the other (a worker's share of a sweep is one call).
 
     Args:
@@ -203,6 +219,13 @@ def simulate_batch(
         batch_size: Samples advanced together; None: :func:`batch_size`, bounded by the
             memory limit of :mod:`tsmc_pin.bounds`.
         progress: Called with the number of steps of samples done after each block.
+        dynamics: The dynamics of the batch: ``"compiled"`` -- the plant's ABA, the RK4
+            or Euler step and a Pinocchio controller model's RNEA compiled for every row
+            (:mod:`tsmc_pin.models.compiled_tree`), equal to ``simulate()`` to rounding
+            (about 1e-13, held to 1e-12 by the tests); ``"pinocchio"`` -- Pinocchio's own
+            calls, bit for bit ``simulate()``; ``"auto"`` (default) -- compiled when numba is
+            installed and ``TSMC_PIN_JIT`` is not 0 and the arm has only revolute and
+            prismatic joints, else Pinocchio's.
 
     Returns:
         One :class:`SampleOutcome` per sample, in order.
@@ -223,6 +246,9 @@ def simulate_batch(
     for index, sample in enumerate(samples):
         if not isinstance(sample, BatchSample):
             raise ParameterError(f"samples[{index}]", sample, "a BatchSample")
+    if dynamics not in DYNAMICS:
+        raise ParameterError("dynamics", dynamics, " or ".join(map(repr, DYNAMICS)))
+    compiled = _compiled(plant, dynamics)  # refuses "compiled" where it cannot run
     if not samples:
         return []
     refusal = lockstep_refusal(plant, controller, options)
@@ -238,7 +264,7 @@ def simulate_batch(
     size = batch_size_for(len(samples), steps, nq, nv, keep_trajectories, batch_size)
     bounds.check(_estimate(len(samples), size, steps, nq, nv, keep_trajectories, options))
     assert isinstance(controller, InverseDynamicsController)  # lockstep_refusal checked it
-    shared = _Shared.prepare(plant, controller, reference, options)
+    shared = _Shared.prepare(plant, controller, reference, options, compiled)
     members = [
         _Member.prepare(index, sample, shared, scale_inertia)
         for index, sample in enumerate(samples)
@@ -268,6 +294,47 @@ def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) ->
     if controller.model._inverse_rows(1) is None:
         return f"the controller's model {controller.model!r} has no inverse dynamics on rows"
     return None
+
+
+def _compiled(plant: Any, dynamics: str) -> bool:
+    """Whether a batch on ``plant`` uses the compiled dynamics (``dynamics="compiled"``
+    without numba, or on an arm the kernels do not take, is refused)."""
+    if dynamics == "pinocchio":
+        return False
+    if not isinstance(plant, PinocchioModel):
+        reason: str | None = f"the plant is a {type(plant).__name__}, not a PinocchioModel"
+    else:
+        reason = compiled_tree.unsupported(plant.model)
+    if reason is None and compiled_tree.kernels(None if dynamics == "auto" else True) is None:
+        reason = "numba is not installed"
+    if reason is not None and dynamics == "compiled":
+        raise ParameterError("dynamics", dynamics, f"'auto' or 'pinocchio' ({reason})")
+    return reason is None
+
+
+def check_compiled(plant: Any) -> None:
+    """Refuse ``dynamics="compiled"`` on ``plant`` if the compiled dynamics cannot run it.
+
+    Raises:
+        ParameterError: Naming why (no numba, a joint the kernels do not take, another plant).
+    """
+    _compiled(plant, "compiled")
+
+
+def _compiled_inverse(model: Any, rows: int) -> Callable[..., None] | None:
+    """The compiled RNEA of a Pinocchio controller model on ``rows`` rows (None for another
+    model, or an arm the kernels do not take)."""
+    if not isinstance(model, PinocchioModel) or compiled_tree.unsupported(model.model):
+        return None
+    forward = CompiledForward.build([model.model], rows)
+    if forward is None:
+        return None
+    kernel, arrays = forward.kernels["inverse"], forward._arrays
+
+    def inverse(q: FloatArray, v: FloatArray, a: FloatArray, out: FloatArray) -> None:
+        kernel(*arrays, q, v, a, out)
+
+    return inverse
 
 
 def batch_size(
@@ -332,6 +399,7 @@ class _Shared:
     half_ref: FloatArray | None  # (steps, 2, 1, nv): (q_ref, v_ref) there, control per stage
     half_a_ref: FloatArray | None
     joint_names: tuple[str, ...]
+    compiled: bool  # the compiled plant and RNEA (models.compiled_tree)
 
     @classmethod
     def prepare(
@@ -340,6 +408,7 @@ class _Shared:
         controller: InverseDynamicsController,
         reference: Reference,
         options: SimulationOptions,
+        compiled: bool = False,
     ) -> _Shared:
         if not callable(reference):
             raise ParameterError("reference", reference, "a callable t -> (x, v, a)")
@@ -366,7 +435,7 @@ class _Shared:
             half_ref = np.ascontiguousarray(np.stack([q_half, v_half], axis=1)[:, :, None, :])
         return cls(
             plant, controller, options, t, pairs, q_ref, v_ref, a_ref, limits,
-            half_times, half_ref, half_a_ref, joint_names(plant),
+            half_times, half_ref, half_a_ref, joint_names(plant), compiled,
         )  # fmt: skip
 
 
@@ -473,7 +542,8 @@ class _RK4Rows:
         self.factors = (np.full(two, 0.5 * dt), np.full(two, 0.5 * dt), np.full(two, dt))
         self.slope, self.x_next = np.empty((rows, two)), np.empty((rows, two))
         self.q_in, self.v_in, self.a_out = (np.empty((rows, n)) for _ in range(3))
-        self.forward = forward
+        self.forward, self.dt = forward, dt
+        self.fused = hasattr(forward, "rk4")
 
     def step(
         self, u1: FloatArray, u2: FloatArray, u4: FloatArray, control: StageControl | None = None
@@ -481,6 +551,9 @@ class _RK4Rows:
         """One step under the inputs held at the fractions 0, 1/2, 1 of the step; with
         ``control``, the input of stages 2 to 4 is ``control(j, q, v)`` at the stage's state
         (``j`` the fraction's index, as ``Stepper.controlled``) and ``u1`` the first's."""
+        if control is None and self.fused:  # the whole step in one compiled call
+            self.forward.rk4(self.x, u1, u2, u4, self.dt)
+            return self.x
         add, multiply = np.add, np.multiply
         q_in, v_in, a_out, forward, x = self.q_in, self.v_in, self.a_out, self.forward, self.x
         for i, u in enumerate((u1, u2, u2, u4)):
@@ -514,6 +587,9 @@ class _EulerRows:
     def step(
         self, u1: FloatArray, u2: FloatArray, u4: FloatArray, control: StageControl | None = None
     ) -> FloatArray:
+        if hasattr(self.forward, "euler"):  # compiled: the step in one call
+            self.forward.euler(self.x, u1, self.h)
+            return self.x
         self.q_in[...] = self.q
         self.v_in[...] = self.v
         self.forward(self.q_in, self.v_in, u1, self.a_out)
@@ -614,10 +690,18 @@ class _Batch:
         members = [self.members[i] for i in active]
         rows = len(members)
         self.active = active
-        if any(m.scale is not None for m in members):
-            forward: Any = StackedForward([self.models[i] for i in active])
-        else:
+        own = any(m.scale is not None for m in members)
+        forward: Any = None
+        if shared.compiled:
+            if own:
+                forward = CompiledForward.build([self.models[i] for i in active])
+            else:
+                forward = CompiledForward.build([shared.plant.model], rows)
+        if forward is None and own:
+            forward = StackedForward([self.models[i] for i in active])
+        elif forward is None:
             forward = PooledForward(shared.plant.model)
+        self.dynamics = "compiled" if isinstance(forward, CompiledForward) else "pinocchio"
         self.stepper = _STEPPERS[shared.options.integrator](rows, n, shared.options.dt, forward)
         # A single run's lean loop uses the kernels (compiled when numba is on); its general
         # loop, which re-evaluates the control at every stage, Controller._torque (numpy).
@@ -626,7 +710,11 @@ class _Batch:
         assert law is not None
         self.law = law
         self.law_error = law.error.reshape(rows, 2, n).transpose(1, 0, 2)  # (e, ė) planes
-        inverse = shared.controller.model._inverse_rows(rows, jit)
+        inverse = None
+        if shared.compiled and jit is None:
+            inverse = _compiled_inverse(shared.controller.model, rows)
+        if inverse is None:
+            inverse = shared.controller.model._inverse_rows(rows, jit)
         assert inverse is not None  # lockstep_refusal checked it
         self.inverse: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None] = inverse
         self.measured = np.empty((2, rows, n))
@@ -830,6 +918,7 @@ class _Batch:
             self.tau_max[row].copy(),
             divergence,
             self._trajectory(slot, index, final=False),
+            dynamics=self.dynamics,
         )
 
     def _complete(self, row: int) -> None:
@@ -840,6 +929,7 @@ class _Batch:
             self.tau_max[row].copy(),
             None,
             self._trajectory(slot, steps + 1, final=True),
+            dynamics=self.dynamics,
         )
 
     def _trajectory(self, slot: int, count: int, final: bool) -> dict[str, FloatArray] | None:

@@ -1,4 +1,12 @@
-"""The plants of a lockstep batch: Pinocchio's ABA for many samples in few calls.
+"""The plants of a lockstep batch: ABA for many samples in few calls.
+
+* :class:`CompiledForward` (the default with numba): the compiled ABA of
+  :mod:`tsmc_pin.models.compiled_tree` on every row, each on its own plant or on a shared one,
+  and the whole RK4 (or Euler) step of every row in one call. Equal to Pinocchio's ABA to
+  rounding (not bit for bit), and each row's numbers do not depend on the batch.
+
+Pinocchio's own ABA, bit for bit a single run's (``dynamics="pinocchio"``, or without
+numba):
 
 * :class:`StackedForward`: every sample its own inertias (a Monte Carlo over the masses). The
   arms of a chunk of samples hang side by side from the universe of one Pinocchio model, each
@@ -24,6 +32,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..models import compiled_tree
 from ..models.base import FloatArray
 from ..models.pinocchio_model import ABA_CONVENTION
 
@@ -32,7 +41,7 @@ from ..models.pinocchio_model import ABA_CONVENTION
 #: (docs/performance.md). The Python cost of a call, ~0.4 µs, is shared by the chunk's arms.
 CHUNK_DOFS = 96
 
-__all__ = ["CHUNK_DOFS", "PooledForward", "StackedForward", "stacked_model"]
+__all__ = ["CHUNK_DOFS", "CompiledForward", "PooledForward", "StackedForward", "stacked_model"]
 
 
 def stacked_model(models: Sequence[pin.Model]) -> pin.Model:
@@ -126,3 +135,69 @@ class PooledForward:
     def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
         # (rows, nv) arrays are (nv, rows) column-major matrices (with an outer stride).
         pin.abaInParallel(1, self.pool, q.T, v.T, tau.T, out.T)
+
+
+class CompiledForward:
+    """Compiled ABA of every row on its plant (:mod:`tsmc_pin.models.compiled_tree`).
+
+    ``forward(q, v, tau, out)`` on ``(rows, nv)`` arrays (views with a unit column stride
+    are read and written in place); :meth:`rk4` and :meth:`euler` advance every row's state
+    by one step in one call.
+
+    Args:
+        tree: The plants' kinematic tree.
+        bodies: ``(plants, nv, 13)`` inertias and ``(plants, nv)`` armatures
+            (:func:`~tsmc_pin.models.compiled_tree.bodies_of`).
+        armature: See ``bodies``.
+        plant: ``(rows,)`` the plant of each row.
+        kernels: :func:`~tsmc_pin.models.compiled_tree.kernels`.
+    """
+
+    strided = True
+
+    def __init__(
+        self,
+        tree: compiled_tree.Tree,
+        bodies: FloatArray,
+        armature: FloatArray,
+        plant: np.ndarray,
+        kernels: dict[str, Any],
+    ) -> None:
+        self.tree, self.bodies, self.armature = tree, bodies, armature
+        self.plant = np.ascontiguousarray(plant, dtype=np.int64)
+        self.kernels = kernels
+        self._arrays = (*tree.arrays(), bodies, armature, self.plant)
+
+    @classmethod
+    def build(cls, models: Sequence[pin.Model], rows: int | None = None) -> CompiledForward | None:
+        """Rows on ``models`` (one per row), or ``rows`` rows on the one model of ``models``;
+        None without numba or for a tree the kernels do not take
+        (:func:`~tsmc_pin.models.compiled_tree.unsupported`)."""
+        kernels = compiled_tree.kernels()
+        if kernels is None or compiled_tree.unsupported(models[0]) is not None:
+            return None
+        tree = compiled_tree.tree_of(models[0])
+        bodies, armature = compiled_tree.bodies_of(models)
+        if rows is None:
+            plant = np.arange(len(models))
+        else:
+            assert len(models) == 1
+            plant = np.zeros(rows, dtype=np.int64)
+        return cls(tree, bodies, armature, plant, kernels)
+
+    def select(self, rows: Sequence[int]) -> CompiledForward:
+        """The plants of ``rows`` (indices into this batch), in that order."""
+        plant = self.plant[np.asarray(rows, dtype=np.int64)]
+        return CompiledForward(self.tree, self.bodies, self.armature, plant, self.kernels)
+
+    def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
+        self.kernels["forward"](*self._arrays, q, v, tau, out)
+
+    def rk4(self, x: FloatArray, u1: FloatArray, u2: FloatArray, u4: FloatArray, h: float) -> None:
+        """One RK4 step of every row of ``x = (q, v)`` in place, the torque held at ``u1``
+        (stage 1), ``u2`` (stages 2, 3) and ``u4`` (stage 4)."""
+        self.kernels["rk4"](*self._arrays, x, u1, u2, u4, h)
+
+    def euler(self, x: FloatArray, u: FloatArray, h: float) -> None:
+        """One semi-implicit Euler step of every row of ``x = (q, v)`` in place."""
+        self.kernels["euler"](*self._arrays, x, u, h)

@@ -29,6 +29,7 @@ from ..scenario.files import (
 )
 from ..scenario.plant import PLANT_FIELD_NAMES, PLANT_TABLE, PlantSpec
 from ..simulation import MAX_NOISE
+from ..simulation.lockstep import DYNAMICS
 
 logger = logging.getLogger(__name__)
 
@@ -50,6 +51,7 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "nominal": ("nominal", schema.BOOLEAN),
         "keep_trajectories": ("keep_trajectories", schema.BOOLEAN),
         "batch_size": ("batch_size", schema.INTEGER),
+        "dynamics": ("dynamics", schema.STRING),
     },
     "model": {
         **DESCRIPTION_KEYS,
@@ -176,6 +178,11 @@ class SweepConfig:
         batch_size: Runs a worker advances together in one lockstep batch
             (:func:`~tsmc_pin.simulation.lockstep.simulate_batch`), or None to choose it under
             the memory limit (see :func:`tsmc_pin.sweep.execution.batch_count`).
+        dynamics: The dynamics of the lockstep batches
+            (:func:`~tsmc_pin.simulation.lockstep.simulate_batch`): ``"auto"`` (compiled when
+            numba is installed and the arm has only revolute and prismatic joints),
+            ``"compiled"`` (equal to one-by-one runs to about 1e-13) or ``"pinocchio"``
+            (Pinocchio's ABA: the rows of one-by-one runs bit for bit).
         plant: The plant's engine and options (a ``[plant]`` table, see
             :class:`~tsmc_pin.scenario.plant.PlantSpec`); None: Pinocchio's ABA. Each sample's
             mass factors scale the description the MuJoCo plant is built from, and its
@@ -216,6 +223,7 @@ class SweepConfig:
     nominal: bool = True
     keep_trajectories: bool = False
     batch_size: int | None = None
+    dynamics: str = "auto"
     plant: Any = None
 
     def __post_init__(self) -> None:
@@ -252,6 +260,8 @@ class SweepConfig:
             or self.batch_size < 1
         ):
             raise ParameterError("batch_size", self.batch_size, "an integer >= 1")
+        if self.dynamics not in DYNAMICS:
+            raise ParameterError("dynamics", self.dynamics, " or ".join(map(repr, DYNAMICS)))
         for name in ("duration", "dt"):
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
@@ -424,7 +434,8 @@ class SweepConfig:
     def from_toml(cls, path: str | Path) -> SweepConfig:
         """Read a configuration from a TOML file.
 
-        The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size),
+        The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size,
+        dynamics),
         ``[model]`` (urdf, package_dirs, xacro_args, locked_joints, controller_model,
         scale_inertia), ``[plant]`` (engine and the MuJoCo plant's options, see
         :mod:`tsmc_pin.scenario.plant`),

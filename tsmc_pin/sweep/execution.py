@@ -226,6 +226,11 @@ def _batch_runner(config: SweepConfig, runner: Runner, *, log: bool = True) -> B
     if batch is None:
         return None
     refusal = batch_refusal(config)
+    if config.dynamics == "compiled":  # asked for: refused before any run where it cannot run
+        if refusal is not None:
+            allowed = f"'auto' or 'pinocchio' (the runs cannot go in lockstep: {refusal})"
+            raise ParameterError("dynamics", config.dynamics, allowed)
+        lockstep.check_compiled(base_run(config).plant)
     if refusal is not None:
         if log:
             logger.info(
@@ -254,7 +259,8 @@ def run_sweep(
         progress: Show a tqdm progress bar on stderr.
         runner: ``runner(config, task) -> RunOutput``, a picklable module-level function
             (default :func:`run_simulation`, whose runs go in lockstep batches of
-            :func:`run_batch`: the same rows, bit for bit; see :func:`batch_count`).
+            :func:`run_batch`: the same rows, bit for bit with ``dynamics = "pinocchio"``, to
+            rounding on the compiled dynamics; see :func:`batch_count`).
 
     Returns:
         The :class:`SweepResult`, rows sorted by run number.

@@ -17,6 +17,7 @@ from .. import plots as plotting
 from .._version import __version__
 from ..errors import InputError
 from ..fileio import atomic_paths, json_text, open_input
+from ..models import compiled_tree
 from ..models.base import FloatArray
 from .config import PERCENTILES, SweepConfig
 
@@ -214,6 +215,8 @@ def _environment() -> dict[str, Any]:
         "numpy": np.__version__,
         "pinocchio": pinocchio.__version__,
         "compiled_laws": numba_version is not None,
+        # What dynamics="auto" runs on an arm of revolute and prismatic joints.
+        "compiled_dynamics": compiled_tree.kernels() is not None,
         "numba": numba_version,
     }
 

@@ -216,9 +216,10 @@ def batch_refusal(config: SweepConfig) -> str | None:
 
 def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int, RunOutput]]:
     """The default runner on many tasks at once: ``(task.run, run_simulation(config, task))``
-    for each, bit for bit, with the tasks advanced together by
+    for each, with the tasks advanced together by
     :func:`~tsmc_pin.simulation.lockstep.simulate_batch` (one batch; its numbers do not
-    depend on which tasks share it).
+    depend on which tasks share it): bit for bit with ``config.dynamics = "pinocchio"``, to
+    about 1e-13 on the compiled dynamics (the default with numba).
 
     Each output's ``wall_time`` is its share of the batch's time.
     """
@@ -240,6 +241,7 @@ def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int
         scale_inertia=config.scale_inertia,
         keep_trajectories=config.keep_trajectories,
         batch_size=len(samples),
+        dynamics=config.dynamics,
     )
     share = (time.perf_counter() - started) / len(tasks)
     return [
