@@ -19,13 +19,46 @@ def scratch(n: int) -> Any:  # pragma: no cover - compiled
 
 
 @njit(inline="always")
+def trig_of(kinds: Any, q: Any, trig: Any) -> None:  # pragma: no cover - compiled
+    """``trig[i] = (cos q_i, sin q_i)`` of every revolute joint."""
+    for i in range(kinds.shape[0]):
+        if kinds[i] == 0:
+            trig[i, 0] = np.cos(q[i])
+            trig[i, 1] = np.sin(q[i])
+
+
+@njit(inline="always")
+def trig_shifted(kinds: Any, base: Any, q: Any, dq: Any, trig: Any) -> None:  # pragma: no cover
+    """``trig`` of ``q = q0 + dq`` from ``base`` = the trig of ``q0``: the angle-addition
+    formulas with sin dq and cos dq from their Taylor series when |dq| <= 1e-2 (the terms left
+    out are below 3e-24: an RK4 stage moves a joint by h/2 v, 5e-4 rad at 1 rad/s and 1 kHz),
+    else (and for a non-finite dq) the library's cos and sin of ``q``. Two library calls per
+    joint and RK4 step instead of eight: they were a fifth of the step."""
+    for i in range(kinds.shape[0]):
+        if kinds[i] != 0:
+            continue
+        d = dq[i]
+        if abs(d) <= 1e-2:
+            d2 = d * d
+            sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+            cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+            c0, s0 = base[i, 0], base[i, 1]
+            trig[i, 0] = c0 * cd - s0 * sd
+            trig[i, 1] = s0 * cd + c0 * sd
+        else:
+            trig[i, 0] = np.cos(q[i])
+            trig[i, 1] = np.sin(q[i])
+
+
+@njit(inline="always")
 def kinematics(
     parents: Any, kinds: Any, axes: Any, rot: Any, trans: Any, body: Any, q: Any, v: Any,
-    w: Any, y: Any,
+    trig: Any, w: Any, y: Any,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """Placements, motion subspaces, velocities, velocity-product accelerations, spatial
     inertias and bias forces ``v x* (I v)`` of every body, in the world frame (spatial
-    vectors as Pinocchio orders them: linear part first). Row ``i`` of ``w``: o_r
+    vectors as Pinocchio orders them: linear part first), from ``trig[i] = (cos q_i, sin q_i)``
+    of the revolute joints (:func:`trig_of`). Row ``i`` of ``w``: o_r
     ``[0:9]``, o_p ``[9:12]``, S ``[12:18]``, v ``[18:24]``, c ``[24:30]``, the force
     ``[30:36]``; of ``y``: the 6 x 6 inertia."""
     for i in range(parents.shape[0]):
@@ -38,7 +71,7 @@ def kinematics(
         p0, p1, p2 = trans[i, 0], trans[i, 1], trans[i, 2]
         qi = q[i]
         if kinds[i] == 0:  # placement times the rotation about the axis by q (Rodrigues)
-            c, sn = np.cos(qi), np.sin(qi)
+            c, sn = trig[i, 0], trig[i, 1]
             t = 1.0 - c
             j00, j01, j02 = t * ax * ax + c, t * ax * ay - sn * az, t * ax * az + sn * ay
             j10, j11, j12 = t * ax * ay + sn * az, t * ay * ay + c, t * ay * az - sn * ax
@@ -164,12 +197,12 @@ def kinematics(
 @njit(inline="always")
 def aba_one(
     parents: Any, kinds: Any, axes: Any, rot: Any, trans: Any, gravity: Any, body: Any,
-    armature: Any, q: Any, v: Any, tau: Any, out: Any, offset: int, w: Any, y: Any,
+    armature: Any, q: Any, v: Any, trig: Any, tau: Any, out: Any, offset: int, w: Any, y: Any,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     """ABA of one sample: ``out[offset + i] = qdd_i``. Row ``i`` of ``w`` also holds
     U = I^A S ``[36:42]``, the acceleration ``[42:48]``, 1/D ``[48]`` and u ``[49]``."""
     n = parents.shape[0]
-    kinematics(parents, kinds, axes, rot, trans, body, q, v, w, y)
+    kinematics(parents, kinds, axes, rot, trans, body, q, v, trig, w, y)
     for i in range(n - 1, -1, -1):
         wi, yi = w[i], y[i]
         s0, s1, s2, s3, s4, s5 = wi[12], wi[13], wi[14], wi[15], wi[16], wi[17]
@@ -227,10 +260,10 @@ def aba_one(
 @njit(inline="always")
 def rnea_one(
     parents: Any, kinds: Any, axes: Any, rot: Any, trans: Any, gravity: Any, body: Any,
-    armature: Any, q: Any, v: Any, a_in: Any, out: Any, w: Any, y: Any,
+    armature: Any, q: Any, v: Any, trig: Any, a_in: Any, out: Any, w: Any, y: Any,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
     n = parents.shape[0]
-    kinematics(parents, kinds, axes, rot, trans, body, q, v, w, y)
+    kinematics(parents, kinds, axes, rot, trans, body, q, v, trig, w, y)
     for i in range(n):  # a_i = a_parent + S qdd + c_i; f_i = I_i a_i + v_i x* I_i v_i
         wi, yi = w[i], y[i]
         par = parents[i]
@@ -264,12 +297,15 @@ def forward(
     parents: Any, kinds: Any, axes: Any, rot: Any, trans: Any, gravity: Any, bodies: Any,
     armature: Any, plant: Any, q: Any, v: Any, tau: Any, out: Any,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
-    w, y = scratch(parents.shape[0])
+    n = parents.shape[0]
+    w, y = scratch(n)
+    trig = np.zeros((n, 2))
     for b in range(q.shape[0]):
         p = plant[b]
+        trig_of(kinds, q[b], trig)
         aba_one(
             parents, kinds, axes, rot, trans, gravity, bodies[p], armature[p],
-            q[b], v[b], tau[b], out[b], 0, w, y,
+            q[b], v[b], trig, tau[b], out[b], 0, w, y,
         )  # fmt: skip
 
 
@@ -278,12 +314,15 @@ def inverse(
     parents: Any, kinds: Any, axes: Any, rot: Any, trans: Any, gravity: Any, bodies: Any,
     armature: Any, plant: Any, q: Any, v: Any, a: Any, out: Any,
 ) -> None:  # fmt: skip  # pragma: no cover - compiled
-    w, y = scratch(parents.shape[0])
+    n = parents.shape[0]
+    w, y = scratch(n)
+    trig = np.zeros((n, 2))
     for b in range(q.shape[0]):
         p = plant[b]
+        trig_of(kinds, q[b], trig)
         rnea_one(
             parents, kinds, axes, rot, trans, gravity, bodies[p], armature[p],
-            q[b], v[b], a[b], out[b], w, y,
+            q[b], v[b], trig, a[b], out[b], w, y,
         )  # fmt: skip
 
 
@@ -298,6 +337,9 @@ def rk4(
     w, y = scratch(n)
     xs = np.empty(2 * n)
     k = np.empty((4, 2 * n))
+    dq = np.empty(n)
+    base = np.zeros((n, 2))
+    trig = np.zeros((n, 2))
     half, sixth = 0.5 * h, h / 6.0
     third = 2.0 * sixth
     for b in range(x.shape[0]):
@@ -305,6 +347,7 @@ def rk4(
         xb = x[b]
         for i in range(2 * n):
             xs[i] = xb[i]
+        trig_of(kinds, xs, base)
         for stage in range(4):
             u = u1[b] if stage == 0 else (u2[b] if stage < 3 else u4[b])
             ks = k[stage]
@@ -312,12 +355,15 @@ def rk4(
                 ks[i] = xs[n + i]
             aba_one(
                 parents, kinds, axes, rot, trans, gravity, bodies[p], armature[p],
-                xs[:n], xs[n:], u, ks, n, w, y,
+                xs[:n], xs[n:], base if stage == 0 else trig, u, ks, n, w, y,
             )  # fmt: skip
             if stage < 3:
                 factor = h if stage == 2 else half
                 for i in range(2 * n):
                     xs[i] = xb[i] + factor * ks[i]
+                for i in range(n):
+                    dq[i] = factor * ks[i]
+                trig_shifted(kinds, base, xs, dq, trig)
         for i in range(2 * n):
             xb[i] = xb[i] + sixth * k[0, i] + third * k[1, i] + third * k[2, i] + sixth * k[3, i]
 
@@ -330,12 +376,14 @@ def euler(
     n = parents.shape[0]
     w, y = scratch(n)
     a = np.empty(n)
+    trig = np.zeros((n, 2))
     for b in range(x.shape[0]):
         p = plant[b]
         xb = x[b]
+        trig_of(kinds, xb, trig)
         aba_one(
             parents, kinds, axes, rot, trans, gravity, bodies[p], armature[p],
-            xb[:n], xb[n:], u[b], a, 0, w, y,
+            xb[:n], xb[n:], trig, u[b], a, 0, w, y,
         )  # fmt: skip
         for i in range(n):
             v_next = xb[n + i] + h * a[i]
