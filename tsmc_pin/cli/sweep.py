@@ -84,9 +84,11 @@ def register(subparsers: Any) -> None:
         "--dynamics",
         choices=DYNAMICS,
         default=None,
-        help="the lockstep batches' dynamics: compiled (numba; equal to one-by-one runs to "
-        "about 1e-13), pinocchio (Pinocchio's ABA, one-by-one runs bit for bit) or auto "
-        "(compiled when numba is installed; the default; overrides the file)",
+        help="the lockstep batches' dynamics: compiled (numba; runs with measurement noise "
+        "equal one-by-one runs to about 1e-13, a noise-free TSMC run to its own last-bit "
+        "sensitivity, see docs/performance.md), pinocchio (Pinocchio's ABA, one-by-one runs "
+        "bit for bit) or auto (compiled when numba is installed; the default; overrides the "
+        "file)",
     )
     parser.add_argument(
         "--scheduler",

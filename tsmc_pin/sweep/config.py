@@ -181,8 +181,10 @@ class SweepConfig:
         dynamics: The dynamics of the lockstep batches
             (:func:`~tsmc_pin.simulation.lockstep.simulate_batch`): ``"auto"`` (compiled when
             numba is installed and the arm has only revolute and prismatic joints),
-            ``"compiled"`` (equal to one-by-one runs to about 1e-13) or ``"pinocchio"``
-            (Pinocchio's ABA: the rows of one-by-one runs bit for bit).
+            ``"compiled"`` (rows with measurement noise equal to one-by-one runs to about
+            1e-13; a noise-free TSMC row moves as much as under any last-bit change, see
+            docs/performance.md) or ``"pinocchio"`` (Pinocchio's ABA: the rows of one-by-one
+            runs bit for bit).
         plant: The plant's engine and options (a ``[plant]`` table, see
             :class:`~tsmc_pin.scenario.plant.PlantSpec`); None: Pinocchio's ABA. Each sample's
             mass factors scale the description the MuJoCo plant is built from, and its
