@@ -101,10 +101,6 @@ class StackedForward:
                 datas[stop - start] = model.createData()
             self.parts.append((model, datas[stop - start], start * nv, stop * nv))
 
-    def select(self, rows: Sequence[int]) -> StackedForward:
-        """The plants of ``rows`` (indices into this batch), in that order."""
-        return StackedForward([self.models[i] for i in rows], self.chunk_dofs)
-
     def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
         qf, vf, tf, of = q.reshape(-1), v.reshape(-1), tau.reshape(-1), out.reshape(-1)
         aba, convention = pin.aba, ABA_CONVENTION
@@ -128,9 +124,6 @@ class PooledForward:
         assert ABA_CONVENTION == pin.Convention.WORLD
         self.model = model
         self.pool = pin.ModelPool(model, 1)
-
-    def select(self, rows: Sequence[int]) -> PooledForward:
-        return self
 
     def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
         # (rows, nv) arrays are (nv, rows) column-major matrices (with an outer stride).
@@ -184,11 +177,6 @@ class CompiledForward:
             assert len(models) == 1
             plant = np.zeros(rows, dtype=np.int64)
         return cls(tree, bodies, armature, plant, kernels)
-
-    def select(self, rows: Sequence[int]) -> CompiledForward:
-        """The plants of ``rows`` (indices into this batch), in that order."""
-        plant = self.plant[np.asarray(rows, dtype=np.int64)]
-        return CompiledForward(self.tree, self.bodies, self.armature, plant, self.kernels)
 
     def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray) -> None:
         self.kernels["forward"](*self._arrays, q, v, tau, out)
