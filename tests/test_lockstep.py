@@ -26,6 +26,7 @@ from tsmc_pin.simulation.inputs import SineDisturbance
 from tsmc_pin.simulation.lockstep import (
     MAX_BATCH,
     BatchSample,
+    BatchStopped,
     batch_size,
     lockstep_refusal,
     simulate_batch,
@@ -520,3 +521,52 @@ def test_progress_counts_the_steps_of_every_sample(paper_pinocchio):
         plant, controller, _reference(plant), options, [BatchSample()] * 3, progress=done.append
     )
     assert sum(done) == 3 * options.steps and len(done) == -(-options.steps // 64)
+
+
+@pytest.mark.parametrize("dynamics", ["auto", "pinocchio"])
+def test_a_stop_event_ends_the_batch_at_its_next_block(dynamics, paper_pinocchio):
+    import threading
+    import time
+
+    plant, controller = paper_pinocchio, tp.TSMC(paper_pinocchio)
+    options = SimulationOptions(duration=100.0)  # 100 000 steps: far more than the test waits
+    stop, done = threading.Event(), []
+
+    def progress(steps):
+        done.append(steps)
+        if len(done) == 3:
+            stop.set()  # from the batch's own thread here: the next block must not run
+
+    with pytest.raises(BatchStopped):
+        simulate_batch(
+            plant, controller, _reference(plant), options, [BatchSample()] * 2,
+            progress=progress, dynamics=dynamics, stop=stop,
+        )  # fmt: skip
+    assert done == [2 * 64] * 3
+    # Set from another thread while the batch runs: it ends within a block of steps.
+    stop.clear()
+    timer = threading.Timer(0.3, stop.set)
+    timer.start()
+    started = time.monotonic()
+    with pytest.raises(BatchStopped):
+        simulate_batch(
+            plant, controller, _reference(plant), options, [BatchSample()] * 2,
+            dynamics=dynamics, stop=stop,
+        )  # fmt: skip
+    assert 0.3 <= time.monotonic() - started < 2.0  # 100 s of steps would take far longer
+    timer.join()
+
+
+def test_a_set_stop_event_runs_nothing_even_one_by_one(paper_pinocchio, paper_closed_form):
+    import threading
+
+    stop = threading.Event()
+    stop.set()
+    plant = paper_closed_form  # not a Pinocchio plant: the samples go one by one
+    controller = tp.TSMC(paper_pinocchio)
+    options = SimulationOptions(duration=1.0)
+    assert lockstep_refusal(plant, controller, options) is not None
+    with pytest.raises(BatchStopped):
+        simulate_batch(
+            plant, controller, _reference(paper_pinocchio), options, [BatchSample()], stop=stop
+        )

@@ -57,6 +57,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -96,9 +97,11 @@ __all__ = [
     "DYNAMICS",
     "MAX_BATCH",
     "BatchSample",
+    "BatchStopped",
     "Divergence",
     "SampleOutcome",
     "batch_size",
+    "compiled_steps",
     "lockstep_refusal",
     "simulate_batch",
 ]
@@ -197,6 +200,7 @@ def simulate_batch(
     batch_size: int | None = None,
     progress: Callable[[int], None] | None = None,
     dynamics: str = "auto",
+    stop: threading.Event | None = None,
 ) -> list[SampleOutcome]:
     """Simulate every sample of ``samples`` as :func:`~tsmc_pin.simulate` would, in lockstep.
 
@@ -226,6 +230,9 @@ def simulate_batch(
             calls, bit for bit ``simulate()``; ``"auto"`` (default) -- compiled when numba is
             installed and ``TSMC_PIN_JIT`` is not 0 and the arm has only revolute and
             prismatic joints, else Pinocchio's.
+        stop: An event another thread may set to end the call: checked before each sample
+            and each block of :data:`~tsmc_pin.simulation.loops.BLOCK` steps, it raises
+            :class:`BatchStopped` (what the samples had done is dropped).
 
     Returns:
         One :class:`SampleOutcome` per sample, in order.
@@ -235,6 +242,7 @@ def simulate_batch(
         ModelError: If the controllers and the plant do not fit together.
         ResourceLimitError: If a batch needs more memory, or the samples more time, than the
             limits of :mod:`tsmc_pin.bounds` allow.
+        BatchStopped: If ``stop`` was set.
     """
     if not isinstance(options, SimulationOptions):
         raise ParameterError("options", options, "a SimulationOptions")
@@ -257,10 +265,15 @@ def simulate_batch(
     if refusal is not None:
         logger.info("running %d samples one by one: %s", len(samples), refusal)
         bounds.check(_estimate(len(samples), 1, steps, nq, nv, keep_trajectories, options))
-        return [
-            _serial(plant, controller, reference, options, s, scale_inertia, keep_trajectories)
-            for s in samples
-        ]
+        alone: list[SampleOutcome] = []
+        for sample in samples:
+            _check_stop(stop)
+            alone.append(
+                _serial(
+                    plant, controller, reference, options, sample, scale_inertia, keep_trajectories
+                )
+            )
+        return alone
     size = batch_size_for(len(samples), steps, nq, nv, keep_trajectories, batch_size)
     bounds.check(_estimate(len(samples), size, steps, nq, nv, keep_trajectories, options))
     assert isinstance(controller, InverseDynamicsController)  # lockstep_refusal checked it
@@ -272,8 +285,17 @@ def simulate_batch(
     outcomes: list[SampleOutcome] = []
     for start in range(0, len(members), size):
         part = members[start : start + size]
-        outcomes.extend(_Batch(shared, part, keep_trajectories, progress).run())
+        outcomes.extend(_Batch(shared, part, keep_trajectories, progress, stop).run())
     return outcomes
+
+
+class BatchStopped(Exception):
+    """A :func:`simulate_batch` call ended by its ``stop`` event."""
+
+
+def _check_stop(stop: threading.Event | None) -> None:
+    if stop is not None and stop.is_set():
+        raise BatchStopped("the batch was stopped")
 
 
 def lockstep_refusal(plant: Any, controller: Any, options: SimulationOptions) -> str | None:
@@ -310,6 +332,23 @@ def _compiled(plant: Any, dynamics: str) -> bool:
     if reason is not None and dynamics == "compiled":
         raise ParameterError("dynamics", dynamics, f"'auto' or 'pinocchio' ({reason})")
     return reason is None
+
+
+def compiled_steps(
+    plant: Any, controller: Any, options: SimulationOptions, dynamics: str = "auto"
+) -> bool:
+    """Whether a lockstep batch of these runs steps in compiled code that releases the GIL:
+    the compiled dynamics (``dynamics``, see :func:`simulate_batch`) with the compiled law and
+    inverse dynamics (the torque held over the step; ``control="continuous"`` evaluates the
+    law in numpy at every stage). Threads of one process then advance such batches in
+    parallel (:func:`tsmc_pin.sweep.run_sweep` runs them so).
+
+    Raises:
+        ParameterError: If ``dynamics`` is ``"compiled"`` and the compiled dynamics cannot run.
+    """
+    if lockstep_refusal(plant, controller, options) is not None or options.continuous:
+        return False
+    return _compiled(plant, dynamics)
 
 
 def check_compiled(plant: Any) -> None:
@@ -659,8 +698,9 @@ class _Batch:
         members: list[_Member],
         keep: bool,
         progress: Callable[[int], None] | None,
+        stop: threading.Event | None = None,
     ) -> None:
-        self.shared, self.members, self.progress = shared, members, progress
+        self.shared, self.members, self.progress, self.stop = shared, members, progress, stop
         n, steps = shared.plant.nv, shared.options.steps
         for m in members:
             m.outcome = None
@@ -731,6 +771,7 @@ class _Batch:
         self.stepper.x[...] = np.stack([m.x0 for m in self.members])
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             for start in range(0, steps, BLOCK):
+                _check_stop(self.stop)
                 stop = min(start + BLOCK, steps)
                 x_block, tau_block = self._block(start, stop)
                 running = self._record(start, stop, x_block, tau_block)
