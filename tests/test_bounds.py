@@ -193,6 +193,30 @@ def test_a_sweep_keeps_less_than_its_estimate() -> None:
     assert peak <= estimate, (peak, estimate)
 
 
+def test_a_sweep_on_worker_threads_keeps_less_than_its_estimate() -> None:
+    # Threads share this process: their batches are counted, not a process each.
+    config = SweepConfig(samples=15, duration=0.1, grid={"k1": [30.0, 40.0]})
+    result, peak = _peak(lambda: tp.run_sweep(config, workers=2, parallel="threads"))
+    assert result.backend == "threads" and result.workers == 2
+    model = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+    batch = -(-config.run_count // 2)
+    threads = bounds.sweep(
+        config.run_count,
+        config.steps,
+        model.nq,
+        model.nv,
+        columns=20,
+        workers=2,
+        batch=batch,
+        threads=True,
+    )
+    processes = bounds.sweep(
+        config.run_count, config.steps, model.nq, model.nv, columns=20, workers=2, batch=batch
+    )
+    assert peak <= threads.memory < processes.memory, (peak, threads.memory)
+    assert "on 2 worker threads" in threads.detail
+
+
 # ---------------------------------------------------------------------------------------------
 # The refusals of issue 10, item 10: each before anything is allocated.
 
@@ -247,7 +271,11 @@ def test_reference_checks_sample_a_bounded_number_of_times(
     ("toml", "argv", "pattern"),
     [
         ("[sweep]\nsamples = 30000000\n", [], r"this sweep \(30000001 runs of 10000 steps"),
-        (None, ["--workers", "1000"], r"on 101 worker processes\) needs about 10.\d GiB"),
+        (
+            None,
+            ["--workers", "1000", "--parallel", "processes"],
+            r"on 101 worker processes\) needs about 10.\d GiB",
+        ),
         (None, ["--samples", "5000000"], r"5000001 runs"),
     ],
     ids=["samples-3e7", "workers-1000", "samples-option"],

@@ -44,6 +44,11 @@ SWEEP = [
     "8",
 ]
 
+#: Two worker processes (with numba, a lockstep sweep's workers would be threads).
+PROCESSES = ["--workers", "2", "--parallel", "processes"]
+#: Two worker threads (on Pinocchio's ABA without numba; a lockstep batch either way).
+THREADS = ["--workers", "2", "--parallel", "threads"]
+
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="signals and /proc: Linux")
 
 
@@ -178,7 +183,7 @@ def _assert_saved_partial(out: Path, total: int) -> int:
 
 def test_sigterm_to_a_sweep_with_two_workers_saves_and_leaves_no_process(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    command = Command([*SWEEP, "--workers", "2", "--output", str(out), "--no-plots"], tmp_path)
+    command = Command([*SWEEP, *PROCESSES, "--output", str(out), "--no-plots"], tmp_path)
     children = _sweep_started(command)
     command.process.send_signal(signal.SIGTERM)  # what kill and docker stop send
     status, _, err = command.finish()
@@ -195,7 +200,7 @@ def test_sigterm_to_the_whole_process_group_is_handled_once_by_the_parent(
     # systemd (KillMode=control-group) and SLURM signal every process: the workers ignore it,
     # the parent stops them and saves.
     out = tmp_path / "out"
-    argv = [*SWEEP, "--workers", "2", "--output", str(out), "--no-plots"]
+    argv = [*SWEEP, *PROCESSES, "--output", str(out), "--no-plots"]
     command = Command(argv, tmp_path, start_new_session=True)
     children = _sweep_started(command)
     os.killpg(command.process.pid, signal.SIGTERM)
@@ -207,7 +212,7 @@ def test_sigterm_to_the_whole_process_group_is_handled_once_by_the_parent(
 
 
 def test_workers_do_not_outlive_a_parent_killed_with_sigkill(tmp_path: Path) -> None:
-    argv = [*SWEEP, "--workers", "2", "--output", str(tmp_path / "out"), "--no-plots"]
+    argv = [*SWEEP, *PROCESSES, "--output", str(tmp_path / "out"), "--no-plots"]
     command = Command(argv, tmp_path)
     children = _sweep_started(command)
     command.process.kill()  # no handler runs: the workers must notice by themselves
@@ -248,7 +253,7 @@ def test_a_second_sigterm_during_the_save_says_what_is_lost(tmp_path: Path) -> N
     # Kept trajectories make the save long enough to be interrupted; whichever moment the
     # second signal lands, the one line must say what the folder holds.
     out = tmp_path / "out"
-    argv = [*SWEEP, "--workers", "2", "--output", str(out), "--trajectories"]
+    argv = [*SWEEP, *PROCESSES, "--output", str(out), "--trajectories"]
     command = Command(argv, tmp_path)
     children = _sweep_started(command)
     command.process.send_signal(signal.SIGTERM)
@@ -268,6 +273,19 @@ def test_a_second_sigterm_during_the_save_says_what_is_lost(tmp_path: Path) -> N
         assert "runs finished, saved to" in last or "after saving" in last, last
         _assert_saved_partial(out, 400)
     assert _left_behind(children) == []
+
+
+def test_sigterm_to_a_sweep_on_worker_threads_saves_and_leaves_no_thread(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    command = Command([*SWEEP, *THREADS, "--output", str(out), "--no-plots"], tmp_path)
+    command.wait_for(lambda text: _runs_done(text) >= 4)
+    assert _children(command.process.pid) == []  # threads: no worker process
+    command.process.send_signal(signal.SIGTERM)
+    status, _, err = command.finish()
+    assert status == 143, err[-2000:]
+    assert "Traceback" not in err and "Exception in thread" not in err
+    assert "tsmc-pin: terminated (SIGTERM): " in err and "runs finished, saved to" in err
+    _assert_saved_partial(out, 400)
 
 
 # The same, deterministically: the second interrupt is raised by the save itself.
@@ -415,3 +433,33 @@ def test_ctrl_c_in_run_sweep_kills_and_reaps_the_workers(
     assert _left_behind(seen[0], timeout=5) == []
     assert time.monotonic() - stopped < 5  # reaped at once: the runs in progress were killed
     assert _pool_workers() == []
+
+
+def _sweep_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("tsmc-pin-sweep")]
+
+
+@pytest.mark.parametrize("dynamics", ["auto", "pinocchio"])
+def test_ctrl_c_stops_the_batches_of_worker_threads_within_a_block(dynamics: str) -> None:
+    # Two batches of 60 runs of 10 s: over a second of work each, on any machine. Ctrl-C a
+    # fifth of a second in stops both at their next block of 64 steps, and joins the threads.
+    config = SweepConfig(samples=119, duration=10.0, dynamics=dynamics)
+    signalled: list[float] = []
+
+    def ctrl_c() -> None:
+        while not _sweep_threads():
+            time.sleep(0.01)
+        time.sleep(0.2)
+        signalled.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Thread(target=ctrl_c)
+    timer.start()
+    with pytest.raises(tp.SweepInterrupted) as stop:
+        tp.run_sweep(config, workers=2, parallel="threads")
+    stopped = time.monotonic()
+    timer.join()
+    result = stop.value.result
+    assert result.backend == "threads" and result.interrupted and result.runs == 0
+    assert stopped - signalled[0] < 1.0  # not the rest of a batch: the next block
+    assert _sweep_threads() == []

@@ -134,11 +134,16 @@ def test_lockstep_rows_are_the_one_by_one_rows(name, today, caplog):
     assert serial.backend == "serial"
     _one_by_one_rows(serial, before)
     _same(run_sweep(config.replace(batch_size=5), workers=1), serial)  # 3 batches of 4
-    pool = run_sweep(config, workers=2)
-    assert pool.backend == "processes" and pool.workers == 2
+    pool = run_sweep(config, workers=2)  # threads on the compiled kernels, else processes
+    assert pool.backend == ("threads" if COMPILED else "processes") and pool.workers == 2
     _same(pool, serial)
+    other = "processes" if COMPILED else "threads"
+    _same(run_sweep(config, workers=2, parallel=other), serial)
     exact = run_sweep(config.replace(dynamics="pinocchio", batch_size=5), workers=1)
     _same(exact, before)  # Pinocchio's ABA: the one-by-one rows bit for bit
+    threads = run_sweep(config.replace(dynamics="pinocchio", batch_size=5), parallel="threads")
+    assert threads.backend == "threads"
+    _same(threads, exact)
 
 
 @pytest.mark.skipif(not COMPILED, reason="numba is not installed")
@@ -447,3 +452,60 @@ def test_an_arm_with_mimic_joints_runs_one_by_one_and_says_why(tmp_path, caplog)
         result = run_sweep(config, workers=1)
     assert "not in lockstep: the arm has mimic joints" in caplog.text
     _same(result, run_sweep(config, workers=1, runner=one_by_one))
+
+
+def test_local_workers_are_threads_for_compiled_batches_else_processes(tmp_path):
+    """``parallel="auto"``: threads where the batches step in compiled code (they release the
+    GIL), processes otherwise; ``"threads"`` is refused, naming why, where runs go one by
+    one (a run in progress could not be stopped in a thread)."""
+    from tsmc_pin.sweep import local_workers
+
+    paper = SweepConfig(samples=2, duration=0.05)
+    assert local_workers(paper) == ("threads" if COMPILED else "processes")
+    assert local_workers(paper.replace(dynamics="pinocchio")) == "processes"
+    assert local_workers(paper, parallel="threads") == "threads"
+    assert local_workers(paper, parallel="processes") == "processes"
+    assert local_workers(paper, one_by_one) == "processes"
+    with pytest.raises(ParameterError, match="runs go one by one: a runner of its own"):
+        local_workers(paper, one_by_one, "threads")
+    with pytest.raises(ParameterError, match="'auto' or 'threads' or 'processes'"):
+        run_sweep(paper, parallel="fork")
+    urdf = tmp_path / "ur.urdf"
+    urdf.write_text(ur_like_urdf())  # continuous joints: one by one
+    ur = SweepConfig(urdf=str(urdf), samples=2, duration=0.05)
+    assert local_workers(ur) == "processes"
+    with pytest.raises(ParameterError, match="one by one: the arm has continuous joints"):
+        run_sweep(ur, workers=2, parallel="threads")
+
+
+def test_a_refused_parallel_option_is_one_line_and_exit_2_before_any_run(tmp_path, capsys):
+    urdf = tmp_path / "ur.urdf"
+    urdf.write_text(ur_like_urdf())
+    config = tmp_path / "c.toml"
+    config.write_text(f"[sweep]\nsamples = 2\n[model]\nurdf = '{urdf}'\n")
+    out = tmp_path / "out"
+    argv = ["sweep", "--config", str(config), "--no-plots", "--output", str(out)]
+    assert main([*argv, "--workers", "2", "--parallel", "threads"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""  # before the sweep's first line
+    (line,) = captured.err.strip().splitlines()
+    assert "parallel" in line and "continuous joints" in line, line
+    assert not out.exists()
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, "--parallel", "fork"])
+    assert stop.value.code == 2
+    assert "--parallel" in capsys.readouterr().err
+
+
+def test_worker_threads_record_their_backend_in_sweep_json(tmp_path, capsys):
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 't'\nsamples = 5\n[simulation]\nduration = 0.05\n")
+    out = tmp_path / "out"
+    argv = ["sweep", "--config", str(config), "--workers", "2", "--no-plots", "--no-progress"]
+    assert main([*argv, "--parallel", "threads", "--output", str(out)]) == 0
+    assert "(threads, 2 worker(s))" in capsys.readouterr().out
+    report = json.loads((out / "sweep.json").read_text())
+    assert report["backend"] == "threads" and report["workers"] == 2
+    assert main([*argv, "--parallel", "processes", "--output", str(tmp_path / "p")]) == 0
+    assert (tmp_path / "p" / "runs.csv").read_text() == (out / "runs.csv").read_text()
+    capsys.readouterr()

@@ -27,7 +27,7 @@ the shipped arms and on serial chains of 3 to 128 joints (2-core machine, see
 * a sweep keeps ``2500 + 200 c`` bytes per run in the parent (``c`` columns of its row, the
   task and its future; measured 2.3 kB serial, 4.6 kB with workers, for 20 columns), the
   arrays of every run with ``keep_trajectories``, and per local worker process
-  :data:`WORKER_BYTES` plus one simulation;
+  :data:`WORKER_BYTES` plus one simulation (a worker thread: the simulation only);
 * ``verify`` keeps ``1200 + 16 nv²`` bytes and takes at least ``50 + nv²`` µs per sample
   (measured 1.1 kB and 130 µs on 3 DOF, 12 kB and 1.4 ms on 30);
 * a replay keeps ``2048 + 1536 g`` bytes and takes at least ``30 (1 + g)`` µs per frame, for
@@ -208,6 +208,7 @@ def sweep(
     keep_trajectories: bool = False,
     continuous: bool = False,
     batch: int = 1,
+    threads: bool = False,
 ) -> Estimate:
     """A sweep of ``runs`` simulations of ``steps`` steps.
 
@@ -223,6 +224,7 @@ def sweep(
         keep_trajectories: Every run's ``t, q, e, tau`` comes back to this process.
         continuous: Control re-evaluated at every RK4 stage.
         batch: Runs a worker advances together in a lockstep batch (1: one at a time).
+        threads: The local workers are threads of this process (no process of their own).
     """
     one = simulation(steps, nq, nv, continuous=continuous)
     if batch > 1:  # a worker holds a batch (no trajectory grows with the steps without keep)
@@ -239,6 +241,9 @@ def sweep(
     elif parallel == 1:
         memory += one.memory - BASE_BYTES
         where = "in this process"
+    elif threads:
+        memory += parallel * (one.memory - BASE_BYTES)
+        where = f"on {parallel} worker threads"
     else:
         memory += parallel * (WORKER_BYTES + one.memory - BASE_BYTES)
         where = f"on {parallel} worker processes"

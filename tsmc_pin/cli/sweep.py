@@ -15,6 +15,7 @@ from ..sweep import (
     DATA_FILES,
     FIGURE_FILES,
     FILES,
+    PARALLEL,
     SweepConfig,
     SweepInterrupted,
     check_size,
@@ -70,7 +71,15 @@ def register(subparsers: Any) -> None:
         type=positive_int,
         default=None,
         metavar="N",
-        help="local worker processes (default: all cores; 1 runs in this process)",
+        help="local workers (default: all cores; 1 runs in this process)",
+    )
+    parser.add_argument(
+        "--parallel",
+        choices=PARALLEL,
+        default="auto",
+        help="what the local workers are: threads of this process (lockstep batches only), "
+        "processes, or auto (threads for lockstep batches on the compiled kernels, which "
+        "release the GIL; else processes; the default). The rows do not depend on it",
     )
     parser.add_argument(
         "--batch-size",
@@ -145,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
             ) from None
     output = args.output if args.output is not None else Path(f"sweep-{config.name}")
     if args.scheduler is None:
-        check_size(config, args.workers)  # before anything is printed or started
+        check_size(config, args.workers, parallel=args.parallel)  # before anything starts
     check_outputs(
         [Output.directory("--output", output, FILES)],
         inputs={"--config": args.config, "[model] urdf": config.urdf},
@@ -163,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             progress=not args.no_progress,
+            parallel=args.parallel,
         )
     except SweepInterrupted as stop:
         return _save_interrupted(stop.result, output, tasks, plots=not args.no_plots)

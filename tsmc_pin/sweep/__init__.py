@@ -23,15 +23,20 @@ the gains, never on which process or machine ran it or in which order: one worke
 cores and a Dask cluster give identical tables. Every grid point sees the same ``samples``
 plants (common random numbers), so gain points are compared on equal terms.
 
-**Where runs execute.** ``workers=1`` runs in this process; more workers use a
-:class:`concurrent.futures.ProcessPoolExecutor` (``spawn`` start method; each worker builds its
-own Pinocchio models from the configuration, nothing Pinocchio is pickled); a ``scheduler``
+**Where runs execute.** ``workers=1`` runs in this process. More local workers are threads of
+this process when the runs go in lockstep batches that step in compiled code releasing the
+GIL (numba's kernels, the default with the ``fast`` extra): they start at once and share the
+compiled kernels. Otherwise (runs one by one, a runner of the user's, batches on Pinocchio's
+calls, or ``parallel="processes"``) they are a :class:`concurrent.futures.ProcessPoolExecutor`
+(``spawn`` start method). Each worker, thread or process, builds its own Pinocchio models
+from the configuration (nothing Pinocchio is shared or pickled); a ``scheduler``
 address (``tcp://HOST:PORT``) or :class:`distributed.Client` sends the runs to a Dask cluster
 (the workers need ``tsmc_pin`` installed). Only a row of summary numbers travels back per run,
 unless :attr:`SweepConfig.keep_trajectories` asks for the arrays too.
 
 **Interruption.** Ctrl-C (``tsmc-pin sweep`` treats SIGTERM alike) stops the sweep: the runs not
 started are cancelled, the worker processes are killed (a run in progress is lost) and reaped,
+worker threads stop their batches at the next block of steps and are joined,
 and :class:`SweepInterrupted` (a :class:`KeyboardInterrupt`) carries the finished runs as a
 partial :class:`SweepResult`; ``tsmc-pin sweep`` saves it and exits with status 130 (143 for
 SIGTERM). Workers ignore SIGINT and SIGTERM (the parent decides) and exit by themselves when
@@ -43,7 +48,15 @@ that signature can take its place (for instance a cheaper surrogate).
 """
 
 from .config import NOMINAL, SweepConfig, SweepTask
-from .execution import SweepInterrupted, check, check_size, default_workers, run_sweep
+from .execution import (
+    PARALLEL,
+    SweepInterrupted,
+    check,
+    check_size,
+    default_workers,
+    local_workers,
+    run_sweep,
+)
 from .result import DATA_FILES, FIGURE_FILES, FILES, SweepResult, read_csv
 from .runs import Draw, Runner, RunOutput, SineDisturbance, draw, run_simulation
 
@@ -52,6 +65,7 @@ __all__ = [
     "FIGURE_FILES",
     "FILES",
     "NOMINAL",
+    "PARALLEL",
     "Draw",
     "RunOutput",
     "Runner",
@@ -64,6 +78,7 @@ __all__ = [
     "check_size",
     "default_workers",
     "draw",
+    "local_workers",
     "read_csv",
     "run_simulation",
     "run_sweep",

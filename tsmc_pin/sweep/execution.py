@@ -1,5 +1,12 @@
-"""Running a sweep: in this process, on local worker processes or on a Dask cluster; checks of
-its size before anything starts; Ctrl-C and SIGTERM."""
+"""Running a sweep: in this process, on local worker threads or processes, or on a Dask
+cluster; checks of its size before anything starts; Ctrl-C and SIGTERM.
+
+Local workers are threads of this process when every unit of work is a lockstep batch that
+steps in compiled code releasing the GIL
+(:func:`~tsmc_pin.simulation.lockstep.compiled_steps`): they start at once, with nothing to
+import or load again, and share the compiled kernels. Anything else -- runs one by one, a
+runner of the user's, batches on Pinocchio's calls -- goes to worker processes (``spawn``).
+"""
 
 from __future__ import annotations
 
@@ -57,13 +64,54 @@ def _execute(runner: Runner, config: SweepConfig, task: SweepTask) -> tuple[int,
 
 
 def _execute_unit(
-    runner: Runner, batch: BatchRunner | None, config: SweepConfig, tasks: Sequence[SweepTask]
+    runner: Runner,
+    batch: BatchRunner | None,
+    config: SweepConfig,
+    tasks: Sequence[SweepTask],
+    stop: threading.Event | None = None,
 ) -> list[tuple[int, RunOutput]]:
-    """Run one unit of work: the tasks as one batch of ``batch``, or each with ``runner``
-    (module level, so process pools and Dask can pickle it by reference)."""
+    """Run one unit of work: the tasks as one batch of ``batch`` (which ``stop`` ends), or
+    each with ``runner`` (module level, so process pools and Dask can pickle it by
+    reference)."""
     if batch is not None:
-        return batch(config, tasks)
+        return batch(config, tasks) if stop is None else batch(config, tasks, stop=stop)
     return [_execute(runner, config, task) for task in tasks]
+
+
+#: How local workers run (:func:`run_sweep`'s ``parallel``).
+PARALLEL = ("auto", "threads", "processes")
+
+
+def local_workers(config: SweepConfig, runner: Runner | None = None, parallel: str = "auto") -> str:
+    """``"threads"`` or ``"processes"``: what the local workers of a sweep of ``config`` with
+    ``runner`` (default :func:`run_simulation`) are.
+
+    ``"auto"``: threads when the runs go in lockstep batches that step in compiled code
+    (:func:`~tsmc_pin.simulation.lockstep.compiled_steps`), else processes. ``"threads"``:
+    threads whenever the runs go in lockstep batches (which a stop request ends within a
+    block of steps); ``"processes"``: processes.
+
+    Raises:
+        ParameterError: If ``parallel`` is not one of :data:`PARALLEL`, or is ``"threads"``
+            for runs that go one by one.
+    """
+    if parallel not in PARALLEL:
+        raise ParameterError("parallel", parallel, " or ".join(map(repr, PARALLEL)))
+    if parallel == "processes":
+        return "processes"
+    run_one = runner if runner is not None else run_simulation
+    batch = _batch_runner(config, run_one, log=False)
+    if parallel == "threads":
+        if batch is None:
+            why = batch_refusal(config) if run_one in BATCH_RUNNERS else "a runner of its own"
+            allowed = f"'auto' or 'processes' (the runs go one by one: {why})"
+            raise ParameterError("parallel", parallel, allowed)
+        return "threads"
+    if batch is None:
+        return "processes"
+    base = base_run(config)
+    compiled = lockstep.compiled_steps(base.plant, base.controller, base.options, config.dynamics)
+    return "threads" if compiled else "processes"
 
 
 def batch_count(
@@ -160,6 +208,7 @@ def check_size(
     *,
     local: bool = True,
     runner: Runner | None = None,
+    parallel: str = "auto",
 ) -> None:
     """Refuse a sweep too large for the limits of :mod:`tsmc_pin.bounds`, before any run.
 
@@ -174,9 +223,12 @@ def check_size(
         local: The workers are processes of this machine.
         runner: The runner (default :func:`run_simulation`); another one's simulations are
             not estimated, only the rows.
+        parallel: How local workers run (:func:`local_workers`): threads share this
+            process, processes each need their own.
 
     Raises:
-        ParameterError: If a run has more steps than :data:`tsmc_pin.simulation.MAX_STEPS`.
+        ParameterError: If a run has more steps than :data:`tsmc_pin.simulation.MAX_STEPS`,
+            or ``parallel`` is refused (:func:`local_workers`).
         ResourceLimitError: If the sweep needs more memory or time than the limits allow.
         UrdfError: If the URDF cannot be loaded.
     """
@@ -190,9 +242,11 @@ def check_size(
     if _batch_runner(config, run_one, log=False) is not None and total:
         batch = math.ceil(total / batch_count(config, total, count, plant, local=local))
     simulates = run_one is run_simulation or run_one in BATCH_RUNNERS
-    bounds.check(
-        _estimate(config, total, count, plant, local=local, batch=batch, simulates=simulates)
+    threads = local and local_workers(config, run_one, parallel) == "threads"
+    estimate = _estimate(
+        config, total, count, plant, local=local, batch=batch, simulates=simulates, threads=threads
     )
+    bounds.check(estimate)
 
 
 def _estimate(
@@ -204,6 +258,7 @@ def _estimate(
     local: bool,
     batch: int,
     simulates: bool = True,
+    threads: bool = False,
 ) -> bounds.Estimate:
     columns = 4 + len(config.grid) + len(plant.body_names) + 3 * plant.nv + 3
     return bounds.sweep(
@@ -216,6 +271,7 @@ def _estimate(
         local=local,
         keep_trajectories=config.keep_trajectories,
         batch=batch,
+        threads=threads,
     )
 
 
@@ -247,13 +303,14 @@ def run_sweep(
     scheduler: Any = None,
     progress: bool = False,
     runner: Runner | None = None,
+    parallel: str = "auto",
 ) -> SweepResult:
     """Run every task of ``config`` and collect the rows.
 
     Args:
         config: The sweep.
-        workers: Local worker processes (default: all cores; 1 runs in this process). Ignored
-            with ``scheduler``.
+        workers: Local workers (default: all cores; 1 runs in this process). Ignored with
+            ``scheduler``.
         scheduler: A Dask scheduler address (``"tcp://HOST:PORT"``) or a
             :class:`distributed.Client`; runs go to that cluster.
         progress: Show a tqdm progress bar on stderr.
@@ -261,13 +318,17 @@ def run_sweep(
             (default :func:`run_simulation`, whose runs go in lockstep batches of
             :func:`run_batch`: the same rows, bit for bit with ``dynamics = "pinocchio"``, to
             rounding on the compiled dynamics; see :func:`batch_count`).
+        parallel: What the local workers are (:func:`local_workers`): ``"auto"`` (threads of
+            this process for lockstep batches on the compiled kernels, else processes),
+            ``"threads"`` or ``"processes"``. The rows do not depend on it.
 
     Returns:
         The :class:`SweepResult`, rows sorted by run number.
 
     Raises:
         SweepInterrupted: On Ctrl-C, with the finished runs.
-        ParameterError: If ``workers`` < 1, or the scheduler cannot be reached.
+        ParameterError: If ``workers`` < 1, ``parallel`` is refused, or the scheduler cannot
+            be reached.
         ResourceLimitError: If the sweep is too large for the limits (see :func:`check_size`).
         InvalidGainError: If a gain is out of range (see :func:`check`).
         UrdfError: If the URDF cannot be loaded.
@@ -277,8 +338,10 @@ def run_sweep(
         isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1
     ):
         raise ParameterError("workers", workers, "an integer >= 1")
+    if parallel not in PARALLEL:
+        raise ParameterError("parallel", parallel, " or ".join(map(repr, PARALLEL)))
     if scheduler is None:
-        check_size(config, workers, runner=run_one)
+        check_size(config, workers, runner=run_one, parallel=parallel)
     check(config)
     tasks = config.tasks()
     result = SweepResult(config)
@@ -294,6 +357,8 @@ def run_sweep(
         if count == 1:
             stream = (_execute_unit(run_one, batch, config, unit) for unit in units)
             backend = "serial"
+        elif batch is not None and local_workers(config, run_one, parallel) == "threads":
+            backend, stream = "threads", _run_threads(run_one, batch, config, units, count)
         else:
             backend, stream = "processes", _run_pool(run_one, batch, config, units, count)
     result.backend = backend
@@ -397,6 +462,30 @@ def _run_pool(
                 pool.shutdown(wait=True)
             else:
                 _stop_pool(pool)
+
+
+def _run_threads(
+    runner: Runner,
+    batch: BatchRunner,
+    config: SweepConfig,
+    units: list[list[SweepTask]],
+    workers: int,
+) -> Iterator[list[tuple[int, RunOutput]]]:
+    """The units on ``workers`` threads of this process. Each thread builds its own base run
+    (:func:`~tsmc_pin.sweep.runs.base_run` is per thread). On Ctrl-C (or any error) the
+    batches in progress stop at their next block of steps, and the threads are joined."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    stop = threading.Event()
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="tsmc-pin-sweep")
+    try:
+        futures = [pool.submit(_execute_unit, runner, batch, config, unit, stop) for unit in units]
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        with deferred_interrupts():
+            stop.set()  # a no-op once every batch is done
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _stop_pool(pool: Any) -> None:

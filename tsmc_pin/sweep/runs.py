@@ -11,7 +11,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -214,14 +214,18 @@ def batch_refusal(config: SweepConfig) -> str | None:
     return lockstep_refusal(base.plant, base.controller, base.options)
 
 
-def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int, RunOutput]]:
+def run_batch(
+    config: SweepConfig, tasks: Sequence[SweepTask], *, stop: threading.Event | None = None
+) -> list[tuple[int, RunOutput]]:
     """The default runner on many tasks at once: ``(task.run, run_simulation(config, task))``
     for each, with the tasks advanced together by
     :func:`~tsmc_pin.simulation.lockstep.simulate_batch` (one batch; its numbers do not
     depend on which tasks share it): bit for bit with ``config.dynamics = "pinocchio"``, to
     about 1e-13 on the compiled dynamics (the default with numba).
 
-    Each output's ``wall_time`` is its share of the batch's time.
+    Each output's ``wall_time`` is its share of the batch's time. ``stop``, set from another
+    thread, ends the batch within a block of steps
+    (:class:`~tsmc_pin.simulation.lockstep.BatchStopped`).
     """
     started = time.perf_counter()
     tasks = list(tasks)
@@ -242,6 +246,7 @@ def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int
         keep_trajectories=config.keep_trajectories,
         batch_size=len(samples),
         dynamics=config.dynamics,
+        stop=stop,
     )
     share = (time.perf_counter() - started) / len(tasks)
     return [
@@ -250,7 +255,17 @@ def run_batch(config: SweepConfig, tasks: Sequence[SweepTask]) -> list[tuple[int
     ]
 
 
-BatchRunner = Callable[[SweepConfig, Sequence[SweepTask]], list[tuple[int, RunOutput]]]
+class BatchRunner(Protocol):
+    """``batch(config, tasks, *, stop=None) -> [(run, output)]``, as :func:`run_batch`."""
+
+    def __call__(
+        self,
+        config: SweepConfig,
+        tasks: Sequence[SweepTask],
+        *,
+        stop: threading.Event | None = None,
+    ) -> list[tuple[int, RunOutput]]: ...
+
 
 #: Runners that have a batch form, ``batch(config, tasks) -> [(run, output)]`` giving the same
 #: outputs as the runner on each task: :func:`~tsmc_pin.sweep.run_sweep` sends their tasks
