@@ -4,7 +4,8 @@ Usage::
 
     python benchmarks/lockstep.py [--samples 256] [--duration 10] [--repeats 3]
         [--serial-runs 8] [--arms paper,panda] [--scan 8,32,128,256,512]
-        [--monte-carlo] [--mc-samples 1000] [--workers 1,2] [--against DIR] [--json FILE]
+        [--monte-carlo] [--mc-samples 1000] [--workers 1,2,2:processes] [--mc-rounds 3]
+        [--against DIR] [--json FILE]
         [--quick]
 
 The job (per arm, per plant kind): ``--samples`` runs of ``--duration`` s at 1 kHz, RK4 with
@@ -35,11 +36,13 @@ timed are checked to be the ``lockstep-pin`` samples bit for bit, and the larges
 difference of the compiled ``lockstep``'s IAE from theirs is reported.
 
 ``--monte-carlo``: the 1000-sample Monte Carlo of ``examples/paper_monte_carlo.toml`` as a user
-runs it, ``tsmc-pin sweep --config ... --workers N`` for each of ``--workers``: the wall time
-of the command and the CPU time of it and its worker processes, the tables identical across
-worker counts, and the first rows checked against ``tsmc_pin.sweep.run_simulation`` (one run
-at a time): the largest relative difference of their numbers (the sweep runs the compiled
-dynamics with numba).
+runs it, ``tsmc-pin sweep --config ... --workers N [--parallel KIND]`` for each ``N[:KIND]`` of
+``--workers`` (default: 1 worker, 2 workers as chosen -- threads with numba -- and 2 worker
+processes), interleaved over ``--mc-rounds``: the wall time of the command (a shared machine's
+speed drifts: only ratios within a round count), the sweep's own time, the CPU time of it and
+its worker processes, the tables identical across cases, and the first rows checked against
+``tsmc_pin.sweep.run_simulation`` (one run at a time): the largest relative difference of
+their numbers (the sweep runs the compiled dynamics with numba).
 
 ``--against DIR``: one 10 s ``simulate()`` run of this tree against the checkout ``DIR`` (for
 instance the branch before a change), in fresh processes alternated round by round.
@@ -335,45 +338,72 @@ def measure_scan(arm: str, sizes: list[int], duration: float, repeats: int) -> l
 # The Monte Carlo of examples/paper_monte_carlo.toml through `tsmc-pin sweep --config`.
 
 
-def measure_monte_carlo(config_path: Path, samples: int | None, workers: list[int],
-                        check: int, folder: Path) -> dict[str, Any]:  # fmt: skip
-    """``tsmc-pin sweep --config config_path --workers N`` for each N, as a user runs it: the
-    wall time of the command and the CPU time of it and its workers (``RUSAGE_CHILDREN``:
-    every process it waited for), its tables identical across worker counts, and the first
-    ``check`` + 1 rows equal to ``tsmc_pin.sweep.run_simulation``'s, one run at a time."""
+def measure_monte_carlo(config_path: Path, samples: int | None, workers: list[str],
+                        check: int, folder: Path, rounds: int = 1) -> dict[str, Any]:  # fmt: skip
+    """``tsmc-pin sweep --config config_path --workers N [--parallel KIND]`` for each
+    ``N[:KIND]`` of ``workers``, as a user runs it, interleaved over ``rounds``: the wall time
+    of the command and the CPU time of it and its workers (``RUSAGE_CHILDREN``: every process
+    it waited for; threads are the command's own), the sweep's own time and backend
+    (sweep.json), per case the minimum and median over the rounds and, for every case against
+    the first, the median of the per-round ratios of the command's wall time; its tables
+    identical across cases, and the first ``check`` + 1 rows equal to
+    ``tsmc_pin.sweep.run_simulation``'s, one run at a time."""
     import resource
     import subprocess
 
     from tsmc_pin import sweep as sw
 
-    out: dict[str, Any] = {"workers": {}}
-    tables: dict[int, tuple[str, str]] = {}
-    for count in workers:
-        target = folder / f"workers-{count}"
-        argv = [sys.executable, "-m", "tsmc_pin", "sweep", "--config", str(config_path),
-                "--workers", str(count), "--output", str(target), "--no-plots",
-                "--no-progress"]  # fmt: skip
-        if samples is not None:
-            argv += ["--samples", str(samples)]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        started = time.perf_counter()
-        subprocess.run(argv, check=True, capture_output=True, text=True)
-        elapsed = time.perf_counter() - started
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        report = json.loads((target / "sweep.json").read_text())
-        tables[count] = ((target / "runs.csv").read_text(), (target / "nominal.csv").read_text())
-        out["runs"] = report["runs"]
-        out["workers"][count] = {"wall_s": elapsed, "cpu_s": cpu, "engine_s": report["elapsed"]}
-        print(f"  Monte Carlo, {report['runs']} runs, tsmc-pin sweep --workers {count}: "
-              f"{elapsed:.1f} s wall, {cpu:.1f} s CPU", file=sys.stderr, flush=True)  # fmt: skip
+    out: dict[str, Any] = {"workers": {}, "rounds": rounds}
+    tables: dict[str, tuple[str, str]] = {}
+    times: dict[str, list[dict[str, float]]] = {case: [] for case in workers}
+    for _ in range(rounds):
+        for case in workers:
+            count, _, kind = case.partition(":")
+            target = folder / f"workers-{case.replace(':', '-')}"
+            argv = [sys.executable, "-m", "tsmc_pin", "sweep", "--config", str(config_path),
+                    "--workers", count, "--output", str(target), "--no-plots",
+                    "--no-progress", "--parallel", kind or "auto"]  # fmt: skip
+            if samples is not None:
+                argv += ["--samples", str(samples)]
+            if target.exists():  # the previous round's
+                import shutil
+
+                shutil.rmtree(target)
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            started = time.perf_counter()
+            subprocess.run(argv, check=True, capture_output=True, text=True)
+            elapsed = time.perf_counter() - started
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            report = json.loads((target / "sweep.json").read_text())
+            tables[case] = ((target / "runs.csv").read_text(), (target / "nominal.csv").read_text())
+            out["runs"] = report["runs"]
+            times[case].append({"wall_s": elapsed, "cpu_s": cpu, "engine_s": report["elapsed"]})
+            out["workers"][case] = {"backend": report["backend"]}
+            print(f"  Monte Carlo, {report['runs']} runs, tsmc-pin sweep --workers {count} "
+                  f"({report['backend']}): {elapsed:.1f} s wall, {cpu:.1f} s CPU",
+                  file=sys.stderr, flush=True)  # fmt: skip
+    for case, runs in times.items():
+        entry = out["workers"][case]
+        for key in ("wall_s", "cpu_s", "engine_s"):
+            values = [r[key] for r in runs]
+            entry[key], entry[f"{key}_median"] = min(values), statistics.median(values)
+        entry["rounds"] = runs
+        base = times[workers[0]]
+        entry["speedup_vs_first"] = statistics.median(
+            b["wall_s"] / r["wall_s"] for b, r in zip(base, runs)
+        )
+        entry["engine_speedup_vs_first"] = statistics.median(
+            b["engine_s"] / r["engine_s"] for b, r in zip(base, runs)
+        )
     first = tables[workers[0]]
     out["identical_across_workers"] = all(t == first for t in tables.values())
+    folder_first = folder / f"workers-{workers[0].replace(':', '-')}"
     config = sw.SweepConfig.from_toml(config_path)
     if samples is not None:
         config = config.replace(samples=samples)
-    rows = sw.read_csv(folder / f"workers-{workers[0]}" / "runs.csv")
-    rows += sw.read_csv(folder / f"workers-{workers[0]}" / "nominal.csv")
+    rows = sw.read_csv(folder_first / "runs.csv")
+    rows += sw.read_csv(folder_first / "nominal.csv")
     by_run = {row["run"]: row for row in rows}
     checked = config.tasks()[: check + 1]
     out["rows_checked"] = len(checked)
@@ -513,7 +543,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scan-duration", type=float, default=1.0)
     parser.add_argument("--monte-carlo", action="store_true")
     parser.add_argument("--mc-samples", type=int, default=None, help="default: the file's")
-    parser.add_argument("--workers", default="1,2")
+    parser.add_argument(
+        "--workers",
+        default="1,2,2:processes",
+        help="Monte Carlo cases, N or N:KIND (--parallel KIND), the first the reference",
+    )
+    parser.add_argument("--mc-rounds", type=int, default=3, help="Monte Carlo rounds")
     parser.add_argument("--mc-check", type=int, default=12, help="rows checked against the sweep")
     parser.add_argument("--no-mujoco", action="store_true")
     parser.add_argument("--mc-output", type=Path, default=None, help="folder for the tables")
@@ -532,6 +567,7 @@ def main(argv: list[str] | None = None) -> int:
         args.scan = args.scan and "4,8"
         args.scan_duration = 0.1
         args.mc_samples, args.mc_check = (8, 3) if args.monte_carlo else (None, 0)
+        args.mc_rounds = 1
     try:
         import mujoco  # noqa: F401
     except ImportError:
@@ -550,18 +586,24 @@ def main(argv: list[str] | None = None) -> int:
                 arm, sizes, args.scan_duration, args.repeats
             )
     if args.monte_carlo:
-        workers = [int(w) for w in args.workers.split(",")]
+        workers = [w.strip() for w in args.workers.split(",") if w.strip()]
         with tempfile.TemporaryDirectory() as scratch:
             folder = args.mc_output or Path(scratch)
             mc = measure_monte_carlo(
                 ROOT / "examples" / "paper_monte_carlo.toml", args.mc_samples, workers,
-                args.mc_check, folder,
+                args.mc_check, folder, args.mc_rounds,
             )  # fmt: skip
         report["monte_carlo"] = mc
-        print(f"\nMonte Carlo of examples/paper_monte_carlo.toml ({mc['runs']} runs):")
-        for count, v in mc["workers"].items():
-            print(f"  tsmc-pin sweep --workers {count}: {v['wall_s']:.1f} s wall, "
-                  f"{v['cpu_s']:.1f} s CPU (the engine: {v['engine_s']:.1f} s)")  # fmt: skip
+        print(f"\nMonte Carlo of examples/paper_monte_carlo.toml ({mc['runs']} runs, "
+              f"{mc['rounds']} rounds; min / median; ratio: the first case's wall time over "
+              f"this one's, median over the rounds):")  # fmt: skip
+        for case, v in mc["workers"].items():
+            count = case.partition(":")[0]
+            print(f"  tsmc-pin sweep --workers {count} ({v['backend']}): "
+                  f"{v['wall_s']:.1f} / {v['wall_s_median']:.1f} s wall, "
+                  f"{v['cpu_s']:.1f} s CPU, the sweep {v['engine_s']:.1f} / "
+                  f"{v['engine_s_median']:.1f} s; x{v['speedup_vs_first']:.2f} "
+                  f"(the sweep x{v['engine_speedup_vs_first']:.2f})")  # fmt: skip
         print(f"  tables identical across worker counts: {mc['identical_across_workers']}; rows "
               f"against tsmc_pin.sweep.run_simulation: {mc['rows_equal_to_run_simulation']}/"
               f"{mc['rows_checked']} equal, largest relative difference "

@@ -38,8 +38,12 @@ def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
     assert mc["rows_checked"] == 4
     assert mc["rows_max_rel_diff"] < 1e-12  # noisy runs; the nominal is noise-free:
     assert mc["nominal_max_rel_diff"] < 1e-4  # see tests/test_sweep_lockstep.py
-    assert set(mc["workers"]) == {"1", "2"}
+    assert list(mc["workers"]) == ["1", "2", "2:processes"]
     assert all(w["wall_s"] > 0 and w["cpu_s"] > 0 for w in mc["workers"].values())
+    assert all(w["speedup_vs_first"] > 0 for w in mc["workers"].values())
+    backends = [w["backend"] for w in mc["workers"].values()]
+    assert backends[0] == "serial" and backends[2] == "processes"
+    assert backends[1] == ("threads" if report["machine"].get("numba") else "processes")
     one_run = report["one_run"]  # this tree against itself
     assert {"paper/pinocchio", "paper/closed-form", "panda/pinocchio"} <= set(one_run)
     assert all(one_run[case]["us_per_step_this"] > 0 for case in ("paper/pinocchio",))
