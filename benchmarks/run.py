@@ -293,10 +293,12 @@ def measure_dof(sizes: list[int], duration: float, repeats: int, calls: int) -> 
 
 
 def measure_sweep(samples: int, duration: float) -> dict[str, Any]:
-    """Sweep throughput (simulations per second) with 1 and 2 worker processes.
+    """Sweep throughput (simulations per second) with 1 worker, 2 workers as ``run_sweep``
+    chooses them (threads for lockstep batches on the compiled kernels, else processes) and
+    2 worker processes.
 
-    Process start-up is included (it is part of what a user waits for), so the speed-up of
-    small sweeps is below the core count.
+    Start-up is included (it is part of what a user waits for), so the speed-up of small
+    sweeps on processes is below the core count.
     """
     from tsmc_pin.sweep import SweepConfig, run_sweep
 
@@ -305,14 +307,20 @@ def measure_sweep(samples: int, duration: float) -> dict[str, Any]:
     )
     out: dict[str, Any] = {"samples": samples, "duration_s": duration}
     rows = None
-    for workers in (1, 2):
-        result = run_sweep(config, workers=workers)
-        out[f"workers_{workers}_per_s"] = result.throughput
-        out[f"workers_{workers}_elapsed_s"] = result.elapsed
+    for key, workers, parallel in (
+        ("1", 1, "auto"),
+        ("2", 2, "auto"),
+        ("2_processes", 2, "processes"),
+    ):
+        result = run_sweep(config, workers=workers, parallel=parallel)
+        out[f"workers_{key}_per_s"] = result.throughput
+        out[f"workers_{key}_elapsed_s"] = result.elapsed
+        out[f"workers_{key}_backend"] = result.backend
         if rows is None:
             rows = result.rows
         out["identical"] = out.get("identical", True) and result.rows == rows
     out["speedup"] = out["workers_2_per_s"] / out["workers_1_per_s"]
+    out["speedup_processes"] = out["workers_2_processes_per_s"] / out["workers_1_per_s"]
     out["cores"] = os.cpu_count()
     return out
 
@@ -469,8 +477,10 @@ def main(argv: list[str] | None = None) -> int:
         s = report["sweep"]
         print(
             f"sweep throughput ({s['samples']} runs of {s['duration_s']:g} s): "
-            f"1 worker {s['workers_1_per_s']:.2f}/s, 2 workers {s['workers_2_per_s']:.2f}/s, "
-            f"speed-up {s['speedup']:.2f}x; identical rows: {s['identical']}"
+            f"1 worker {s['workers_1_per_s']:.2f}/s, 2 workers ({s['workers_2_backend']}) "
+            f"{s['workers_2_per_s']:.2f}/s, speed-up {s['speedup']:.2f}x; 2 worker processes "
+            f"{s['workers_2_processes_per_s']:.2f}/s ({s['speedup_processes']:.2f}x); "
+            f"identical rows: {s['identical']}"
         )
     if args.json:
         from tsmc_pin.fileio import write_json

@@ -44,3 +44,6 @@ def test_quick_benchmark_writes_valid_json(tmp_path):
     sweep = report["sweep"]
     assert sweep["identical"] is True
     assert sweep["workers_1_per_s"] > 0 and sweep["workers_2_per_s"] > 0
+    assert sweep["workers_2_processes_per_s"] > 0
+    assert sweep["workers_1_backend"] == "serial"
+    assert sweep["workers_2_processes_backend"] == "processes"
