@@ -36,7 +36,7 @@ class SweepResult:
         wall_times: Run number -> time the run took in [s].
         elapsed: Wall-clock time of the whole sweep in [s].
         workers: Number of parallel workers used (Dask: the cluster's threads).
-        backend: ``"serial"``, ``"processes"`` or ``"dask"``.
+        backend: ``"serial"``, ``"threads"``, ``"processes"`` or ``"dask"``.
         interrupted: True if the sweep was stopped before every run finished.
     """
 
