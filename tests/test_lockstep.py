@@ -546,8 +546,8 @@ def test_a_stop_event_ends_the_batch_at_its_next_block(dynamics, paper_pinocchio
     # Set from another thread while the batch runs: it ends within a block of steps.
     stop.clear()
     timer = threading.Timer(0.3, stop.set)
-    timer.start()
     started = time.monotonic()
+    timer.start()
     with pytest.raises(BatchStopped):
         simulate_batch(
             plant, controller, _reference(plant), options, [BatchSample()] * 2,

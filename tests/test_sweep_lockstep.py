@@ -134,14 +134,17 @@ def test_lockstep_rows_are_the_one_by_one_rows(name, today, caplog):
     assert serial.backend == "serial"
     _one_by_one_rows(serial, before)
     _same(run_sweep(config.replace(batch_size=5), workers=1), serial)  # 3 batches of 4
-    pool = run_sweep(config, workers=2)  # threads on the compiled kernels, else processes
-    assert pool.backend == ("threads" if COMPILED else "processes") and pool.workers == 2
+    pool = run_sweep(config, workers=2)  # batches of 6, too small for threads
+    assert pool.backend == "processes" and pool.workers == 2
     _same(pool, serial)
-    other = "processes" if COMPILED else "threads"
-    _same(run_sweep(config, workers=2, parallel=other), serial)
+    threads = run_sweep(config, workers=2, parallel="threads")
+    assert threads.backend == "threads" and threads.workers == 2
+    _same(threads, serial)
     exact = run_sweep(config.replace(dynamics="pinocchio", batch_size=5), workers=1)
     _same(exact, before)  # Pinocchio's ABA: the one-by-one rows bit for bit
-    threads = run_sweep(config.replace(dynamics="pinocchio", batch_size=5), parallel="threads")
+    threads = run_sweep(
+        config.replace(dynamics="pinocchio", batch_size=5), workers=2, parallel="threads"
+    )
     assert threads.backend == "threads"
     _same(threads, exact)
 
@@ -460,14 +463,17 @@ def test_local_workers_are_threads_for_compiled_batches_else_processes(tmp_path)
     one (a run in progress could not be stopped in a thread)."""
     from tsmc_pin.sweep import local_workers
 
-    paper = SweepConfig(samples=2, duration=0.05)
-    assert local_workers(paper) == ("threads" if COMPILED else "processes")
-    assert local_workers(paper.replace(dynamics="pinocchio")) == "processes"
+    paper = SweepConfig(samples=63, duration=0.05)  # two batches of 32 on 2 workers
+    assert local_workers(paper, workers=2) == ("threads" if COMPILED else "processes")
+    assert local_workers(paper.replace(dynamics="pinocchio"), workers=2) == "processes"
     assert local_workers(paper, parallel="threads") == "threads"
     assert local_workers(paper, parallel="processes") == "processes"
     assert local_workers(paper, one_by_one) == "processes"
     with pytest.raises(ParameterError, match="runs go one by one: a runner of its own"):
         local_workers(paper, one_by_one, "threads")
+    # Small batches hold the GIL most of the time: processes.
+    assert local_workers(paper.replace(batch_size=4), workers=2) == "processes"
+    assert local_workers(paper.replace(samples=29), workers=2) == "processes"  # 15 a batch
     with pytest.raises(ParameterError, match="'auto' or 'threads' or 'processes'"):
         run_sweep(paper, parallel="fork")
     urdf = tmp_path / "ur.urdf"
@@ -509,3 +515,50 @@ def test_worker_threads_record_their_backend_in_sweep_json(tmp_path, capsys):
     assert main([*argv, "--parallel", "processes", "--output", str(tmp_path / "p")]) == 0
     assert (tmp_path / "p" / "runs.csv").read_text() == (out / "runs.csv").read_text()
     capsys.readouterr()
+
+
+def own_runner(config: SweepConfig, task: SweepTask):
+    """A runner of the user's with a batch form of its own (module level: processes import it)."""
+    return run_simulation(config, task)
+
+
+def own_batch(config: SweepConfig, tasks):
+    """Its batch form, in the documented two-argument signature (no ``stop``)."""
+    return run_batch(config, tasks)
+
+
+def test_a_users_batch_form_runs_on_processes_never_threads(monkeypatch):
+    # It may hold the GIL and cannot be stopped in a thread (nor take the stop event).
+    from tsmc_pin.sweep import local_workers
+
+    monkeypatch.setitem(BATCH_RUNNERS, own_runner, own_batch)
+    config = SweepConfig(samples=40, duration=0.05)
+    assert local_workers(config, own_runner) == "processes"
+    with pytest.raises(ParameterError, match="a batch form of its own"):
+        local_workers(config, own_runner, "threads")
+    assert run_sweep(config, workers=1, runner=own_runner).rows == run_sweep(config).rows
+
+
+def test_batches_that_finish_while_the_threads_stop_are_kept():
+    """A batch in its last block when the sweep is stopped finishes during the join: its rows
+    go to the leftovers (run_sweep keeps them in the partial result), not nowhere."""
+    import threading
+
+    config = SweepConfig(samples=3, duration=0.05)
+    tasks = config.tasks()
+    release = threading.Event()
+
+    def batch(config, tasks, *, stop=None):
+        if tasks[0].run != 0:  # the second unit: done only once the sweep stops
+            assert stop is not None and stop.wait(30)
+        return [(task.run, run_simulation(config, task)) for task in tasks]
+
+    leftovers = []
+    stream = execution._run_threads(
+        run_simulation, batch, config, [tasks[:2], tasks[2:]], 2, leftovers
+    )
+    first = next(stream)
+    assert [run for run, _ in first] == [0, 1]
+    release.set()
+    stream.close()  # what Ctrl-C in run_sweep does: stop, join, harvest
+    assert [[run for run, _ in outputs] for outputs in leftovers] == [[2, 3]]

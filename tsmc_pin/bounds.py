@@ -27,7 +27,8 @@ the shipped arms and on serial chains of 3 to 128 joints (2-core machine, see
 * a sweep keeps ``2500 + 200 c`` bytes per run in the parent (``c`` columns of its row, the
   task and its future; measured 2.3 kB serial, 4.6 kB with workers, for 20 columns), the
   arrays of every run with ``keep_trajectories``, and per local worker process
-  :data:`WORKER_BYTES` plus one simulation (a worker thread: the simulation only);
+  :data:`WORKER_BYTES` plus one simulation (a worker thread: :data:`BASE_BYTES`, its own
+  models, plus one simulation);
 * ``verify`` keeps ``1200 + 16 nv²`` bytes and takes at least ``50 + nv²`` µs per sample
   (measured 1.1 kB and 130 µs on 3 DOF, 12 kB and 1.4 ms on 30);
 * a replay keeps ``2048 + 1536 g`` bytes and takes at least ``30 (1 + g)`` µs per frame, for
@@ -241,8 +242,8 @@ def sweep(
     elif parallel == 1:
         memory += one.memory - BASE_BYTES
         where = "in this process"
-    elif threads:
-        memory += parallel * (one.memory - BASE_BYTES)
+    elif threads:  # each thread holds its batch and its own models (its base run)
+        memory += parallel * one.memory
         where = f"on {parallel} worker threads"
     else:
         memory += parallel * (WORKER_BYTES + one.memory - BASE_BYTES)

@@ -25,9 +25,11 @@ plants (common random numbers), so gain points are compared on equal terms.
 
 **Where runs execute.** ``workers=1`` runs in this process. More local workers are threads of
 this process when the runs go in lockstep batches that step in compiled code releasing the
-GIL (numba's kernels, the default with the ``fast`` extra): they start at once and share the
-compiled kernels. Otherwise (runs one by one, a runner of the user's, batches on Pinocchio's
-calls, or ``parallel="processes"``) they are a :class:`concurrent.futures.ProcessPoolExecutor`
+GIL (numba's kernels, the default with the ``fast`` extra) and hold at least
+:data:`~tsmc_pin.sweep.execution.THREAD_MIN_BATCH` runs each: they start at once and share
+the compiled kernels. Otherwise (runs one by one, a runner of the user's, batches on
+Pinocchio's calls, small batches, or ``parallel="processes"``) they are a
+:class:`concurrent.futures.ProcessPoolExecutor`
 (``spawn`` start method). Each worker, thread or process, builds its own Pinocchio models
 from the configuration (nothing Pinocchio is shared or pickled); a ``scheduler``
 address (``tcp://HOST:PORT``) or :class:`distributed.Client` sends the runs to a Dask cluster

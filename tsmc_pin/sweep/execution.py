@@ -1,11 +1,13 @@
 """Running a sweep: in this process, on local worker threads or processes, or on a Dask
 cluster; checks of its size before anything starts; Ctrl-C and SIGTERM.
 
-Local workers are threads of this process when every unit of work is a lockstep batch that
-steps in compiled code releasing the GIL
-(:func:`~tsmc_pin.simulation.lockstep.compiled_steps`): they start at once, with nothing to
-import or load again, and share the compiled kernels. Anything else -- runs one by one, a
-runner of the user's, batches on Pinocchio's calls -- goes to worker processes (``spawn``).
+Local workers are threads of this process when every unit of work is a lockstep batch of
+:func:`~tsmc_pin.sweep.runs.run_batch` that steps in compiled code releasing the GIL
+(:func:`~tsmc_pin.simulation.lockstep.compiled_steps`) and holds at least
+:data:`THREAD_MIN_BATCH` runs: they start at once, with nothing to import or load again, and
+share the compiled kernels (:func:`local_workers`). Anything else -- runs one by one, a
+runner of the user's or its batch form, batches on Pinocchio's calls, small batches -- goes
+to worker processes (``spawn``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import os
 import threading
 import time
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
@@ -26,6 +29,7 @@ from .. import bounds
 from ..errors import ParameterError, RunInterrupted
 from ..fileio import deferred_interrupts
 from ..models.base import DynamicsModel
+from ..models.pinocchio_model import PinocchioModel
 from ..simulation import check_run_size, lockstep
 from .config import DASK_CONNECT_TIMEOUT, NOMINAL, SweepConfig, SweepTask
 from .result import SweepResult
@@ -37,6 +41,7 @@ from .runs import (
     base_run,
     batch_refusal,
     build_controller,
+    run_batch,
     run_simulation,
 )
 
@@ -81,19 +86,33 @@ def _execute_unit(
 #: How local workers run (:func:`run_sweep`'s ``parallel``).
 PARALLEL = ("auto", "threads", "processes")
 
+#: Fewest runs per lockstep batch for which ``parallel="auto"`` uses threads: a step of a
+#: batch holds the GIL for ~19 µs of Python and numpy calls, against ~2.4 µs of compiled code
+#: per run (the paper arm), so smaller batches would mostly wait for each other.
+THREAD_MIN_BATCH = 16
 
-def local_workers(config: SweepConfig, runner: Runner | None = None, parallel: str = "auto") -> str:
+
+def local_workers(
+    config: SweepConfig,
+    runner: Runner | None = None,
+    parallel: str = "auto",
+    workers: int | None = None,
+) -> str:
     """``"threads"`` or ``"processes"``: what the local workers of a sweep of ``config`` with
-    ``runner`` (default :func:`run_simulation`) are.
+    ``runner`` (default :func:`run_simulation`) on ``workers`` (default: all cores) are.
 
-    ``"auto"``: threads when the runs go in lockstep batches that step in compiled code
-    (:func:`~tsmc_pin.simulation.lockstep.compiled_steps`), else processes. ``"threads"``:
-    threads whenever the runs go in lockstep batches (which a stop request ends within a
-    block of steps); ``"processes"``: processes.
+    ``"auto"``: threads when the runs go in lockstep batches of :func:`run_batch
+    <tsmc_pin.sweep.runs.run_batch>` that step in compiled code
+    (:func:`~tsmc_pin.simulation.lockstep.compiled_steps`) with at least
+    :data:`THREAD_MIN_BATCH` runs each, else processes. ``"threads"``: threads whenever the
+    runs go in batches of :func:`~tsmc_pin.sweep.runs.run_batch` (which a stop request ends
+    within a block of steps); ``"processes"``: processes. A runner of the user's, or a batch
+    form of one (:data:`~tsmc_pin.sweep.runs.BATCH_RUNNERS`), always gets processes: it may
+    hold the GIL, and it could not be stopped in a thread.
 
     Raises:
         ParameterError: If ``parallel`` is not one of :data:`PARALLEL`, or is ``"threads"``
-            for runs that go one by one.
+            for runs that do not go in batches of ``run_batch``.
     """
     if parallel not in PARALLEL:
         raise ParameterError("parallel", parallel, " or ".join(map(repr, PARALLEL)))
@@ -101,17 +120,26 @@ def local_workers(config: SweepConfig, runner: Runner | None = None, parallel: s
         return "processes"
     run_one = runner if runner is not None else run_simulation
     batch = _batch_runner(config, run_one, log=False)
-    if parallel == "threads":
-        if batch is None:
-            why = batch_refusal(config) if run_one in BATCH_RUNNERS else "a runner of its own"
-            allowed = f"'auto' or 'processes' (the runs go one by one: {why})"
+    if batch is not run_batch:
+        if parallel == "threads":
+            if run_one not in BATCH_RUNNERS:
+                why = "the runs go one by one: a runner of its own"
+            elif batch is None:
+                why = f"the runs go one by one: {batch_refusal(config)}"
+            else:
+                why = "a batch form of its own"
+            allowed = f"'auto' or 'processes' ({why})"
             raise ParameterError("parallel", parallel, allowed)
-        return "threads"
-    if batch is None:
         return "processes"
+    if parallel == "threads":
+        return "threads"
     base = base_run(config)
-    compiled = lockstep.compiled_steps(base.plant, base.controller, base.options, config.dynamics)
-    return "threads" if compiled else "processes"
+    if not lockstep.compiled_steps(base.plant, base.controller, base.options, config.dynamics):
+        return "processes"
+    runs = config.run_count
+    count = int(workers) if workers else default_workers()
+    size = runs / max(1, batch_count(config, runs, count, base.model))
+    return "threads" if size >= THREAD_MIN_BATCH else "processes"
 
 
 def batch_count(
@@ -242,7 +270,7 @@ def check_size(
     if _batch_runner(config, run_one, log=False) is not None and total:
         batch = math.ceil(total / batch_count(config, total, count, plant, local=local))
     simulates = run_one is run_simulation or run_one in BATCH_RUNNERS
-    threads = local and local_workers(config, run_one, parallel) == "threads"
+    threads = local and local_workers(config, run_one, parallel, count) == "threads"
     estimate = _estimate(
         config, total, count, plant, local=local, batch=batch, simulates=simulates, threads=threads
     )
@@ -320,7 +348,8 @@ def run_sweep(
             rounding on the compiled dynamics; see :func:`batch_count`).
         parallel: What the local workers are (:func:`local_workers`): ``"auto"`` (threads of
             this process for lockstep batches on the compiled kernels, else processes),
-            ``"threads"`` or ``"processes"``. The rows do not depend on it.
+            ``"threads"`` or ``"processes"``. The rows do not depend on it. Ignored with
+            ``scheduler``.
 
     Returns:
         The :class:`SweepResult`, rows sorted by run number.
@@ -345,6 +374,8 @@ def run_sweep(
     check(config)
     tasks = config.tasks()
     result = SweepResult(config)
+    # Outputs that were finished when the workers were stopped but not yet handed over.
+    leftovers: list[list[tuple[int, RunOutput]]] = []
     # A unit of work: a lockstep batch of the default runner's tasks, or one task.
     batch = _batch_runner(config, run_one)
     if scheduler is not None:
@@ -354,13 +385,16 @@ def run_sweep(
         units = _units(batch, config, tasks, count)
         count = min(count, max(1, len(units)))
         result.workers = count
+        requested = int(workers) if workers else default_workers()
         if count == 1:
             stream = (_execute_unit(run_one, batch, config, unit) for unit in units)
             backend = "serial"
-        elif batch is not None and local_workers(config, run_one, parallel) == "threads":
-            backend, stream = "threads", _run_threads(run_one, batch, config, units, count)
+        elif batch is not None and local_workers(config, run_one, parallel, requested) == "threads":
+            backend = "threads"
+            stream = _run_threads(run_one, batch, config, units, count, leftovers)
         else:
-            backend, stream = "processes", _run_pool(run_one, batch, config, units, count)
+            backend = "processes"
+            stream = _run_pool(run_one, batch, config, units, count, leftovers)
     result.backend = backend
     bar = None
     if progress:
@@ -368,17 +402,21 @@ def run_sweep(
 
         bar = tqdm(total=len(tasks), unit="run", desc=config.name, smoothing=0.05)
     by_run = {task.run: task for task in tasks}
+
+    def collect(outputs: list[tuple[int, RunOutput]]) -> None:
+        for run, output in outputs:
+            task = by_run[run]
+            (result.nominal if task.sample == NOMINAL else result.rows).append(output.row)
+            result.wall_times[run] = output.wall_time
+            if output.trajectory is not None:
+                result.trajectories[run] = output.trajectory
+        if bar is not None:
+            bar.update(len(outputs))
+
     started = time.perf_counter()
     try:
         for outputs in stream:
-            for run, output in outputs:
-                task = by_run[run]
-                (result.nominal if task.sample == NOMINAL else result.rows).append(output.row)
-                result.wall_times[run] = output.wall_time
-                if output.trajectory is not None:
-                    result.trajectories[run] = output.trajectory
-            if bar is not None:
-                bar.update(len(outputs))
+            collect(outputs)
     except KeyboardInterrupt:
         result.interrupted = True
         close = getattr(stream, "close", None)
@@ -387,6 +425,9 @@ def run_sweep(
                 close()  # runs the generators' cleanup: cancel the rest, stop the workers
         except KeyboardInterrupt:  # a second Ctrl-C while the workers stop: the same request
             pass
+        with deferred_interrupts():
+            for outputs in leftovers:  # finished while the workers stopped: kept too
+                collect(outputs)
         raise SweepInterrupted(_finish(result, started, bar)) from None
     return _finish(result, started, bar)
 
@@ -440,7 +481,10 @@ def _run_pool(
     config: SweepConfig,
     units: list[list[SweepTask]],
     workers: int,
+    leftovers: list[list[tuple[int, RunOutput]]] | None = None,
 ) -> Iterator[list[tuple[int, RunOutput]]]:
+    """The units on ``workers`` processes. When stopped early, the outputs of units that had
+    finished but were not yet handed over go to ``leftovers``."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -451,9 +495,12 @@ def _run_pool(
         initargs=(os.getpid(),),
     )
     finished = False
+    futures: list[Future[list[tuple[int, RunOutput]]]] = []
+    handed: set[Future[list[tuple[int, RunOutput]]]] = set()
     try:
         futures = [pool.submit(_execute_unit, runner, batch, config, unit) for unit in units]
         for future in as_completed(futures):
+            handed.add(future)
             yield future.result()
         finished = True
     finally:
@@ -462,6 +509,23 @@ def _run_pool(
                 pool.shutdown(wait=True)
             else:
                 _stop_pool(pool)
+                _harvest(futures, handed, leftovers)
+
+
+def _harvest(
+    futures: list[Future[list[tuple[int, RunOutput]]]],
+    handed: set[Future[list[tuple[int, RunOutput]]]],
+    leftovers: list[list[tuple[int, RunOutput]]] | None,
+) -> None:
+    """The outputs of the ``futures`` that finished without error and were not ``handed``
+    over, into ``leftovers``."""
+    if leftovers is None:
+        return
+    for future in futures:
+        if future in handed or not future.done() or future.cancelled():
+            continue
+        if future.exception() is None:
+            leftovers.append(future.result())
 
 
 def _run_threads(
@@ -470,22 +534,53 @@ def _run_threads(
     config: SweepConfig,
     units: list[list[SweepTask]],
     workers: int,
+    leftovers: list[list[tuple[int, RunOutput]]] | None = None,
 ) -> Iterator[list[tuple[int, RunOutput]]]:
     """The units on ``workers`` threads of this process. Each thread builds its own base run
-    (:func:`~tsmc_pin.sweep.runs.base_run` is per thread). On Ctrl-C (or any error) the
-    batches in progress stop at their next block of steps, and the threads are joined."""
+    (:func:`~tsmc_pin.sweep.runs.base_run` is per thread). The kernels are loaded here first
+    (:func:`_warm`), where Ctrl-C reaches their loading or compiling. On Ctrl-C (or any
+    error) the batches in progress stop at their next block of steps and the threads are
+    joined; the outputs of batches that finished meanwhile go to ``leftovers``."""
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
+    _warm(config)
     stop = threading.Event()
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="tsmc-pin-sweep")
+    futures: list[Future[list[tuple[int, RunOutput]]]] = []
+    handed: set[Future[list[tuple[int, RunOutput]]]] = set()
+    finished = False
     try:
         futures = [pool.submit(_execute_unit, runner, batch, config, unit, stop) for unit in units]
         for future in as_completed(futures):
+            handed.add(future)
             yield future.result()
+        finished = True
     finally:
         with deferred_interrupts():
             stop.set()  # a no-op once every batch is done
             pool.shutdown(wait=True, cancel_futures=True)
+            if not finished:
+                _harvest(futures, handed, leftovers)
+
+
+def _warm(config: SweepConfig) -> None:
+    """Load (or, the first time, compile) the compiled kernels of ``config``'s batches in this
+    thread: a batch of one run of two steps of the base run. The worker threads would
+    otherwise load them in their first batch, before any check of the stop event, where a
+    compile can take 10 s."""
+    base = base_run(config)
+    plant = base.plant
+    if not isinstance(plant, PinocchioModel):  # runs one by one: nothing compiled to load
+        return
+    options = base.options.replace(duration=2 * base.options.dt)
+    lockstep.simulate_batch(
+        plant,
+        base.controller,
+        base.reference,
+        options,
+        [lockstep.BatchSample()],
+        dynamics=config.dynamics,
+    )
 
 
 def _stop_pool(pool: Any) -> None:

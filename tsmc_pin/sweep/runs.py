@@ -269,7 +269,9 @@ class BatchRunner(Protocol):
 
 #: Runners that have a batch form, ``batch(config, tasks) -> [(run, output)]`` giving the same
 #: outputs as the runner on each task: :func:`~tsmc_pin.sweep.run_sweep` sends their tasks
-#: in batches (a runner not listed, a wrapper of one included, gets one task at a time).
+#: in batches (a runner not listed, a wrapper of one included, gets one task at a time). Only
+#: :func:`run_batch` is run on worker threads (and given ``stop``); any other batch form runs
+#: on worker processes with the two arguments.
 BATCH_RUNNERS: dict[Runner, BatchRunner] = {}
 
 
