@@ -43,7 +43,11 @@ def test_quick_lockstep_benchmark_checks_its_numbers(tmp_path):
     assert all(w["speedup_vs_first"] > 0 for w in mc["workers"].values())
     backends = [w["backend"] for w in mc["workers"].values()]
     assert backends[0] == "serial" and backends[2] == "processes"
-    assert backends[1] == ("threads" if report["machine"].get("numba") else "processes")
+    # As run_sweep chooses: threads for batches of 16 runs or more on the compiled kernels.
+    from tsmc_pin.sweep import SweepConfig, local_workers
+
+    config = SweepConfig.from_toml(ROOT / "examples" / "paper_monte_carlo.toml")
+    assert backends[1] == local_workers(config.replace(samples=8), workers=2)
     one_run = report["one_run"]  # this tree against itself
     assert {"paper/pinocchio", "paper/closed-form", "panda/pinocchio"} <= set(one_run)
     assert all(one_run[case]["us_per_step_this"] > 0 for case in ("paper/pinocchio",))
