@@ -486,7 +486,7 @@ def _run_pool(
     """The units on ``workers`` processes. When stopped early, the outputs of units that had
     finished but were not yet handed over go to ``leftovers``."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
 
     pool = ProcessPoolExecutor(
         max_workers=workers,
@@ -499,9 +499,7 @@ def _run_pool(
     handed: set[Future[list[tuple[int, RunOutput]]]] = set()
     try:
         futures = [pool.submit(_execute_unit, runner, batch, config, unit) for unit in units]
-        for future in as_completed(futures):
-            handed.add(future)
-            yield future.result()
+        yield from _handed_over(futures, handed)
         finished = True
     finally:
         with deferred_interrupts():
@@ -510,6 +508,18 @@ def _run_pool(
             else:
                 _stop_pool(pool)
                 _harvest(futures, handed, leftovers)
+
+
+def _handed_over(
+    futures: list[Future[list[tuple[int, RunOutput]]]],
+    handed: set[Future[list[tuple[int, RunOutput]]]],
+) -> Iterator[list[tuple[int, RunOutput]]]:
+    """The outputs of ``futures`` as they finish, each future noted in ``handed`` first."""
+    from concurrent.futures import as_completed
+
+    for future in as_completed(futures):
+        handed.add(future)
+        yield future.result()
 
 
 def _harvest(
@@ -541,7 +551,7 @@ def _run_threads(
     (:func:`_warm`), where Ctrl-C reaches their loading or compiling. On Ctrl-C (or any
     error) the batches in progress stop at their next block of steps and the threads are
     joined; the outputs of batches that finished meanwhile go to ``leftovers``."""
-    from concurrent.futures import ThreadPoolExecutor, as_completed
+    from concurrent.futures import ThreadPoolExecutor
 
     _warm(config)
     stop = threading.Event()
@@ -551,9 +561,7 @@ def _run_threads(
     finished = False
     try:
         futures = [pool.submit(_execute_unit, runner, batch, config, unit, stop) for unit in units]
-        for future in as_completed(futures):
-            handed.add(future)
-            yield future.result()
+        yield from _handed_over(futures, handed)
         finished = True
     finally:
         with deferred_interrupts():
