@@ -64,6 +64,34 @@ def test_npz_failure_mid_write_leaves_nothing(tmp_path: Path) -> None:
     assert _leftovers(tmp_path) == []
 
 
+def test_an_interrupt_inside_a_member_open_comes_out_as_it_was(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A second Ctrl-C may land between ZipFile.open marking the archive as being written and the
+    # member handle existing: numpy's savez then raised "Can't close the ZIP file while there is
+    # an open writing handle" in place of the KeyboardInterrupt, and printed a traceback at exit.
+    import gc
+    import zipfile
+
+    opened = []
+
+    def interrupted(self: object, *args: object) -> None:
+        opened.append(args)
+        if len(opened) == 2:
+            raise KeyboardInterrupt
+        original(self, *args)
+
+    original = zipfile._ZipWriteFile.__init__  # type: ignore[attr-defined]
+    monkeypatch.setattr(zipfile._ZipWriteFile, "__init__", interrupted)  # type: ignore[attr-defined]
+    unraisable: list[object] = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    target = tmp_path / "run.npz"
+    with pytest.raises(KeyboardInterrupt):
+        tio.save_npz(target, t=np.arange(10.0), q=np.ones((10, 3)))
+    gc.collect()
+    assert len(opened) == 2 and unraisable == [] and _leftovers(tmp_path) == []
+
+
 def test_save_npz_keeps_the_name_and_round_trips(tmp_path: Path) -> None:
     target = tmp_path / "run.data"  # numpy.savez would append .npz to a path
     arrays = {"t": np.linspace(0, 1, 11), "q": np.random.default_rng(0).normal(size=(11, 3))}

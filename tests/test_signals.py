@@ -374,7 +374,7 @@ def test_a_second_interrupt_while_simulate_saves_is_one_line(
         raise KeyboardInterrupt
 
     replace_everywhere(monkeypatch, simulation, "simulate", interrupted)
-    monkeypatch.setattr(np, "savez_compressed", second_ctrl_c)
+    monkeypatch.setattr(np.lib.format, "write_array", second_ctrl_c)
     assert main(["simulate", "--duration", "5", "--save", str(target)]) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (
@@ -383,6 +383,62 @@ def test_a_second_interrupt_while_simulate_saves_is_one_line(
     )
     assert "Traceback" not in "\n".join(err)
     assert target.read_bytes() == old and sorted(os.listdir(tmp_path)) == ["run.json", "run.npz"]
+
+
+def test_an_error_raised_in_place_of_the_second_signal_still_says_what_is_lost(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A real signal lands in the save, and library clean-up raises its own error while the
+    # KeyboardInterrupt unwinds (numpy's savez did, see tests/test_fileio.py): the signal counts.
+    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.result as sweep_result
+
+    def interrupted(config: SweepConfig, **kwargs: object) -> None:
+        raise sweep.SweepInterrupted(_partial_sweep(config, 4))
+
+    def signal_then_clean_up_fails(*args: object, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        finally:
+            raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
+
+    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
+    monkeypatch.setattr(sweep_result, "_write_csv", signal_then_clean_up_fails)
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
+    out = tmp_path / "out"
+    assert main(["sweep", "--config", str(config), "--output", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "internal error" not in err[1], err
+    assert re.fullmatch(
+        r"tsmc-pin: interrupted again while saving: the 4 finished runs are lost "
+        r"\(.*out is as it was\)",
+        err[1],
+    ), err
+    assert not out.exists()
+
+
+def test_an_error_in_the_save_without_a_second_signal_is_not_taken_for_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.result as sweep_result
+
+    def interrupted(config: SweepConfig, **kwargs: object) -> None:
+        raise sweep.SweepInterrupted(_partial_sweep(config, 4))
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise ValueError("a bug in the save")
+
+    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
+    monkeypatch.setattr(sweep_result, "_write_csv", broken)
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
+    assert main(["sweep", "--config", str(config), "--output", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "internal error: ValueError: a bug in the save" in err
+    assert "interrupted again" not in err
 
 
 # The library: an interrupted pool leaves no worker.

@@ -43,7 +43,8 @@ import stat
 import sys
 import tempfile
 import threading
-from collections.abc import Iterable, Iterator, Sequence
+import zipfile
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -620,10 +621,36 @@ def save_npz(path: str | Path, *, compressed: bool = True, **arrays: Any) -> Pat
     Raises:
         OutputError: If the file cannot be written.
     """
-    save = np.savez_compressed if compressed else np.savez
     with atomic_open(path, "wb") as stream:
-        save(stream, **arrays)
+        write_npz(stream, arrays, compressed=compressed)
     return Path(path)
+
+
+def write_npz(stream: IO[bytes], arrays: Mapping[str, Any], *, compressed: bool = True) -> None:
+    """Write ``arrays`` to ``stream`` as a ``.npz`` archive, as :func:`numpy.savez` does.
+
+    Unlike numpy's, an exception raised while writing, such as the KeyboardInterrupt of a
+    second Ctrl-C, comes out as it was: numpy's ``finally: close()`` raises its own ValueError
+    ("Can't close the ZIP file while there is an open writing handle") in its place when the
+    interrupt lands inside :meth:`zipfile.ZipFile.open`, and the half-written archive's
+    ``__del__`` prints a traceback later. Here the archive is abandoned instead: its stream is
+    a temporary file that the caller discards (:func:`atomic_open`). No array is pickled.
+
+    Args:
+        stream: A binary file open for writing.
+        arrays: The arrays, by name (each stored as ``name.npy``).
+        compressed: Deflate the members (:func:`numpy.savez_compressed`) or store them.
+    """
+    method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
+    archive = zipfile.ZipFile(stream, mode="w", compression=method, allowZip64=True)
+    try:
+        for name, value in arrays.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+    except BaseException:
+        archive.fp = None  # no end records: close() and __del__ leave the stream alone
+        raise
+    archive.close()
 
 
 def save_figure(figure: Any, path: str | Path, **kwargs: Any) -> Path:

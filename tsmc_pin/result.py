@@ -18,7 +18,7 @@ import numpy as np
 
 from . import bounds, metrics
 from .errors import InputError, ParameterError
-from .fileio import atomic_paths, json_text, open_input, to_jsonable
+from .fileio import atomic_paths, json_text, open_input, to_jsonable, write_npz
 from .models.base import FloatArray
 
 logger = logging.getLogger(__name__)
@@ -254,7 +254,7 @@ class Result:
         summary = json_text({**self.summary(), "metadata": self.metadata})
         with atomic_paths([target, sidecar]) as (temp, temp_sidecar):
             with open(temp, "wb") as stream:
-                np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
+                write_npz(stream, {"header": np.array(json.dumps(header)), **arrays})
             temp_sidecar.write_text(summary, encoding="utf-8")
         logger.info("result saved to %s", target)
         return target

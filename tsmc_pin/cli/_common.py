@@ -288,6 +288,21 @@ def stop_signals() -> Iterator[None]:
             signal.signal(number, handler)
 
 
+def signals_received() -> int:
+    """How many stop signals arrived since the command started (see :func:`interrupted_by`)."""
+    return len(_received)
+
+
+def interrupted_by(error: BaseException, since: int) -> bool:
+    """Whether ``error`` is the work of a stop signal that arrived after ``since`` signals.
+
+    A KeyboardInterrupt is; so is any other exception raised once a new signal came: library
+    clean-up code run while the interrupt unwinds may raise its own error in its place (numpy's
+    ``savez`` did: "Can't close the ZIP file while there is an open writing handle").
+    """
+    return isinstance(error, KeyboardInterrupt) or signals_received() > since
+
+
 def interrupted_status() -> int:
     """The exit status of an interrupted command: 128 + the first stop signal (130, 143)."""
     return 128 + int(_received[0] if _received else signal.SIGINT)

@@ -32,8 +32,10 @@ from ._common import (
     finite_float,
     format_table,
     gains_from_args,
+    interrupted_by,
     interrupted_status,
     nonnegative_int,
+    signals_received,
     stopped_by,
     vector,
 )
@@ -459,9 +461,12 @@ def save_partial(result: Any, path: str, t: float | None) -> int:
 
     files = list(Result.files(path))
     before = file_states(files)
+    received = signals_received()
     try:
         saved = result.save(path)
-    except KeyboardInterrupt:
+    except BaseException as error:
+        if not interrupted_by(error, received):
+            raise
         if file_states(files) == before:
             what = f"while saving: the partial result is lost ({printable(files[0])} is as it was)"
         else:

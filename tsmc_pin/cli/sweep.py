@@ -25,9 +25,11 @@ from ._common import (
     check_outputs,
     file_states,
     format_table,
+    interrupted_by,
     interrupted_status,
     nonnegative_int,
     positive_int,
+    signals_received,
     stopped_by,
 )
 
@@ -189,9 +191,12 @@ def _save_interrupted(result: Any, output: Path, tasks: int, *, plots: bool) -> 
     print(f"tsmc-pin: {how}: saving the {runs} finished runs to {folder}", file=sys.stderr)
     data, figures = [output / n for n in DATA_FILES], [output / n for n in FIGURE_FILES]
     before = file_states(data + figures)
+    received = signals_received()
     try:
         result.save(output, plots=plots)
-    except KeyboardInterrupt:
+    except BaseException as error:
+        if not interrupted_by(error, received):
+            raise
         changed = [old != new for old, new in zip(before, file_states(data + figures))]
         if not any(changed[: len(data)]):  # the data files are published together, or not
             what = f"while saving: the {runs} finished runs are lost ({folder} is as it was)"

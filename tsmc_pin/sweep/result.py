@@ -16,7 +16,7 @@ from .. import _jit, bounds
 from .. import plots as plotting
 from .._version import __version__
 from ..errors import InputError
-from ..fileio import atomic_paths, json_text, open_input
+from ..fileio import atomic_paths, json_text, open_input, write_npz
 from ..models import compiled_tree
 from ..models.base import FloatArray
 from .config import PERCENTILES, SweepConfig
@@ -198,7 +198,7 @@ FILES = DATA_FILES + FIGURE_FILES
 
 def _write_npz(path: Path, arrays: Mapping[str, Any]) -> None:
     with open(path, "wb") as stream:
-        np.savez_compressed(stream, **arrays)
+        write_npz(stream, arrays)
 
 
 def _environment() -> dict[str, Any]:
