@@ -441,6 +441,26 @@ def test_an_error_in_the_save_without_a_second_signal_is_not_taken_for_one(
     assert "interrupted again" not in err
 
 
+def test_an_error_raised_in_place_of_the_first_signal_is_the_interrupt(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tsmc_pin.simulation as simulation
+
+    def signal_then_clean_up_fails(*args: object, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        finally:
+            raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
+
+    replace_everywhere(monkeypatch, simulation, "simulate", signal_then_clean_up_fails)
+    assert main(["simulate", "--duration", "5"]) == 143
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (
+        "tsmc-pin: terminated (SIGTERM) (ValueError while stopping: clean-up failed)"
+    ), err
+
+
 # The library: an interrupted pool leaves no worker.
 
 
