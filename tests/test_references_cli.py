@@ -266,7 +266,7 @@ def test_scenario_files_take_paths_relative_to_the_file(tmp_path, monkeypatch) -
     scenario.write_text(f'[model]\nurdf = "{PANDA}"\n[reference]\nkind = "file"\n'
                         'path = "data/rec.csv"\n')  # fmt: skip
     monkeypatch.chdir(tmp_path)  # the file's folder, not the working directory, resolves it
-    run = load_scenario(scenario).build()
+    run = load_scenario(scenario, allowed_dirs=[Path(PANDA).parent]).build()
     assert run.reference.duration == pytest.approx(0.5)
     np.testing.assert_allclose(run.reference(0.2)[0], READY, atol=1e-9)
 

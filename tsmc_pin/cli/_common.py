@@ -217,6 +217,18 @@ def add_lock_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_allow_dir_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--allow-dir DIR`` (repeatable): a folder the paths of ``--config`` may name."""
+    parser.add_argument(
+        "--allow-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder the paths in the --config file may point into besides the file's own "
+        "folder and the working directory (repeatable)",
+    )
+
+
 # Outputs: checked before the work.
 
 

@@ -24,6 +24,7 @@ from ..simulation.integrators import SCHEMES
 from ..simulation.mujoco_plant import CONTACTS
 from ..viz import check_replay
 from ._common import (
+    add_allow_dir_argument,
     add_gain_arguments,
     add_lock_argument,
     add_urdf_arguments,
@@ -64,6 +65,7 @@ def register(subparsers: Any) -> None:
         "uncertainty, duration; see examples/panda_like_gripper.toml); only the output "
         "options go with it",
     )
+    add_allow_dir_argument(parser)
     add_lock_argument(parser)
     parser.add_argument(
         "--controller",
@@ -394,7 +396,9 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
                 args.config,
                 f"no run options beside it (got {', '.join(extra)}): put them in the file",
             )
-        return load_scenario(args.config)
+        return load_scenario(args.config, allowed_dirs=args.allow_dir)
+    if args.allow_dir:
+        raise ParameterError("--allow-dir", args.allow_dir[0], "--config beside it")
     try:
         reference = reference_table(args)
         return Scenario(

@@ -22,6 +22,7 @@ from ..sweep import (
     run_sweep,
 )
 from ._common import (
+    add_allow_dir_argument,
     check_outputs,
     file_states,
     format_table,
@@ -47,6 +48,7 @@ def register(subparsers: Any) -> None:
         "SIGTERM does the same and exits 143.",
     )
     parser.add_argument("--config", type=Path, required=True, metavar="FILE", help="TOML file")
+    add_allow_dir_argument(parser)
     parser.add_argument(
         "--samples",
         type=nonnegative_int,
@@ -128,7 +130,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-    config = SweepConfig.from_toml(args.config)
+    config = SweepConfig.from_toml(args.config, allowed_dirs=args.allow_dir)
     changes: dict[str, Any] = {}
     if args.samples is not None:
         changes["samples"] = args.samples

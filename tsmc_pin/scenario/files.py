@@ -59,6 +59,7 @@ from ..controllers import all_gains
 from ..errors import ParameterError
 from ..fileio import read_toml
 from ..references import reference_spec
+from .folders import FileFolders
 from .plant import PLANT_FIELD_NAMES, PLANT_TABLE
 from .spec import Run, Scenario, renamed
 
@@ -157,20 +158,28 @@ class ScenarioConfig(Scenario):
 
     @classmethod
     def from_dict(
-        cls, data: Mapping[str, Any], base_dir: str | Path | None = None
+        cls,
+        data: Mapping[str, Any],
+        base_dir: str | Path | None = None,
+        *,
+        folders: FileFolders | None = None,
     ) -> ScenarioConfig:
         """Build a scenario from the tables of a parsed TOML document.
 
         Args:
             data: The document.
-            base_dir: Folder that relative ``urdf`` and ``package_dirs`` are relative to.
+            base_dir: Folder that relative ``urdf``, ``package_dirs`` and ``[reference]``
+                paths are relative to (not checked: the caller wrote the values).
+            folders: Instead of ``base_dir``, where the paths may lie (a file's folders, see
+                :mod:`tsmc_pin.scenario.folders`).
 
         Raises:
             ParameterError: If a table or key is unknown, a value has the wrong type (see
-                :mod:`tsmc_pin.schema`) or is refused.
+                :mod:`tsmc_pin.schema`) or is refused, or a path lies outside ``folders``.
         """
-        base = Path(base_dir) if base_dir is not None else None
-        kind_table = reference_kind_table(data.get("reference"), base)
+        if folders is None:
+            folders = FileFolders(Path(base_dir) if base_dir is not None else None)
+        kind_table = reference_kind_table(data.get("reference"), folders)
         if kind_table is not None:  # checked by the registry's parameter specs when built
             data = {table: content for table, content in data.items() if table != "reference"}
         schema.validate(data, _schema())
@@ -189,11 +198,11 @@ class ScenarioConfig(Scenario):
                 else:
                     kwargs[TABLES[table][key][0]] = value
         if kwargs.get("urdf") is not None:
-            kwargs["urdf"] = _relative_to(base, kwargs["urdf"])
+            kwargs["urdf"] = folders.resolve("[model] urdf", kwargs["urdf"])
         if "package_dirs" in kwargs:
             dirs = kwargs["package_dirs"]
             dirs = [dirs] if isinstance(dirs, str) else dirs
-            kwargs["package_dirs"] = tuple(_relative_to(base, d) for d in dirs)
+            kwargs["package_dirs"] = tuple(folders.resolve("[model] package_dirs", d) for d in dirs)
         if gains:
             kwargs["gains"] = gains
         if reference:
@@ -203,16 +212,22 @@ class ScenarioConfig(Scenario):
         return cls(**kwargs)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> ScenarioConfig:
+    def from_toml(
+        cls, path: str | Path, *, allowed_dirs: Sequence[str | Path] = ()
+    ) -> ScenarioConfig:
         """Read a scenario from a TOML file; relative paths are relative to its folder.
+
+        The paths it names must lie inside its folder, the working directory or one of
+        ``allowed_dirs`` (:mod:`tsmc_pin.scenario.folders`); nothing else is read.
 
         Raises:
             InputError: If the file is missing, not a regular file, too large or not TOML
                 (see :func:`tsmc_pin.fileio.read_toml`).
-            ParameterError: If :meth:`from_dict` refuses it.
+            ParameterError: If :meth:`from_dict` refuses it, or a path lies outside.
         """
         source = Path(path).expanduser()
-        return cls.from_dict(read_toml(source), base_dir=source.parent)
+        folders = FileFolders.of_file(source, allowed_dirs)
+        return cls.from_dict(read_toml(source), folders=folders)
 
     def build(self, model: Any = None) -> Run:
         try:
@@ -221,17 +236,18 @@ class ScenarioConfig(Scenario):
             raise renamed(err, FIELD_NAMES) from None
 
 
-def load_scenario(path: str | Path) -> ScenarioConfig:
+def load_scenario(path: str | Path, *, allowed_dirs: Sequence[str | Path] = ()) -> ScenarioConfig:
     """Read a scenario TOML file (see :class:`ScenarioConfig` and the module docstring)."""
-    return ScenarioConfig.from_toml(path)
+    return ScenarioConfig.from_toml(path, allowed_dirs=allowed_dirs)
 
 
-def reference_kind_table(table: Any, base: Path | None) -> dict[str, Any] | None:
+def reference_kind_table(table: Any, folders: FileFolders) -> dict[str, Any] | None:
     """A ``[reference]`` table with a ``kind`` (its kind checked, its paths made relative to
-    the file's folder), or None for a sinusoid table (checked by the schema).
+    the file's folder and checked against ``folders``), or None for a sinusoid table (checked
+    by the schema).
 
     Raises:
-        ParameterError: If the kind is not a registered one.
+        ParameterError: If the kind is not a registered one, or a path lies outside.
     """
     if not isinstance(table, dict) or "kind" not in table:
         return None
@@ -240,15 +256,8 @@ def reference_kind_table(table: Any, base: Path | None) -> dict[str, Any] | None
     for parameter in spec.all_parameters:
         value = resolved.get(parameter.name)
         if parameter.kind == "path" and isinstance(value, str) and value and "\0" not in value:
-            resolved[parameter.name] = _relative_to(base, value)
+            resolved[parameter.name] = folders.resolve(f"[reference] {parameter.name}", value)
     return resolved
-
-
-def _relative_to(base: Path | None, value: str) -> str:
-    path = Path(value).expanduser()
-    if base is None or path.is_absolute():
-        return str(path)
-    return str(base / path)
 
 
 __all__: Sequence[str] = ("ScenarioConfig", "load_scenario")

@@ -6,7 +6,7 @@ import dataclasses
 import itertools
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +27,7 @@ from ..scenario.files import (
     SINUSOID_TABLE,
     reference_kind_table,
 )
+from ..scenario.folders import FileFolders
 from ..scenario.plant import PLANT_FIELD_NAMES, PLANT_TABLE, PlantSpec
 from ..simulation import MAX_NOISE
 from ..simulation.lockstep import DYNAMICS
@@ -382,18 +383,29 @@ class SweepConfig:
     # Reading TOML.
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], base_dir: str | Path | None = None) -> SweepConfig:
+    def from_dict(
+        cls,
+        data: Mapping[str, Any],
+        base_dir: str | Path | None = None,
+        *,
+        folders: FileFolders | None = None,
+    ) -> SweepConfig:
         """Build a configuration from the tables of a TOML file (see :meth:`from_toml`).
 
         Args:
             data: The parsed TOML document.
-            base_dir: Folder that relative ``urdf`` and ``package_dirs`` paths are relative to.
+            base_dir: Folder that relative ``urdf``, ``package_dirs`` and ``[reference]``
+                paths are relative to (not checked: the caller wrote the values).
+            folders: Instead of ``base_dir``, where the paths may lie (a file's folders, see
+                :mod:`tsmc_pin.scenario.folders`).
 
         Raises:
-            ParameterError: If a table or key is unknown, or a value is refused.
+            ParameterError: If a table or key is unknown, a value is refused, or a path lies
+                outside ``folders``.
         """
-        base = Path(base_dir) if base_dir is not None else None
-        kind_table = reference_kind_table(data.get("reference"), base)
+        if folders is None:
+            folders = FileFolders(Path(base_dir) if base_dir is not None else None)
+        kind_table = reference_kind_table(data.get("reference"), folders)
         if kind_table is not None:  # checked by the registry's parameter specs
             data = {table: content for table, content in data.items() if table != "reference"}
         schema.validate(data, _schema(), name=_field_name)
@@ -412,19 +424,12 @@ class SweepConfig:
                     kwargs[_TABLES[table][key][0]] = value
         if kwargs.get("urdf") == "":
             kwargs.pop("urdf")
-        elif (
-            base is not None
-            and "urdf" in kwargs
-            and not Path(kwargs["urdf"]).expanduser().is_absolute()
-        ):
-            kwargs["urdf"] = str(base / kwargs["urdf"])
+        elif "urdf" in kwargs:
+            kwargs["urdf"] = folders.resolve("[model] urdf", kwargs["urdf"])
         if "package_dirs" in kwargs:
             dirs = kwargs["package_dirs"]
             dirs = [dirs] if isinstance(dirs, str) else dirs
-            kwargs["package_dirs"] = tuple(
-                str(base / d) if base is not None and not Path(d).is_absolute() else str(d)
-                for d in dirs
-            )
+            kwargs["package_dirs"] = tuple(folders.resolve("[model] package_dirs", d) for d in dirs)
         try:
             return cls(**kwargs)
         except ParameterError as err:  # the [plant] table's keys named as in the file
@@ -433,7 +438,7 @@ class SweepConfig:
             raise ParameterError("sweep configuration", kwargs, str(err)) from None
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> SweepConfig:
+    def from_toml(cls, path: str | Path, *, allowed_dirs: Sequence[str | Path] = ()) -> SweepConfig:
         """Read a configuration from a TOML file.
 
         The tables are ``[sweep]`` (name, samples, seed, nominal, keep_trajectories, batch_size,
@@ -446,16 +451,19 @@ class SweepConfig:
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
         omega, phase; or a ``kind`` and its parameters, see ``docs/references.md``) and
         ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega). Relative paths
-        are relative to the file's folder. See ``examples/paper_monte_carlo.toml``.
+        are relative to the file's folder, and every path must lie inside that folder, the
+        working directory or one of ``allowed_dirs`` (:mod:`tsmc_pin.scenario.folders`). See
+        ``examples/paper_monte_carlo.toml``.
 
         Raises:
             InputError: If the file is missing, not a regular file, too large or not TOML
                 (see :func:`tsmc_pin.fileio.read_toml`).
-            ParameterError: If :meth:`from_dict` refuses it.
+            ParameterError: If :meth:`from_dict` refuses it, or a path lies outside.
         """
 
         source = Path(path).expanduser()
-        return cls.from_dict(read_toml(source), base_dir=source.parent)
+        folders = FileFolders.of_file(source, allowed_dirs)
+        return cls.from_dict(read_toml(source), folders=folders)
 
 
 def _reference_table(config: SweepConfig) -> dict[str, Any]:

@@ -1,0 +1,171 @@
+"""The paths a scenario or sweep file names lie in the folders the user chose, or are refused
+unread (tsmc_pin.scenario.folders)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+import tsmc_pin as tp
+from tsmc_pin.cli import main
+from tsmc_pin.errors import ParameterError
+from tsmc_pin.scenario import ScenarioConfig, load_scenario
+from tsmc_pin.sweep import SweepConfig
+
+_opened: list[str] | None = None
+
+
+def _audit(event: str, args: tuple[object, ...]) -> None:
+    if _opened is not None and event == "open" and isinstance(args[0], (str, bytes, os.PathLike)):
+        _opened.append(os.fsdecode(args[0]))
+
+
+sys.addaudithook(_audit)  # inert unless a test collects (audit hooks cannot be removed)
+
+
+@pytest.fixture
+def opened() -> Iterator[list[str]]:
+    """Every file opened in this process while the test runs."""
+    global _opened
+    _opened = []
+    try:
+        yield _opened
+    finally:
+        _opened = None
+
+
+@pytest.fixture
+def secret(tmp_path: Path) -> Path:
+    """A file outside the experiment's folder, with a first line worth stealing."""
+    outside = tmp_path / "private"
+    outside.mkdir()
+    path = outside / "secret.csv"
+    path.write_text("t,the_secret_value\n0,1\n")
+    return path
+
+
+@pytest.fixture
+def experiment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The experiment's folder, with the paper arm's URDF beside the files; the working
+    directory is elsewhere (neither holds the secret)."""
+    folder = tmp_path / "experiment"
+    folder.mkdir()
+    shutil.copy(tp.PAPER_URDF, folder / "arm.urdf")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    return folder
+
+
+def _scenario(folder: Path, text: str) -> Path:
+    path = folder / "run.toml"
+    path.write_text(text)
+    return path
+
+
+def _escapes(secret: Path, folder: Path) -> list[str]:
+    """The ways a file may name the secret: absolute, `..`, `~`, a file:// look-alike."""
+    relative = os.path.relpath(secret, folder)
+    return [str(secret), relative, f"./{relative}", f"arm.urdf/../{relative}"]
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+@pytest.mark.parametrize("key", ["urdf", "package_dirs", "reference"])
+def test_a_path_outside_the_folders_is_refused_unread(
+    command: str,
+    key: str,
+    experiment: Path,
+    secret: Path,
+    opened: list[str],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    for name in _escapes(secret, experiment):
+        target = name if key != "package_dirs" else os.path.dirname(name) or "."
+        table = {
+            "urdf": f'[model]\nurdf = "{target}"\n',
+            "package_dirs": f'[model]\nurdf = "arm.urdf"\npackage_dirs = ["{target}"]\n',
+            "reference": f'[model]\nurdf = "arm.urdf"\n[reference]\nkind = "file"\n'
+            f'path = "{target}"\n',
+        }[key]
+        if command == "sweep":
+            table = "[sweep]\nname = 'x'\nsamples = 2\n" + table
+        config = _scenario(experiment, table)
+        opened.clear()
+        argv = [command, "--config", str(config)]
+        if command == "sweep":
+            argv += ["--output", str(experiment / "out"), "--no-progress"]
+        assert main(argv) == 2, name
+        err = capsys.readouterr().err.strip().splitlines()
+        where = {"urdf": "urdf", "package_dirs": "package_dirs", "reference": "path"}[key]
+        assert re.match(rf"tsmc-pin: error: \[(model|reference)\] {where} = ", err[0]), err
+        assert "(the file's folder)" in err[0] and "(the working directory)" in err[0]
+        assert err[1].startswith("hint: ") and len(err) == 2, err
+        assert "the_secret_value" not in "\n".join(err)
+        assert not any(Path(p).resolve() == secret for p in opened), opened
+        assert not (experiment / "out").exists()
+
+
+def test_a_home_path_is_refused(experiment: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    home = experiment.parent / "home"
+    (home / ".ssh").mkdir(parents=True)
+    monkeypatch.setenv("HOME", str(home))
+    config = _scenario(experiment, '[model]\nurdf = "~/.ssh/id_rsa"\n')
+    with pytest.raises(ParameterError, match=r"\[model\] urdf = '~/.ssh/id_rsa' is not allowed"):
+        load_scenario(config)
+
+
+def test_paths_in_the_files_folder_or_the_working_directory_are_read(
+    experiment: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = _scenario(experiment, '[model]\nurdf = "arm.urdf"\n')
+    assert load_scenario(config).urdf == str(experiment / "arm.urdf")
+    # A project root holding the file's folder and the arm (as the shipped examples are run).
+    project = tmp_path / "project"
+    (project / "examples").mkdir(parents=True)
+    (project / "urdf").mkdir()
+    shutil.copy(tp.PAPER_URDF, project / "urdf" / "arm.urdf")
+    config = _scenario(project / "examples", '[model]\nurdf = "../urdf/arm.urdf"\n')
+    with pytest.raises(ParameterError, match="outside"):
+        load_scenario(config)  # from elsewhere
+    monkeypatch.chdir(project)
+    assert Path(load_scenario(config).urdf).resolve() == project / "urdf" / "arm.urdf"
+    monkeypatch.chdir(project / "examples")
+    with pytest.raises(ParameterError, match="outside"):
+        SweepConfig.from_toml(config)
+    folder = SweepConfig.from_toml(config, allowed_dirs=[project / "urdf"])
+    assert Path(str(folder.urdf)).resolve() == project / "urdf" / "arm.urdf"
+
+
+def test_allow_dir_names_a_folder_on_the_command_line(
+    experiment: Path, secret: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    shutil.copy(tp.PAPER_URDF, secret.parent / "arm.urdf")
+    config = _scenario(experiment, f'[model]\nurdf = "{secret.parent / "arm.urdf"}"\n'
+                       "[simulation]\nduration = 0.01\n")  # fmt: skip
+    assert main(["simulate", "--config", str(config)]) == 2
+    capsys.readouterr()
+    assert main(["simulate", "--config", str(config), "--allow-dir", str(secret.parent)]) == 0
+    assert "IAE" in capsys.readouterr().out
+    assert main(["simulate", "--allow-dir", str(secret.parent)]) == 2
+    assert "--allow-dir = " in capsys.readouterr().err
+
+
+def test_a_link_inside_the_folder_is_the_users(experiment: Path, secret: Path) -> None:
+    # As for a description's meshes: containment is decided on the name as written.
+    (experiment / "data").symlink_to(secret.parent, target_is_directory=True)
+    text = '[model]\nurdf = "arm.urdf"\n[reference]\nkind = "file"\npath = "data/secret.csv"\n'
+    config = load_scenario(_scenario(experiment, text))
+    assert config.reference["path"] == str(experiment / "data" / "secret.csv")
+
+
+def test_from_dict_without_a_file_takes_the_callers_paths(secret: Path) -> None:
+    config = ScenarioConfig.from_dict({"model": {"urdf": str(secret)}}, base_dir="/nowhere")
+    assert config.urdf == str(secret)
+    sweep = SweepConfig.from_dict({"model": {"urdf": "a.urdf"}}, base_dir=secret.parent)
+    assert sweep.urdf == str(secret.parent / "a.urdf")
