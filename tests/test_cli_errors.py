@@ -223,6 +223,31 @@ def test_a_multi_line_message_is_printed_on_one_line(
     assert "q0 = [[1. 0. 0.]" in err
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["verify", "--xacro-arg", "x" * 20000],
+        ["verify", "--xacro-arg", "a:=" + "\x1b[2J" * 3000],
+        ["simulate", "--controller", "y" * 5000],
+        ["simulate", "--lock", "a=" + "z" * 9000],
+        ["simulate", "--dt", "1" * 4000 + "e"],
+        ["verify", "w" * 7000],  # unrecognized arguments, not quoted by argparse
+    ],
+)
+def test_a_long_argument_is_not_echoed_whole(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    (line,) = err.strip().splitlines()
+    assert len(line) < 500 and "\x1b" not in line, line  # no raw escape character
+    assert line.endswith("--help')"), line
+    if "unrecognized arguments" not in line:  # argparse quotes the argument: cut there
+        assert re.search(r"\.\.\.' \(\d+ characters\)", line), line
+
+
 def test_bad_command_line_exits_2() -> None:
     done = _run(["verify", "--samples", "nan"])
     assert done.returncode == 2

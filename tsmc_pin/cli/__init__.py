@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -43,8 +44,25 @@ class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line, like the rest of the CLI's."""
 
     def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        sys.stderr.write(f"{self.prog}: error: {_clipped(message)} (see '{self.prog} --help')\n")
         raise SystemExit(EXIT_BAD_INPUT)
+
+
+#: The longest quoted argument an argparse error repeats (``--xacro-arg`` may be 100 kB).
+MAX_ECHO = 80
+
+
+def _clipped(message: str) -> str:
+    """An argparse message as one printable line, each long quoted argument cut short."""
+
+    def cut(match: re.Match[str]) -> str:
+        quoted = match.group(0)
+        if len(quoted) <= MAX_ECHO:
+            return quoted
+        return f"{quoted[: MAX_ECHO - 4]}...{quoted[0]} ({len(quoted) - 2} characters)"
+
+    text = re.sub(r"'[^']*'|\"[^\"]*\"", cut, _one_line(message))
+    return text if len(text) <= 4 * MAX_ECHO else text[: 4 * MAX_ECHO - 3] + "..."
 
 
 def build_parser() -> ArgumentParser:
