@@ -341,6 +341,78 @@ def test_a_plant_table_in_a_sweep_file(mujoco_module, tmp_path, capsys):
     _one_line_exit_two(capsys, ["sweep", "--config", str(bad)], "[plant] armature")
 
 
+def test_a_sweep_draws_the_mujoco_plants_damping_friction_and_armature(mujoco_module):
+    common = dict(samples=4, duration=0.4, disturbance=(0.0, 1.0), plant={"damping": 0.2})
+    plain = tp.SweepConfig(**common)
+    config = plain.replace(damping_range=[0.0, 1.0], friction_range=(0.5, 2.0),
+                           armature_range=(0.01, 0.05))  # fmt: skip
+    assert list(config.plant_draws) == ["damping", "friction", "armature"]
+    result = tp.run_sweep(config, workers=1)
+    before = tp.run_sweep(plain, workers=1)
+    joints = ("joint1", "joint2", "joint3")
+    for row, old in zip(result.rows, before.rows):
+        # The other draws are as they were without the plant's; the plant's are in their ranges.
+        for key in ("mass_scale_link1", "mass_scale_link3", "disturbance_joint2"):
+            assert row[key] == old[key]
+        for name, (low, high) in config.plant_draws.items():
+            assert all(low <= row[f"{name}_{j}"] <= high for j in joints), row
+            assert name + "_joint1" not in old
+    assert len({row["friction_joint2"] for row in result.rows}) == 4  # one draw per sample
+    (nominal,) = result.nominal
+    assert [nominal[f"damping_{j}"] for j in joints] == [0.2, 0.2, 0.2]  # the [plant] value
+    assert [nominal[f"armature_{j}"] for j in joints] == [0.0, 0.0, 0.0]
+    # Each sample's plant is built with its draws, and its row is that plant's run.
+    task = config.tasks()[2]
+    uncertainty = draw(config, task, 3, 3)
+    run = task_run(config, task, uncertainty)
+    assert isinstance(run.plant, MujocoPlant)
+    for name in config.plant_draws:
+        np.testing.assert_array_equal(getattr(run.plant, name), uncertainty.plant_options[name])
+    row = next(r for r in result.rows if r["run"] == task.run)
+    assert row["damping_joint3"] == uncertainty.plant_options["damping"][2]
+    assert row["iae"] == pytest.approx(float(np.sum(run.simulate().iae())), rel=1e-12)
+    assert row["torque_max"] != pytest.approx(before.rows[1]["torque_max"], rel=1e-3)
+    assert max(r["max_abs_e"] for r in result.rows) > max(r["max_abs_e"] for r in before.rows)
+    report = result.report()["config"]
+    assert report["friction_range"] == [0.5, 2.0] or report["friction_range"] == (0.5, 2.0)
+
+
+def test_plant_draws_in_a_sweep_file_and_their_refusals(mujoco_module, tmp_path, capsys):
+    path = tmp_path / "sweep.toml"
+    path.write_text('[sweep]\nsamples = 2\n[plant]\nengine = "mujoco"\n'
+                    "[uncertainty]\ndamping = [0.1, 0.3]\nfriction = 1.5\n")  # fmt: skip
+    config = tp.SweepConfig.from_toml(path)
+    assert config.damping_range == (0.1, 0.3) and config.friction_range == (1.5, 1.5)
+    assert config.armature_range is None
+    for text, needle in [
+        ("[uncertainty]\ndamping = [0.0, 1.0]\n", "[uncertainty] damping"),  # Pinocchio plant
+        ('[plant]\nengine = "mujoco"\n[uncertainty]\nfriction = [2.0, 1.0]\n',
+         "[uncertainty] friction = "),
+        ('[plant]\nengine = "mujoco"\n[uncertainty]\narmature = [-1.0, 1.0]\n',
+         "[uncertainty] armature = "),
+        ('[plant]\nengine = "mujoco"\n[uncertainty]\ndamping = "10%"\n',
+         "[uncertainty] damping"),
+    ]:  # fmt: skip
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        out = tmp_path / "out"
+        _one_line_exit_two(capsys, ["sweep", "--config", str(bad), "--output", str(out)], needle)
+        assert not out.exists()
+    with pytest.raises(ParameterError, match="engine = 'mujoco'"):
+        tp.SweepConfig(damping_range=(0.0, 1.0))
+
+
+def test_the_friction_sweep_example(mujoco_module):
+    example = Path(__file__).resolve().parents[1] / "examples" / "paper_friction_sweep.toml"
+    config = tp.SweepConfig.from_toml(example)
+    assert config.plant.is_mujoco and config.samples == 200
+    assert config.plant_draws == {
+        "damping": (0.0, 2.0), "friction": (0.0, 2.0), "armature": (0.0, 0.05)
+    }  # fmt: skip
+    result = tp.run_sweep(config.replace(samples=2, duration=0.2), workers=1)
+    assert len(result.rows) == 2 and all(row["status"] == "ok" for row in result.rows)
+
+
 # verify: MuJoCo's M and bias, and the closed loop, on the arm given.
 
 

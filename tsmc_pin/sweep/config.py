@@ -74,8 +74,15 @@ _TABLES: dict[str, dict[str, tuple[str, dict[str, Any]]]] = {
         "noise": ("noise", schema.NUMBER),
         "disturbance": ("disturbance", schema.RANGE),
         "disturbance_omega": ("disturbance_omega", schema.RANGE),
+        "damping": ("damping_range", schema.RANGE),
+        "friction": ("friction_range", schema.RANGE),
+        "armature": ("armature_range", schema.RANGE),
     },
 }
+#: The MuJoCo plant's options a sweep may draw per sample, as ``[uncertainty]`` keys.
+PLANT_DRAWS: tuple[str, ...] = ("damping", "friction", "armature")
+#: How a file's messages name the drawn plant options: ``[uncertainty] damping``.
+_DRAW_FIELD_NAMES = {f"{name}_range": f"[uncertainty] {name}" for name in PLANT_DRAWS}
 
 
 def _schema() -> dict[str, Any]:
@@ -96,6 +103,8 @@ def _field_name(table: str, key: str) -> str:
         return f"grid {key!r}"
     if table == "plant":
         return f"[plant] {key}"
+    if table == "uncertainty" and key in PLANT_DRAWS:
+        return f"[uncertainty] {key}"
     return _TABLES[table][key][0]
 
 
@@ -190,6 +199,12 @@ class SweepConfig:
             :class:`~tsmc_pin.scenario.plant.PlantSpec`); None: Pinocchio's ABA. Each sample's
             mass factors scale the description the MuJoCo plant is built from, and its
             disturbance is added to the MuJoCo plant's input as to Pinocchio's.
+        damping_range: Range ``(low, high)`` of the MuJoCo plant's viscous damping per joint
+            in [N m s/rad] (or [N s/m]), drawn uniformly per joint and sample in place of the
+            ``[plant]`` value (which the nominal run keeps); None: not drawn. Needs the MuJoCo
+            plant.
+        friction_range: The same for its Coulomb friction in [N m] (or [N]).
+        armature_range: The same for its armature (added rotor inertia) in [kg m^2].
 
     Raises:
         ParameterError: If a value is out of range or a gain is unknown to the controller.
@@ -228,6 +243,9 @@ class SweepConfig:
     batch_size: int | None = None
     dynamics: str = "auto"
     plant: Any = None
+    damping_range: tuple[float, float] | None = None
+    friction_range: tuple[float, float] | None = None
+    armature_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -298,6 +316,19 @@ class SweepConfig:
             "disturbance_omega",
             _interval("disturbance_omega", self.disturbance_omega, low=0.0),
         )
+        for name in PLANT_DRAWS:
+            value = getattr(self, f"{name}_range")
+            if value is None:
+                continue
+            drawn = _interval(f"{name}_range", value, low=0.0)
+            if not self.plant.is_mujoco:
+                raise ParameterError(
+                    f"{name}_range",
+                    value,
+                    "the MuJoCo plant beside it ([plant] engine = 'mujoco'): the Pinocchio "
+                    "plant has no damping, friction or armature",
+                )
+            set_(self, f"{name}_range", drawn)
         set_(self, "package_dirs", tuple(str(p) for p in self.package_dirs))
         set_(self, "xacro_args", check_xacro_args(self.xacro_args))
         if self.urdf is not None:
@@ -337,6 +368,13 @@ class SweepConfig:
         )
 
     # Shape of the sweep.
+
+    @property
+    def plant_draws(self) -> dict[str, tuple[float, float]]:
+        """The MuJoCo plant's options drawn per sample: name -> (low, high), in the order
+        :data:`PLANT_DRAWS` (empty: the ``[plant]`` table is every sample's)."""
+        ranges = {name: getattr(self, f"{name}_range") for name in PLANT_DRAWS}
+        return {name: value for name, value in ranges.items() if value is not None}
 
     @property
     def point_count(self) -> int:
@@ -433,7 +471,7 @@ class SweepConfig:
         try:
             return cls(**kwargs)
         except ParameterError as err:  # the [plant] table's keys named as in the file
-            raise renamed(err, PLANT_FIELD_NAMES) from None
+            raise renamed(err, {**PLANT_FIELD_NAMES, **_DRAW_FIELD_NAMES}) from None
         except TypeError as err:  # a wrongly typed value the checks did not anticipate
             raise ParameterError("sweep configuration", kwargs, str(err)) from None
 
@@ -450,7 +488,8 @@ class SweepConfig:
         (name, law and the base gains), ``[grid]`` (gain = [values...]), ``[simulation]``
         (duration, dt, integrator, torque_limits, q0, v0), ``[reference]`` (offset, amplitude,
         omega, phase; or a ``kind`` and its parameters, see ``docs/references.md``) and
-        ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega). Relative paths
+        ``[uncertainty]`` (mass_scale, noise, disturbance, disturbance_omega; damping, friction,
+        armature of the MuJoCo plant). Relative paths
         are relative to the file's folder, and every path must lie inside that folder, the
         working directory or one of ``allowed_dirs`` (:mod:`tsmc_pin.scenario.folders`). See
         ``examples/paper_monte_carlo.toml``.

@@ -88,21 +88,26 @@ class Draw:
         mass_scale: Factor per body of the plant.
         noise_seed: Seed of the measurement noise (None: no noise).
         disturbance: The disturbance torque, or None.
+        plant_options: The MuJoCo plant's options drawn for this run, name -> one value per
+            dof (:attr:`SweepConfig.plant_draws`; the nominal run: the ``[plant]`` values).
     """
 
     mass_scale: tuple[float, ...]
     noise_seed: int | None
     disturbance: SineDisturbance | None
+    plant_options: Mapping[str, tuple[float, ...]] = dataclasses.field(default_factory=dict)
 
 
 def draw(config: SweepConfig, task: SweepTask, bodies: int, nv: int) -> Draw:
     """The uncertainty of ``task``: nominal for the nominal run, else seeded draws.
 
     The draws are made in a fixed order from :meth:`SweepTask.rng`, so they do not depend on
-    what else is drawn or where the run executes.
+    where the run executes: mass factors, noise seed, disturbance, then the MuJoCo plant's
+    damping, friction and armature that the sweep draws (after the others, so that drawing
+    them leaves the other draws as they were).
     """
     if task.sample == NOMINAL:
-        return Draw((1.0,) * bodies, None, None)
+        return Draw((1.0,) * bodies, None, None, nominal_plant_options(config))
     rng = task.rng(config.seed)
     low, high = config.mass_scale
     scale = rng.uniform(low, high, bodies)
@@ -115,7 +120,21 @@ def draw(config: SweepConfig, task: SweepTask, bodies: int, nv: int) -> Draw:
         disturbance = SineDisturbance(
             tuple(amplitude.tolist()), tuple(omega.tolist()), tuple(phase.tolist())
         )
-    return Draw(tuple(scale.tolist()), noise_seed if config.noise > 0 else None, disturbance)
+    options = {
+        name: tuple(rng.uniform(low, high, nv).tolist())
+        for name, (low, high) in config.plant_draws.items()
+    }
+    return Draw(
+        tuple(scale.tolist()), noise_seed if config.noise > 0 else None, disturbance, options
+    )
+
+
+def nominal_plant_options(config: SweepConfig) -> dict[str, tuple[float, ...]]:
+    """The ``[plant]`` values, one per dof, of the options the sweep draws (the nominal run's)."""
+    if not config.plant_draws:
+        return {}
+    options, joints = config.plant.mujoco, base_run(config).model.joint_names
+    return {name: tuple(options.per_joint(name, joints).tolist()) for name in config.plant_draws}
 
 
 def build_controller(
@@ -147,7 +166,11 @@ def task_run(config: SweepConfig, task: SweepTask, uncertainty: Draw) -> Run:
     base = base_run(config)
     run = base
     if task.sample != NOMINAL:
-        plant = config.plant.build(
+        spec = config.plant
+        if uncertainty.plant_options:
+            options = spec.mujoco.replace(**uncertainty.plant_options)
+            spec = dataclasses.replace(spec, mujoco=options)
+        plant = spec.build(
             base.model.with_mass_scale(uncertainty.mass_scale, scale_inertia=config.scale_inertia)
         )
         noise = config.noise if uncertainty.noise_seed is not None else 0.0
@@ -168,7 +191,8 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
     """The default runner: simulate one task and summarize it.
 
     The row holds ``run``, ``point``, ``sample``, the grid point's gains, ``mass_scale_<body>``,
-    ``disturbance_<joint>`` (amplitude), ``status`` (``"ok"`` or ``"diverged"``), ``iae``
+    ``disturbance_<joint>`` (amplitude), the MuJoCo plant's drawn ``damping_<joint>``,
+    ``friction_<joint>`` and ``armature_<joint>`` (when the sweep draws them), ``status`` (``"ok"`` or ``"diverged"``), ``iae``
     (summed over the joints) and ``iae_<joint>`` in [rad s], ``max_abs_e`` and
     ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
     A diverged run has infinite ``iae`` and ``max_abs_e``. With a task-space reference the
@@ -335,6 +359,8 @@ def _row(
     amplitudes = uncertainty.disturbance.amplitude if uncertainty.disturbance else (0.0,) * nv
     for joint, amplitude in zip(joints, amplitudes):
         row[f"disturbance_{joint}"] = amplitude
+    for name, values in uncertainty.plant_options.items():
+        row.update({f"{name}_{joint}": value for joint, value in zip(joints, values)})
     row["status"] = "ok" if iae is not None else "diverged"
     if iae is None or max_e is None or torque_max is None:
         iae = max_e = np.full(nv, np.inf)
