@@ -441,6 +441,34 @@ def test_an_error_in_the_save_without_a_second_signal_is_not_taken_for_one(
     assert "interrupted again" not in err
 
 
+def test_a_bug_in_the_save_after_a_real_signal_is_an_internal_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The first signal was handled (the command is saving): an error without a second one is
+    # the save's own, and must say so (exit 1), not pass for the interrupt.
+    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.result as sweep_result
+
+    def interrupted(config: SweepConfig, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        except KeyboardInterrupt:
+            raise sweep.SweepInterrupted(_partial_sweep(config, 4)) from None
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise ValueError("a bug in the save")
+
+    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
+    monkeypatch.setattr(sweep_result, "_write_csv", broken)
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
+    argv = ["sweep", "--config", str(config), "--output", str(tmp_path / "out"), "--no-progress"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "internal error: ValueError: a bug in the save" in err, err
+
+
 def test_an_error_raised_in_place_of_the_first_signal_is_the_interrupt(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

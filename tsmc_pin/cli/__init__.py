@@ -28,7 +28,7 @@ from typing import NoReturn
 from .._text import printable
 from .._version import __version__
 from ..errors import TsmcPinError
-from ._common import interrupted_status, signals_received, stop_signals, stopped_by
+from ._common import interrupted_status, stop_signals, stopped_by, unhandled_signal
 from ._stderr import CurrentStderr, native_stderr_to_log, warnings_to_log
 
 #: Subcommand modules, in the order ``--help`` lists them.
@@ -134,7 +134,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     except Exception as err:
         if args.debug:
             raise
-        if signals_received():  # library clean-up raised in place of the KeyboardInterrupt
+        if unhandled_signal():  # library clean-up raised in place of the KeyboardInterrupt
             print(
                 f"tsmc-pin: {stopped_by()} ({type(err).__name__} while stopping: "
                 f"{_one_line(str(err))})",

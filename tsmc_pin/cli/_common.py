@@ -271,6 +271,8 @@ def file_states(paths: Sequence[Path]) -> list[tuple[int, ...] | None]:
 # Stop signals: SIGTERM is treated like Ctrl-C.
 
 _received: list[int] = []
+#: How many of them a command has handled (saved what was done, see :func:`handled`).
+_handled: list[int] = [0]
 
 
 @contextlib.contextmanager
@@ -283,6 +285,7 @@ def stop_signals() -> Iterator[None]:
     stays ignored.
     """
     _received.clear()
+    _handled[0] = 0
 
     def stop(signum: int, frame: Any) -> None:
         _received.append(signum)
@@ -303,6 +306,20 @@ def stop_signals() -> Iterator[None]:
 def signals_received() -> int:
     """How many stop signals arrived since the command started (see :func:`interrupted_by`)."""
     return len(_received)
+
+
+def handled() -> int:
+    """Note that the command has handled the stop signals so far (it is saving what was done):
+    an error raised from here on is the command's own unless a new signal comes
+    (:func:`unhandled_signal`). Returns the number of signals so far, for :func:`interrupted_by`."""
+    _handled[0] = len(_received)
+    return _handled[0]
+
+
+def unhandled_signal() -> bool:
+    """Whether a stop signal arrived that no command handled: an error raised then is most
+    likely library clean-up run while its KeyboardInterrupt unwound."""
+    return len(_received) > _handled[0]
 
 
 def interrupted_by(error: BaseException, since: int) -> bool:

@@ -33,10 +33,10 @@ from ._common import (
     finite_float,
     format_table,
     gains_from_args,
+    handled,
     interrupted_by,
     interrupted_status,
     nonnegative_int,
-    signals_received,
     stopped_by,
     vector,
 )
@@ -465,7 +465,7 @@ def save_partial(result: Any, path: str, t: float | None) -> int:
 
     files = list(Result.files(path))
     before = file_states(files)
-    received = signals_received()
+    received = handled()
     try:
         saved = result.save(path)
     except BaseException as error:

@@ -26,11 +26,11 @@ from ._common import (
     check_outputs,
     file_states,
     format_table,
+    handled,
     interrupted_by,
     interrupted_status,
     nonnegative_int,
     positive_int,
-    signals_received,
     stopped_by,
 )
 
@@ -193,7 +193,7 @@ def _save_interrupted(result: Any, output: Path, tasks: int, *, plots: bool) -> 
     print(f"tsmc-pin: {how}: saving the {runs} finished runs to {folder}", file=sys.stderr)
     data, figures = [output / n for n in DATA_FILES], [output / n for n in FIGURE_FILES]
     before = file_states(data + figures)
-    received = signals_received()
+    received = handled()
     try:
         result.save(output, plots=plots)
     except BaseException as error:

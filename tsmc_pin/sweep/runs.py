@@ -192,9 +192,10 @@ def run_simulation(config: SweepConfig, task: SweepTask) -> RunOutput:
 
     The row holds ``run``, ``point``, ``sample``, the grid point's gains, ``mass_scale_<body>``,
     ``disturbance_<joint>`` (amplitude), the MuJoCo plant's drawn ``damping_<joint>``,
-    ``friction_<joint>`` and ``armature_<joint>`` (when the sweep draws them), ``status`` (``"ok"`` or ``"diverged"``), ``iae``
-    (summed over the joints) and ``iae_<joint>`` in [rad s], ``max_abs_e`` and
-    ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and ``torque_max`` in [N m].
+    ``friction_<joint>`` and ``armature_<joint>`` (when the sweep draws them), ``status``
+    (``"ok"`` or ``"diverged"``), ``iae`` (summed over the joints) and ``iae_<joint>`` in
+    [rad s], ``max_abs_e`` and ``max_abs_e_<joint>`` (largest |e| over the run) in [rad], and
+    ``torque_max`` in [N m].
     A diverged run has infinite ``iae`` and ``max_abs_e``. With a task-space reference the
     row also has ``tool_position_iae`` [m s], ``tool_position_max`` [m],
     ``tool_orientation_iae`` [rad s] and ``tool_orientation_max`` [rad] (None where the
