@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +18,13 @@ import tsmc_pin as tp
 # caught signal to default).
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+# The tests run the shipped examples as the README does, from the repository's root: a
+# scenario file's paths (`../urdf/...`) may point into the working directory only when it
+# holds the file (tsmc_pin.scenario.folders). So `pytest /path/to/tests` works from anywhere.
+REPOSITORY = Path(__file__).resolve().parents[1]
+os.chdir(REPOSITORY)
+os.environ["PWD"] = str(REPOSITORY)
 
 
 @pytest.fixture(scope="session")

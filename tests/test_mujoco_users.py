@@ -341,7 +341,7 @@ def test_a_plant_table_in_a_sweep_file(mujoco_module, tmp_path, capsys):
     _one_line_exit_two(capsys, ["sweep", "--config", str(bad)], "[plant] armature")
 
 
-def test_a_sweep_draws_the_mujoco_plants_damping_friction_and_armature(mujoco_module):
+def test_a_sweep_draws_the_mujoco_plants_damping_friction_and_armature(mujoco_module, tmp_path):
     common = dict(samples=4, duration=0.4, disturbance=(0.0, 1.0), plant={"damping": 0.2})
     plain = tp.SweepConfig(**common)
     config = plain.replace(damping_range=[0.0, 1.0], friction_range=(0.5, 2.0),
@@ -373,8 +373,10 @@ def test_a_sweep_draws_the_mujoco_plants_damping_friction_and_armature(mujoco_mo
     assert row["iae"] == pytest.approx(float(np.sum(run.simulate().iae())), rel=1e-12)
     assert row["torque_max"] != pytest.approx(before.rows[1]["torque_max"], rel=1e-3)
     assert max(r["max_abs_e"] for r in result.rows) > max(r["max_abs_e"] for r in before.rows)
-    report = result.report()["config"]
-    assert report["friction_range"] == [0.5, 2.0] or report["friction_range"] == (0.5, 2.0)
+    result.save(tmp_path / "out", plots=False)
+    written = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert written["config"]["friction_range"] == [0.5, 2.0]
+    assert "friction_joint2" in (tmp_path / "out" / "runs.csv").read_text().splitlines()[0]
 
 
 def test_plant_draws_in_a_sweep_file_and_their_refusals(mujoco_module, tmp_path, capsys):

@@ -42,7 +42,7 @@ def opened() -> Iterator[list[str]]:
 
 @pytest.fixture
 def secret(tmp_path: Path) -> Path:
-    """A file outside the experiment's folder, with a first line worth stealing."""
+    """A file outside the project, with a first line worth stealing."""
     outside = tmp_path / "private"
     outside.mkdir()
     path = outside / "secret.csv"
@@ -51,15 +51,23 @@ def secret(tmp_path: Path) -> Path:
 
 
 @pytest.fixture
-def experiment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """The experiment's folder, with the paper arm's URDF beside the files; the working
-    directory is elsewhere (neither holds the secret)."""
-    folder = tmp_path / "experiment"
+def home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    folder = tmp_path / "home"
     folder.mkdir()
+    monkeypatch.setenv("HOME", str(folder))
+    return folder
+
+
+@pytest.fixture
+def experiment(tmp_path: Path, home: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The experiment's folder in a project, with the paper arm's URDF beside the files; the
+    working directory is the project (neither holds the secret)."""
+    project = tmp_path / "project"
+    folder = project / "experiment"
+    folder.mkdir(parents=True)
     shutil.copy(tp.PAPER_URDF, folder / "arm.urdf")
-    elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
-    monkeypatch.chdir(elsewhere)
+    monkeypatch.chdir(project)
+    monkeypatch.setenv("PWD", str(project))
     return folder
 
 
@@ -70,7 +78,7 @@ def _scenario(folder: Path, text: str) -> Path:
 
 
 def _escapes(secret: Path, folder: Path) -> list[str]:
-    """The ways a file may name the secret: absolute, `..`, `~`, a file:// look-alike."""
+    """The ways a file may name the secret: absolute, with `..`, through a name's `..`."""
     relative = os.path.relpath(secret, folder)
     return [str(secret), relative, f"./{relative}", f"arm.urdf/../{relative}"]
 
@@ -111,12 +119,46 @@ def test_a_path_outside_the_folders_is_refused_unread(
         assert not (experiment / "out").exists()
 
 
-def test_a_home_path_is_refused(experiment: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    home = experiment.parent / "home"
-    (home / ".ssh").mkdir(parents=True)
-    monkeypatch.setenv("HOME", str(home))
+def test_a_home_path_is_refused(experiment: Path, home: Path) -> None:
+    (home / ".ssh").mkdir()
     config = _scenario(experiment, '[model]\nurdf = "~/.ssh/id_rsa"\n')
     with pytest.raises(ParameterError, match=r"\[model\] urdf = '~/.ssh/id_rsa' is not allowed"):
+        load_scenario(config)
+
+
+@pytest.mark.parametrize("where", ["home", "above home"])
+def test_the_home_folder_or_above_is_no_working_directory_root(
+    where: str, tmp_path: Path, home: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # `tsmc-pin simulate --config Downloads/exp/run.toml` from ~ must not reach ~/.ssh.
+    (home / ".ssh").mkdir()
+    (home / ".ssh" / "id_rsa").write_text("t,the_secret_value\n")
+    folder = home / "Downloads" / "exp"
+    folder.mkdir(parents=True)
+    config = _scenario(folder, '[reference]\nkind = "file"\npath = "../../.ssh/id_rsa"\n')
+    cwd = home if where == "home" else tmp_path
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("PWD", str(cwd))
+    with pytest.raises(ParameterError, match="the file's folder\\); it lies outside") as refused:
+        load_scenario(config)
+    assert "working directory" not in str(refused.value)
+    monkeypatch.chdir(home / "Downloads")  # a folder below home that holds the file: a root
+    monkeypatch.setenv("PWD", str(home / "Downloads"))
+    with pytest.raises(ParameterError, match=r"\(the working directory\); it lies outside"):
+        load_scenario(config)
+
+
+def test_the_working_directory_counts_only_when_it_holds_the_file(
+    experiment: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    elsewhere = tmp_path / "project" / "other"
+    elsewhere.mkdir()
+    (elsewhere / "arm.urdf").write_bytes((experiment / "arm.urdf").read_bytes())
+    config = _scenario(experiment, '[model]\nurdf = "../other/arm.urdf"\n')
+    assert load_scenario(config).urdf == str(elsewhere / "arm.urdf")  # from the project
+    monkeypatch.chdir(elsewhere)  # does not hold the file
+    monkeypatch.setenv("PWD", str(elsewhere))
+    with pytest.raises(ParameterError, match="outside"):
         load_scenario(config)
 
 
@@ -126,7 +168,7 @@ def test_paths_in_the_files_folder_or_the_working_directory_are_read(
     config = _scenario(experiment, '[model]\nurdf = "arm.urdf"\n')
     assert load_scenario(config).urdf == str(experiment / "arm.urdf")
     # A project root holding the file's folder and the arm (as the shipped examples are run).
-    project = tmp_path / "project"
+    project = tmp_path / "repository"
     (project / "examples").mkdir(parents=True)
     (project / "urdf").mkdir()
     shutil.copy(tp.PAPER_URDF, project / "urdf" / "arm.urdf")
@@ -156,12 +198,60 @@ def test_allow_dir_names_a_folder_on_the_command_line(
     assert "--allow-dir = " in capsys.readouterr().err
 
 
-def test_a_link_inside_the_folder_is_the_users(experiment: Path, secret: Path) -> None:
-    # As for a description's meshes: containment is decided on the name as written.
+def test_a_link_out_of_the_folders_is_refused(experiment: Path, secret: Path) -> None:
+    # A downloaded experiment may ship `data -> ~/.ssh`: the target must be inside too.
     (experiment / "data").symlink_to(secret.parent, target_is_directory=True)
     text = '[model]\nurdf = "arm.urdf"\n[reference]\nkind = "file"\npath = "data/secret.csv"\n'
-    config = load_scenario(_scenario(experiment, text))
-    assert config.reference["path"] == str(experiment / "data" / "secret.csv")
+    with pytest.raises(ParameterError, match=r"through a symbolic link, to .*private"):
+        load_scenario(_scenario(experiment, text))
+    # `link/../x` is checked as the kernel opens it (the link's target's parent), not as `x`.
+    (experiment / "secret.csv").write_text("t,j\n")
+    text = text.replace("data/secret.csv", "data/../secret.csv")
+    with pytest.raises(ParameterError, match="through a symbolic link"):
+        load_scenario(_scenario(experiment, text))
+    # A link whose target stays inside the folders is followed.
+    (experiment / "recorded").mkdir()
+    (experiment / "latest").symlink_to(experiment / "recorded", target_is_directory=True)
+    text = text.replace("data/../secret.csv", "latest/run.csv")
+    assert load_scenario(_scenario(experiment, text)).reference["path"] == str(
+        experiment / "latest" / "run.csv"
+    )
+
+
+def test_the_checked_path_is_the_one_handed_on(experiment: Path) -> None:
+    # Absolute and normalised: a Dask worker in another working directory opens the same file.
+    (experiment / "sub").mkdir()
+    config = load_scenario(_scenario(experiment, '[model]\nurdf = "sub/../arm.urdf"\n'))
+    assert config.urdf == str(experiment / "arm.urdf")
+    sweep = SweepConfig.from_toml(_scenario(experiment, '[model]\nurdf = "./arm.urdf"\n'))
+    assert sweep.urdf == str(experiment / "arm.urdf")
+
+
+def test_a_working_directory_reached_through_a_link_is_the_users(
+    experiment: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # HPC homes are often links (/home/me -> /gpfs/me): the shell's $PWD names the folder.
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "project", target_is_directory=True)
+    (tmp_path / "project" / "urdf").mkdir()
+    shutil.copy(tp.PAPER_URDF, tmp_path / "project" / "urdf" / "arm.urdf")
+    _scenario(experiment, '[model]\nurdf = "../urdf/arm.urdf"\n')
+    monkeypatch.chdir(link)
+    monkeypatch.setenv("PWD", str(link))
+    config = load_scenario(link / "experiment" / "run.toml")
+    assert config.urdf == str(link / "urdf" / "arm.urdf")
+
+
+def test_the_shipped_descriptions_may_be_named_from_anywhere(
+    tmp_path: Path, home: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(home)
+    config = _scenario(tmp_path, f'[model]\nurdf = "{tp.PAPER_URDF}"\n')
+    assert load_scenario(config).urdf == str(tp.PAPER_URDF)
+    outside = _scenario(tmp_path, f'[model]\nurdf = "{tp.urdf_dir()}/../pyproject.toml"\n')
+    with pytest.raises(ParameterError, match="outside") as refused:
+        load_scenario(outside)
+    assert "shipped descriptions" not in str(refused.value)  # not where a user's file goes
 
 
 def test_from_dict_without_a_file_takes_the_callers_paths(secret: Path) -> None:

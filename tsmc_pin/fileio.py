@@ -611,7 +611,8 @@ def write_text(path: str | Path | int, text: str) -> Path:
 def save_npz(path: str | Path, *, compressed: bool = True, **arrays: Any) -> Path:
     """Save arrays to a ``.npz`` archive, atomically. Returns the path written.
 
-    Unlike :func:`numpy.savez`, the name is used as given (no ``.npz`` is appended).
+    Unlike :func:`numpy.savez`, the name is used as given (no ``.npz`` is appended), and no
+    array is pickled: an object array raises numpy's ``ValueError`` (see :func:`write_npz`).
 
     Args:
         path: The file to write.
@@ -648,7 +649,8 @@ def write_npz(stream: IO[bytes], arrays: Mapping[str, Any], *, compressed: bool 
             with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
     except BaseException:
-        archive.fp = None  # no end records: close() and __del__ leave the stream alone
+        # No end records: CPython's ZipFile.close() (and __del__) return at once without fp.
+        archive.fp = None
         raise
     archive.close()
 

@@ -6,24 +6,34 @@ name ``~/.ssh/id_rsa`` as its recorded reference, and the first line would come 
 error message, or ``/home/me/data/secret.csv`` and have it drawn into an exported page. So a
 path in a file must lie inside a folder the user chose:
 
-* the file's own folder (``urdf = "robot.urdf"``, ``path = "data/run.csv"``),
-* the working directory, the folder the user runs the command in (the shipped examples name
-  ``../urdf/...`` and are run from the repository's root),
-* a folder given as ``allowed_dirs`` (the Python API).
+* the file's own folder (``urdf = "robot.urdf"``, ``path = "data/run.csv"``);
+* the working directory, when the file lies inside it and it is not the home folder or above
+  (a project's root: the shipped examples name ``../urdf/...`` and are run from the
+  repository's root; from ``~`` a file in ``~/Downloads`` must not reach ``~/.ssh``);
+* a folder given as ``allowed_dirs`` (``--allow-dir`` on the command line);
+* the descriptions tsmc_pin ships (:func:`tsmc_pin.urdf_dir`: public, nothing private there).
 
-Containment is decided on the name made absolute with ``..`` removed lexically
-(:func:`tsmc_pin.descriptions.folders.lexical_path`), not on the target of a symbolic link: as
-for a description's meshes, the user's folders are trusted, their links included.
+A path must be inside one of them both as written (made absolute with ``..`` removed
+lexically, :func:`tsmc_pin.descriptions.folders.lexical_path`) and once its symbolic links are
+resolved: a downloaded experiment may ship a link ``data -> ~/.ssh``. (A description's meshes
+keep the lexical rule alone, for colcon's ``--symlink-install`` trees; a scenario names one
+URDF, and a workspace's links resolve inside the working directory it is run from.) The path
+handed on is the checked one, absolute and normalised, so a worker elsewhere (Dask) opens the
+same file.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..descriptions.folders import lexical_path
+from ..descriptions.resources import urdf_dir
 from ..errors import ParameterError
+
+_SHIPPED = " (tsmc_pin's shipped descriptions)"
 
 
 @dataclass(frozen=True)
@@ -45,18 +55,23 @@ class FileFolders:
 
     @classmethod
     def of_file(cls, source: str | Path, allowed_dirs: Iterable[str | Path] = ()) -> FileFolders:
-        """The folders of a file the user named: its folder, the working directory and
-        ``allowed_dirs``."""
+        """The folders of a file the user named: its folder, the working directory (if it
+        holds the file and is below the home folder), ``allowed_dirs`` and the shipped
+        descriptions."""
         base = Path(source).expanduser().parent
-        roots = {lexical_path(folder): "" for folder in allowed_dirs}
-        roots[lexical_path(Path.cwd())] = " (the working directory)"
-        roots[lexical_path(base)] = " (the file's folder)"
-        return cls(
-            base, tuple(reversed(roots)), checked=True, labels=tuple(reversed(roots.values()))
-        )
+        folder = lexical_path(base)
+        roots = {folder: " (the file's folder)"}
+        cwd = _working_directory()
+        if _inside(folder, cwd) and not _holds_home(cwd):
+            roots.setdefault(cwd, " (the working directory)")
+        for allowed in allowed_dirs:
+            roots.setdefault(lexical_path(allowed), "")
+        roots.setdefault(lexical_path(urdf_dir()), _SHIPPED)
+        return cls(base, tuple(roots), checked=True, labels=tuple(roots.values()))
 
     def resolve(self, where: str, value: str) -> str:
-        """``value`` relative to the file's folder, refused if it lies outside the roots.
+        """``value`` relative to the file's folder, absolute and normalised; refused if it
+        lies outside the roots, as written or with its links resolved.
 
         Args:
             where: How the file names the key (``"[model] urdf"``), for the message.
@@ -68,18 +83,59 @@ class FileFolders:
         path = Path(value).expanduser()
         if self.base is not None and not path.is_absolute():
             path = self.base / path
-        if self.checked:
-            full = lexical_path(path)
-            if not any(full == root or root in full.parents for root in self.roots):
-                names = [f"{root}{label}" for root, label in zip(self.roots, self.labels)]
-                raise ParameterError(
-                    where,
-                    value,
-                    f"a path inside {' or '.join(names)}; it lies outside (not read)",
-                    hint="move the file there, run tsmc-pin from a folder that holds both, or "
-                    "name its folder with --allow-dir",
-                )
-        return str(path)
+        if not self.checked:
+            return str(path)
+        full = lexical_path(path)
+        inside = any(_inside(full, root) for root in self.roots)
+        real_roots = [Path(os.path.realpath(root)) for root in self.roots]
+        # The target as handed on, and as the system would open the name written (`link/..`
+        # is the link's target's parent there, not the folder holding the link).
+        for real in (Path(os.path.realpath(full)), Path(os.path.realpath(path))):
+            if not any(_inside(real, root) for root in real_roots):
+                break
+        else:
+            if inside:
+                return str(full)
+        names = " or ".join(
+            f"{root}{label}"
+            for root, label in zip(self.roots, self.labels)
+            if label != _SHIPPED  # not where a user's file goes: left out of the message
+        )
+        through = "" if not inside else f" through a symbolic link, to {real}"
+        raise ParameterError(
+            where,
+            value,
+            f"a path inside {names}; it lies outside{through} (not read)",
+            hint="move the file there, name its folder with --allow-dir, or run tsmc-pin from "
+            "a project folder (below your home folder) that holds both",
+        )
+
+
+def _working_directory() -> Path:
+    """The working directory as the user's shell names it (``$PWD``, when it is the same
+    folder: through a link such as an HPC home on ``/gpfs``), else the physical one."""
+    physical = Path.cwd()
+    logical = os.environ.get("PWD")
+    if logical and os.path.isabs(logical):
+        try:
+            if os.path.samefile(logical, physical):
+                return lexical_path(logical)
+        except OSError:
+            pass
+    return lexical_path(physical)
+
+
+def _holds_home(folder: Path) -> bool:
+    """Whether ``folder`` is the home folder or one above it (``/``, ``/home``)."""
+    try:
+        home = lexical_path(Path.home())
+    except (KeyError, RuntimeError):  # no home folder known: only / holds everything
+        return folder == Path(folder.anchor)
+    return _inside(home, folder) or _inside(Path(os.path.realpath(home)), folder)
+
+
+def _inside(candidate: Path, root: Path) -> bool:
+    return candidate == root or root in candidate.parents
 
 
 __all__ = ["FileFolders"]

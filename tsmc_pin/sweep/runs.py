@@ -121,8 +121,8 @@ def draw(config: SweepConfig, task: SweepTask, bodies: int, nv: int) -> Draw:
             tuple(amplitude.tolist()), tuple(omega.tolist()), tuple(phase.tolist())
         )
     options = {
-        name: tuple(rng.uniform(low, high, nv).tolist())
-        for name, (low, high) in config.plant_draws.items()
+        name: tuple(rng.uniform(*bounds, nv).tolist())
+        for name, bounds in config.plant_draws.items()
     }
     return Draw(
         tuple(scale.tolist()), noise_seed if config.noise > 0 else None, disturbance, options
