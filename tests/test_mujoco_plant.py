@@ -450,6 +450,29 @@ def test_contacts_need_collision_geometry(paper, panda):
     assert mass.passed and bias.passed  # the geometry adds no mass
 
 
+@pytest.mark.parametrize("filename", ["meshes/missing.stl", "../outside/tri.stl", "http://x/a.stl"])
+def test_a_collision_mesh_not_read_is_no_contact_shape(filename, tmp_path, caplog):
+    # Missing, outside the folders or remote: the checker warns and never reads it; the plant
+    # is built without that shape (it was a KeyError, an internal error, before).
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "tri.stl").write_text("solid t\nendsolid t\n")
+    text = tp.PAPER_URDF.read_text().replace(
+        '<link name="base_link">',
+        f'<link name="base_link"><collision><geometry><mesh filename="{filename}"/>'
+        "</geometry></collision>",
+        1,
+    )
+    urdf = tmp_path / "arm" / "arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(text)
+    arm = tp.PinocchioModel.from_urdf(urdf)
+    with caplog.at_level(logging.WARNING):
+        plant = MujocoPlant(arm, contacts=("floor", "self"))
+    assert "no contact shape of the MuJoCo plant" in caplog.text
+    base = MujocoPlant(tp.PinocchioModel.from_urdf(tp.PAPER_URDF), contacts=("floor", "self"))
+    assert plant.mj_model.ngeom == base.mj_model.ngeom  # the floor and the arm's own shapes
+
+
 def test_self_contacts_are_none_at_home_and_the_dynamics_unchanged(panda):
     plant = MujocoPlant(panda, contacts=("self",))
     a, b = _both(panda, plant, _tsmc(panda), tp.default_reference(panda), 1.0)

@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..descriptions import check_urdf_file
+from ..descriptions._text import clip
 from ..errors import ModelError, UrdfError
 from ..models.pinocchio_model import PinocchioModel
 
@@ -238,6 +239,15 @@ def add_collision_geometry(spec: Any, model: PinocchioModel) -> int:
             if shape is None or len(shape) == 0:
                 continue
             element = shape[0]
+            if element.tag == "mesh" and str(element.get("filename")) not in meshes:
+                # Missing, remote or outside the folders: the checker warned, never read it.
+                logger.warning(
+                    "link %r: collision mesh %r not read, so it is no contact shape of the "
+                    "MuJoCo plant",
+                    name,
+                    clip(str(element.get("filename"))),
+                )
+                continue
             geom = bodies[frame.parentJoint].add_geom()
             geom.name = f"{name}_collision{number}"
             geom.pos = np.array(place.translation, dtype=float)
