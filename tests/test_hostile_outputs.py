@@ -865,3 +865,22 @@ def test_atomic_paths_refuses_the_same_file_twice(tmp_path: Path) -> None:
         with tio.atomic_paths([tmp_path / "a.json", link]):
             pass  # pragma: no cover - refused before
     assert _files(tmp_path) == ["a.json", "b.json"]
+
+
+@pytest.mark.parametrize("command", ["simulate", "view"])
+def test_a_description_named_in_bytes_that_are_not_utf8_exports_its_page(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The page title holds the file's name: its lone surrogate failed the export after the
+    # run (UnicodeEncodeError, an internal error); it is written escaped.
+    urdf = Path(os.fsdecode(bytes(tmp_path) + b"/bad\xff.urdf"))
+    urdf.write_bytes(tp.PAPER_URDF.read_bytes())
+    page = tmp_path / "replay.html"
+    extra = ["--duration", "0.02"] if command == "simulate" else []
+    assert main([command, "--urdf", str(urdf), *extra, "--html", str(page)]) == 0, (
+        capsys.readouterr().err
+    )
+    text = page.read_text(encoding="utf-8")
+    assert "<title>tsmc_pin: bad\\udcff</title>" in text
+    assert tio.write_text(tmp_path / "t.html", "name \udcff") == tmp_path / "t.html"
+    assert (tmp_path / "t.html").read_bytes() == b"name \\udcff"

@@ -595,7 +595,7 @@ def write_text(path: str | Path | int, text: str) -> Path:
     Raises:
         OutputError: If the file cannot be written.
     """
-    data = text.encode("utf-8")
+    data = text.encode("utf-8", "backslashreplace")  # lone surrogates of a non-UTF-8 name
     if isinstance(path, int):
         write_stream(path, data)
         return Path(f"/dev/fd/{path}")

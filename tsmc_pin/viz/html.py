@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._text import printable
 from ..fileio import atomic_open, check_output_file
 from .page import SceneRecorder, scene_html
 from .scene import ArmScene
@@ -140,7 +141,9 @@ def export_html(
         controls=controls,
     )
     target = Path(path).expanduser()
-    with atomic_open(target, "w", encoding="utf-8") as stream:
+    # backslashreplace: a name that is not UTF-8 (a file name's lone surrogates) is written
+    # escaped rather than failing the export after the run.
+    with atomic_open(target, "w", encoding="utf-8", errors="backslashreplace") as stream:
         stream.write(text)
     size = target.stat().st_size
     assert scene.camera is not None
@@ -181,7 +184,7 @@ def export_trajectory_html(
 
 def _model_name(model: DynamicsModel) -> str:
     urdf = getattr(as_pinocchio(model), "urdf_path", None)
-    return Path(urdf).stem if urdf else type(model).__name__
+    return printable(Path(urdf).stem) if urdf else type(model).__name__
 
 
 # Live viewing.
