@@ -407,6 +407,46 @@ def test_an_output_may_not_overwrite_an_input(
     assert scenario.read_text() == text and config.read_text() == "[sweep]\nsamples = 1\n"
 
 
+def test_an_output_may_not_overwrite_the_recording_a_reference_follows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    recording = tmp_path / "rec.npz"
+    arm = tp.PinocchioModel.from_urdf(tp.PAPER_URDF)
+    tp.simulate(arm, tp.TSMC(arm), tp.PAPER_REFERENCE, 0.5).save(recording)
+    before = recording.read_bytes()
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('[reference]\nkind = "file"\npath = "rec.npz"\n')
+    assert main(["simulate", "--config", str(scenario), "--save", str(recording)]) == 2
+    _one_error(capsys.readouterr().err, r"it is the input file of the reference's path \(--save\)")
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "runs.csv").write_text("t,joint1,joint2,joint3\n0,0,0,0\n1,0,0,0\n")
+    sweep = tmp_path / "sw.toml"
+    sweep.write_text('[sweep]\nsamples = 1\n[reference]\nkind = "file"\npath = "o/runs.csv"\n')
+    assert main(["sweep", "--config", str(sweep), "--output", str(out)]) == 2
+    _one_error(capsys.readouterr().err, r"input file of the reference's path \(--output\)")
+    assert recording.read_bytes() == before and (out / "runs.csv").read_text().startswith("t,")
+
+
+def test_outputs_are_checked_before_the_arm_is_loaded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tsmc_pin.scenario.spec import Scenario
+
+    def loaded(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the arm was loaded before the outputs were checked")
+
+    monkeypatch.setattr(Scenario, "load_model", loaded)
+    config = ROOT / "examples" / "panda_like_task_space.toml"
+    assert main(["simulate", "--config", str(config), "--json", str(tmp_path / "x.txt")]) == 2
+    _one_error(capsys.readouterr().err, r"the file name must end in \.json")
+    sweep = tmp_path / "sw.toml"
+    sweep.write_text("[sweep]\nsamples = 1\n")
+    (tmp_path / "afile").write_text("x")
+    assert main(["sweep", "--config", str(sweep), "--output", str(tmp_path / "afile")]) == 2
+    assert "cannot write" in capsys.readouterr().err
+
+
 def test_the_preflight_check_writes_nothing(tmp_path: Path) -> None:
     outputs = [
         Output.file("--json", tmp_path / "new" / "deep" / "r.json", suffixes=(".json",)),

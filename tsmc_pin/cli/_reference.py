@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ParameterError, UnreachableTarget
@@ -114,6 +115,19 @@ def option_defaults() -> dict[str, Any]:
 def given(args: argparse.Namespace) -> list[str]:
     """The reference options given on the command line, as written (``--target``)."""
     return [option(name) for name in option_defaults() if getattr(args, name, None) is not None]
+
+
+def reference_files(reference: Any) -> dict[str, Any]:
+    """The files a ``[reference]`` table reads (its ``path`` parameters), named for the output
+    check's inputs (an output must not replace the recording the run follows)."""
+    if not isinstance(reference, Mapping) or reference.get("kind") not in REFERENCES:
+        return {}
+    spec = REFERENCES[reference["kind"]]
+    return {
+        f"the reference's {parameter.name}": reference[parameter.name]
+        for parameter in spec.all_parameters
+        if parameter.kind == "path" and isinstance(reference.get(parameter.name), str)
+    }
 
 
 def reference_table(args: argparse.Namespace) -> dict[str, Any] | None:

@@ -12,6 +12,7 @@ import numpy as np
 from .._text import printable
 from .._validation import check_range
 from ..controllers import CONTROLLERS, all_gains
+from ..descriptions.resources import PAPER_URDF
 from ..errors import ParameterError, RunInterrupted, SimulationDiverged
 from ..fileio import write_json
 from ..outputs import Output, describe
@@ -40,7 +41,7 @@ from ._common import (
     stopped_by,
     vector,
 )
-from ._reference import add_reference_arguments, named, reference_table
+from ._reference import add_reference_arguments, named, reference_files, reference_table
 from ._reference import given as reference_options_given
 from .view import HTML_SUFFIXES, add_html_argument, check_html_visuals, write_html
 
@@ -429,10 +430,12 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         raise renamed(err, OPTION_NAMES) from None
 
 
-def build_run(args: argparse.Namespace) -> Run:
-    """The :class:`~tsmc_pin.scenario.Run` of the command line (see :func:`scenario_from_args`);
-    what the torque limits will clip is printed as a warning."""
-    scenario = scenario_from_args(args)
+def build_run(args: argparse.Namespace, scenario: Scenario | None = None) -> Run:
+    """The :class:`~tsmc_pin.scenario.Run` of the command line (see :func:`scenario_from_args`;
+    or ``scenario``, already made from it); what the torque limits will clip is printed as a
+    warning."""
+    if scenario is None:
+        scenario = scenario_from_args(args)
     try:
         built = scenario.build()
     except ParameterError as err:
@@ -444,9 +447,10 @@ def build_run(args: argparse.Namespace) -> Run:
     return built
 
 
-def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
+def check_run_outputs(args: argparse.Namespace, urdf: Any, reference: Any = None) -> dict[str, Any]:
     """The pre-flight check of ``--json``, ``--save``, ``--plots`` and ``--html`` (simulate and
-    replicate): every file they would write, before the run."""
+    replicate): every file they would write, before the run; none may be an input (the
+    ``--config`` file, the URDF, the files ``reference``'s table reads)."""
 
     figures = [path.name for path in figure_paths(".")]
     return check_outputs(
@@ -456,7 +460,11 @@ def check_run_outputs(args: argparse.Namespace, urdf: Any) -> dict[str, Any]:
             Output.directory("--plots", args.plots, figures),
             Output.file("--html", args.html, suffixes=HTML_SUFFIXES),
         ],
-        inputs={"--config": getattr(args, "config", None), "the URDF": urdf},
+        inputs={
+            "--config": getattr(args, "config", None),
+            "the URDF": urdf,
+            **reference_files(reference),
+        },
     )
 
 
@@ -525,13 +533,14 @@ def _plant_name(setup: Run) -> str:
 
 def run(args: argparse.Namespace) -> int:
 
-    setup = build_run(args)
+    scenario = scenario_from_args(args)  # the options and the file's values, nothing loaded
+    outputs = check_run_outputs(args, scenario.urdf or PAPER_URDF, scenario.reference)
+    setup = build_run(args, scenario)
     plant, controller = setup.plant_model, setup.controller
     visuals = check_html_visuals(args.html, plant)
     kwargs = setup.kwargs
     if args.html is not None:  # the replay's size, before the run
         check_replay(plant, kwargs["duration"], visuals=visuals)
-    outputs = check_run_outputs(args, getattr(plant, "urdf_path", None))
     where = printable(args.config or args.urdf or "the paper arm")
     print(
         f"Simulating {controller.name} ({controller.parameters()}) on {where}: "

@@ -33,6 +33,7 @@ from ._common import (
     positive_int,
     stopped_by,
 )
+from ._reference import reference_files
 
 
 def register(subparsers: Any) -> None:
@@ -157,12 +158,16 @@ def run(args: argparse.Namespace) -> int:
                 hint="pip install 'tsmc_pin[dask]'",
             ) from None
     output = args.output if args.output is not None else Path(f"sweep-{config.name}")
+    check_outputs(  # before the size check, which loads the arm
+        [Output.directory("--output", output, FILES)],
+        inputs={
+            "--config": args.config,
+            "[model] urdf": config.urdf,
+            **reference_files(config.reference),
+        },
+    )
     if args.scheduler is None:
         check_size(config, args.workers, parallel=args.parallel)  # before anything starts
-    check_outputs(
-        [Output.directory("--output", output, FILES)],
-        inputs={"--config": args.config, "[model] urdf": config.urdf},
-    )
     tasks = config.run_count
     where = (
         f"Dask scheduler {printable(args.scheduler)}"
