@@ -415,3 +415,28 @@ def test_ctrl_c_while_starting_exits_130(
     monkeypatch.setattr(cli, "build_parser", interrupted)
     assert main(["verify"]) == 130
     assert capsys.readouterr().err == "tsmc-pin: interrupted\n"
+
+
+@pytest.mark.parametrize(
+    "table",
+    [
+        '[model]\nurdf = "{long}.urdf"\n',  # a missing file, a name too long for the system
+        "[model]\nlocked_joints = {{ {long} = 0.1 }}\n",
+        '[reference]\nkind = "point-to-point"\ntarget = [0.1, 0.2, 0.3]\nprofile = "{long}"\n',
+    ],
+)
+def test_an_error_quoting_a_huge_name_from_a_file_is_one_bounded_line(
+    table: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tsmc_pin.cli import MAX_MESSAGE
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(table.format(long="k" * 300_000))
+    assert main(["simulate", "--config", str(scenario)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    error = lines[0]
+    assert error.startswith("tsmc-pin: error: ") and len(lines) <= 2, lines[:2]
+    assert len(error) <= len("tsmc-pin: error: ") + MAX_MESSAGE
+    assert all(len(line) <= 2 * MAX_MESSAGE for line in lines)
+    if "characters cut" in error:  # the start and the end of the message are kept
+        assert re.search(r"\.\.\.\[\d+ characters cut\]\.\.\. ", error)

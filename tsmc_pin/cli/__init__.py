@@ -151,9 +151,21 @@ def _dispatch(args: argparse.Namespace) -> int:
         sys.stdout = stdout
 
 
+#: The longest message a CLI error line carries: a name or path from a file may be megabytes
+#: (a 300 000-character URDF path, a 4 MB joint name in a result); the middle is cut.
+MAX_MESSAGE = 1000
+
+
 def _one_line(text: str) -> str:
-    """``text`` with its line breaks folded and control characters escaped: one safe line."""
-    return printable(" ".join(str(text).split()))
+    """``text`` with its line breaks folded and control characters escaped: one safe line, at
+    most :data:`MAX_MESSAGE` characters (its start and its end kept)."""
+    line = printable(" ".join(str(text).split()))
+    if len(line) <= MAX_MESSAGE:
+        return line
+    keep = MAX_MESSAGE - 40  # the marker takes at most 40 characters
+    head = keep * 2 // 3
+    marker = f" ...[{len(line) - keep} characters cut]... "
+    return line[:head] + marker + line[len(line) - (keep - head) :]
 
 
 class _PrintableFormatter(logging.Formatter):
