@@ -258,6 +258,38 @@ def test_obj_material_library_and_textures_follow_the_rules(tmp_path: Path) -> N
     assert re.search(rb"map_Kd -s 1 1 1 [0-9a-f]{32}\.png", mtl) and b"map_Ks" not in mtl
 
 
+def test_links_out_of_a_downloaded_description_are_never_followed(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # A description may ship links: `meshes -> ../private` (a private mesh drawn into a page
+    # the user shares), a texture linked to a private image. Their targets must be inside too.
+    private = tmp_path / "private"
+    private.mkdir()
+    (private / "part.stl").write_bytes(_stl(5))
+    (private / "photo.png").write_bytes(_png())
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    (robot / "meshes").symlink_to(private, target_is_directory=True)
+    urdf = _arm(robot, "meshes/part.stl")
+    report = tp.inspect_urdf(urdf)
+    assert [m.status for m in report.meshes] == ["refused", "refused"]  # visual, collision
+    with caplog.at_level("WARNING"):
+        _, geometry = viz.visual_model(tp.PinocchioModel.from_urdf(urdf))
+    assert [g.meshPath for g in geometry.geometryObjects] == ["BOX"]  # a placeholder
+    assert any("symbolic link out of" in w for w in _warnings(caplog))
+    # A texture named by an OBJ's material library, linked out of the folder.
+    (robot / "tex.png").symlink_to(private / "photo.png")
+    (robot / "m.mtl").write_text("newmtl a\nKd 1 0 0\nmap_Kd tex.png\n")
+    (robot / "l1.obj").write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n")
+    checked = check_mesh(robot / "l1.obj", MeshFolders.of(robot))
+    assert [(f.kind, f.status) for f in checked.files] == [
+        ("material library", "ok"),
+        ("image", "refused"),
+    ]
+    assert "through a symbolic link" in str(checked.files[1].reason)
+    assert _png() not in b"".join(data for _, data in checked.extras)
+
+
 def test_gltf_buffer_outside_the_folders_is_never_read(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

@@ -416,15 +416,23 @@ def test_relative_mesh_may_use_a_package_dir(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "symlink"), reason="needs symbolic links")
-def test_a_symlink_in_the_folder_is_followed_but_the_name_decides(tmp_path: Path) -> None:
-    # The user's folders are trusted, symbolic links included (colcon --symlink-install);
-    # containment is decided on the name as written, lexically normalised.
+def test_a_symlink_is_followed_inside_the_folders_only(tmp_path: Path) -> None:
+    # Containment holds for the name as written (lexically normalised) and for its target: a
+    # downloaded description may ship `meshes -> ~/Pictures` (colcon's --symlink-install,
+    # whose links leave the install folder, is tested in tests/test_hostile_meshes.py).
     outside = tmp_path / "outside.stl"
     outside.write_text("solid x\nendsolid x\n")
     urdf_dir = tmp_path / "robot"
-    urdf_dir.mkdir()
+    (urdf_dir / "meshes").mkdir(parents=True)
+    (urdf_dir / "meshes" / "real.stl").write_text("solid x\nendsolid x\n")
+    (urdf_dir / "inside.stl").symlink_to(urdf_dir / "meshes" / "real.stl")
+    assert resolve_mesh_path("inside.stl", urdf_dir) == urdf_dir / "inside.stl"
     (urdf_dir / "link.stl").symlink_to(outside)
-    assert resolve_mesh_path("link.stl", urdf_dir) == urdf_dir / "link.stl"
+    with pytest.raises(tp.UrdfError, match=r"symbolic link out of .*outside\.stl; not read"):
+        resolve_mesh_path("link.stl", urdf_dir)
+    (urdf_dir / "private").symlink_to(tmp_path, target_is_directory=True)
+    with pytest.raises(tp.UrdfError, match="symbolic link out of"):
+        resolve_mesh_path("private/outside.stl", urdf_dir)
     (urdf_dir / "up").symlink_to(tmp_path)
     with pytest.raises(tp.UrdfError, match="points outside"):  # lexically: robot/../x
         resolve_mesh_path("up/../../outside.stl", urdf_dir)

@@ -1,14 +1,16 @@
 """Where the files a description names may be read from, decided before anything is opened.
 
 The description file (and every file it or its meshes name) is untrusted; the folders the user
-names, the ROS package folders of the environment and the description's own folder are
-trusted, symbolic links inside them included (see docs/any_urdf.md, "Where description files
-may be"). :class:`MeshFolders` holds those folders and :func:`locate_mesh` applies the rules.
+names, the ROS package folders of the environment and the description's own folder are where
+files may be read, a symbolic link in them only when its target is inside them too (colcon's
+``--symlink-install`` trees admitted; see docs/any_urdf.md, "Where description files may
+be"). :class:`MeshFolders` holds those folders and :func:`locate_mesh` applies the rules.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import re
@@ -41,9 +43,8 @@ PACKAGE_MARKERS = ("package.xml", "manifest.xml")
 def lexical_path(path: str | Path) -> Path:
     """``path`` made absolute with ``.`` and ``..`` removed lexically, symbolic links kept.
 
-    Containment is decided on this path (what the description and the user name), not on
-    the target of a symbolic link: a colcon ``--symlink-install`` workspace, where every
-    installed file links into ``src/``, is inside its install folder.
+    Containment is decided first on this path (what the description and the user name),
+    then on the target of its links (:meth:`MeshFolders.links_inside`).
     """
     return Path(os.path.abspath(os.path.expanduser(os.fspath(path))))
 
@@ -110,10 +111,30 @@ class MeshFolders:
         first = [self.description] + ([self.enclosing] if self.enclosing else [])
         return tuple(_unique(first + list(self.package_dirs) + list(self.ros_dirs)))
 
-    def contains(self, path: str | Path) -> bool:
-        """True when ``path`` (lexically normalised) lies inside an allowed folder."""
+    def contains(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
+        """True when ``path`` (lexically normalised) lies inside an allowed folder (or one of
+        ``extra``), and still does with its symbolic links resolved (:meth:`links_inside`)."""
         candidate = lexical_path(path)
-        return any(_inside(candidate, root) for root in self.allowed)
+        return self.contains_lexically(candidate, extra) and self.links_inside(candidate, extra)
+
+    def contains_lexically(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
+        """True when ``path`` as written (``..`` removed lexically) lies inside an allowed
+        folder or one of ``extra``; its links are not looked at."""
+        candidate = lexical_path(path)
+        return any(_inside(candidate, root) for root in (*self.allowed, *extra))
+
+    def links_inside(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
+        """True when ``path`` with its symbolic links resolved lies inside the real folder of
+        an allowed folder (or of ``extra``), or inside the source tree of a package whose
+        ``package.xml`` is a link there (colcon's ``--symlink-install``: every installed file
+        links into ``src/``). A downloaded description that ships ``meshes -> ~/Pictures``
+        is refused."""
+        real = Path(os.path.realpath(path))
+        return any(_inside(real, root) for root in (*self._real_roots, *_real_roots(extra)))
+
+    @functools.cached_property
+    def _real_roots(self) -> tuple[Path, ...]:
+        return _real_roots(self.allowed)
 
     def package_roots(self, name: str) -> list[Path]:
         """Where the package ``name`` of ``package://name/...`` may be, in search order.
@@ -178,9 +199,9 @@ def locate_mesh(uri: str, folders: MeshFolders, what: str = "mesh") -> Located:
     package root of :meth:`MeshFolders.package_roots` that has it, and must stay inside
     that root. A relative path is relative to the description's folder; it, an absolute
     path or a ``file://`` URI must lie inside an allowed folder (:attr:`MeshFolders.allowed`).
-    Containment is lexical (:func:`lexical_path`): ``..`` is removed from the path as
-    written, symbolic links inside the allowed folders are followed when the file is read.
-    Files outside are not even looked up.
+    Containment is decided on the name as written (:func:`lexical_path`: ``..`` removed
+    lexically; files outside are not even looked up), then on its target with the links
+    resolved (:meth:`MeshFolders.links_inside`: a link out of the folders is refused).
 
     Args:
         uri: The ``filename`` attribute as written.
@@ -219,6 +240,8 @@ def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
         for root in roots:
             candidate = lexical_path(root / rest)
             if candidate.is_file():
+                if not folders.links_inside(candidate, (root,)):
+                    return _linked_out(candidate, what, shown)
                 return Located(candidate, "ok", root=root)
         existing = [r for r in roots if r.is_dir()]
         looked = ", ".join(str(r) for r in existing[:4]) + (", ..." if len(existing) > 4 else "")
@@ -241,6 +264,8 @@ def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
             return Located(None, "refused", f"{what} {shown!r} is on another host")
         raw = unquote(parsed.path) if scheme == "file" else uri
         candidate = lexical_path(folders.description / Path(raw).expanduser())
+        if folders.contains_lexically(candidate) and not folders.links_inside(candidate):
+            return _linked_out(candidate, what, shown)
         if not folders.contains(candidate):
             return Located(
                 None,
@@ -257,6 +282,16 @@ def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
         None,
         "refused",
         f"{what} {shown!r} uses the {scheme}:// scheme; tsmc_pin reads only local files",
+    )
+
+
+def _linked_out(candidate: Path, what: str, shown: str) -> Located:
+    return Located(
+        None,
+        "refused",
+        f"{what} {shown!r} is a symbolic link out of the URDF's folder and the package folders "
+        f"(to {os.path.realpath(candidate)}; not read)",
+        "a description's links must stay inside its folders; copy the file in instead",
     )
 
 
@@ -278,6 +313,20 @@ def resolve_mesh_path(
     if located.path is None:
         raise UrdfError(lexical_path(urdf_dir) / "<urdf>", str(located.reason), hint=located.hint)
     return located.path
+
+
+def _real_roots(roots: Sequence[Path]) -> tuple[Path, ...]:
+    """The real folders of ``roots``, and the source tree of each package among them whose
+    marker file (``package.xml``) is a link to a regular file (colcon ``--symlink-install``)."""
+    found: list[Path] = []
+    for root in roots:
+        with contextlib.suppress(OSError, ValueError):
+            found.append(Path(os.path.realpath(root)))
+            for marker in PACKAGE_MARKERS:
+                link = root / marker
+                if link.is_symlink() and link.is_file():
+                    found.append(Path(os.path.realpath(link)).parent)
+    return tuple(_unique(found))
 
 
 def _inside(candidate: Path, root: Path) -> bool:

@@ -8,16 +8,15 @@ path in a file must lie inside a folder the user chose:
 
 * the file's own folder (``urdf = "robot.urdf"``, ``path = "data/run.csv"``);
 * the working directory, when the file lies inside it and it is not the home folder or above
-  (a project's root: the shipped examples name ``../urdf/...`` and are run from the
+  it (a project's root: the shipped examples name ``../urdf/...`` and are run from the
   repository's root; from ``~`` a file in ``~/Downloads`` must not reach ``~/.ssh``);
 * a folder given as ``allowed_dirs`` (``--allow-dir`` on the command line);
 * the descriptions tsmc_pin ships (:func:`tsmc_pin.urdf_dir`: public, nothing private there).
 
 A path must be inside one of them both as written (made absolute with ``..`` removed
 lexically, :func:`tsmc_pin.descriptions.folders.lexical_path`) and once its symbolic links are
-resolved: a downloaded experiment may ship a link ``data -> ~/.ssh``. (A description's meshes
-keep the lexical rule alone, for colcon's ``--symlink-install`` trees; a scenario names one
-URDF, and a workspace's links resolve inside the working directory it is run from.) The path
+resolved: a downloaded experiment may ship a link ``data -> ~/.ssh`` (a description's meshes
+follow the same two checks, :meth:`tsmc_pin.descriptions.folders.MeshFolders.contains`). The path
 handed on is the checked one, absolute and normalised, so a worker elsewhere (Dask) opens the
 same file.
 """
@@ -56,7 +55,7 @@ class FileFolders:
     @classmethod
     def of_file(cls, source: str | Path, allowed_dirs: Iterable[str | Path] = ()) -> FileFolders:
         """The folders of a file the user named: its folder, the working directory (if it
-        holds the file and is below the home folder), ``allowed_dirs`` and the shipped
+        holds the file and is not the home folder or above it), ``allowed_dirs`` and the shipped
         descriptions."""
         base = Path(source).expanduser().parent
         folder = lexical_path(base)
@@ -107,7 +106,7 @@ class FileFolders:
             value,
             f"a path inside {names}; it lies outside{through} (not read)",
             hint="move the file there, name its folder with --allow-dir, or run tsmc-pin from "
-            "a project folder (below your home folder) that holds both",
+            "a project folder (not your home folder or above) that holds both",
         )
 
 

@@ -311,9 +311,16 @@ class Context:
         if "\x00" in raw:
             raise Refusal("refused", "a NUL byte in the name")
         candidate = lexical_path(base / raw)
-        allowed = self.folders.allowed + ((self.package_root,) if self.package_root else ())
-        if not any(candidate == root or root in candidate.parents for root in allowed):
-            raise Refusal("refused", "outside the URDF's folder and the package folders (not read)")
+        extra = (self.package_root,) if self.package_root else ()
+        if not self.folders.contains(candidate, extra):
+            linked = (
+                "through a symbolic link "
+                if self.folders.contains_lexically(candidate, extra)
+                else ""
+            )
+            raise Refusal(
+                "refused", f"outside the URDF's folder and the package folders {linked}(not read)"
+            )
         try:
             if not candidate.exists():
                 raise Refusal("missing", f"not found ({candidate} does not exist)")
