@@ -752,6 +752,19 @@ def test_csv_tables_are_read_through_the_safe_reader(tmp_path: Path) -> None:
     bad.write_bytes(b"run,iae\n0,\xff\n")
     with pytest.raises(tp.InputError, match="not a CSV table of runs"):
         read_csv(bad)
+    # Rows of the wrong length, a quote left open, a column twice: refused, nothing dropped
+    # (they were a TypeError, or a value lost without a word).
+    for text, reason in [
+        ("a,b\n1\n", r"line 2: 1 values for 2 columns"),
+        ("a,b\n1,2,3\n", r"line 2: 3 values for 2 columns"),
+        ('a,b\n"1\n', r"not a CSV table of runs \(.*\)"),
+        ("a,a\n1,2\n", r"the column 'a' twice"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(tp.InputError, match=reason):
+            read_csv(bad)
+    bad.write_bytes(b"\xef\xbb\xbfrun,iae\n1_0,2\n")  # a BOM; 1_0 is text, not 10
+    assert read_csv(bad) == [{"run": "1_0", "iae": 2}]
 
 
 def test_a_reference_whose_acceleration_overflows_is_refused(

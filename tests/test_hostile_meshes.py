@@ -428,15 +428,41 @@ def test_symlink_install_workspace(tmp_path: Path, caplog: pytest.LogCaptureFixt
     _arm(source / "urdf", "../meshes/l1.stl", name="relative.urdf")
     for relative in ("package.xml", "meshes/l1.stl", "urdf/my_arm.urdf", "urdf/relative.urdf"):
         (installed / relative).symlink_to(source / relative)
+    # The installed files link out of the install folder: refused unread until the sources
+    # are named (a downloaded package's package.xml link must not admit any folder).
+    for name in ("my_arm.urdf", "relative.urdf"):
+        report = tp.inspect_urdf(installed / "urdf" / name)
+        assert not report.ok and "--package-dir WS/src" in str(report.meshes[0].hint)
+        assert "symbolic link out of" in str(report.meshes[0].reason)
+    sources = [tmp_path / "ws" / "src"]
     with caplog.at_level("WARNING"):
         for name in ("my_arm.urdf", "relative.urdf"):
             urdf = installed / "urdf" / name
-            report = tp.inspect_urdf(urdf)
+            report = tp.inspect_urdf(urdf, package_dirs=sources)
             assert report.ok, report.mesh_problems
-            assert report.meshes[0].path == installed / "meshes" / "l1.stl"
-            _, geometry = viz.visual_model(tp.PinocchioModel.from_urdf(urdf))
+            assert report.meshes[0].path in (
+                installed / "meshes" / "l1.stl",  # relative: the installed link
+                source / "meshes" / "l1.stl",  # package://: found in the named sources first
+            )
+            model = tp.PinocchioModel.from_urdf(urdf, package_dirs=sources)
+            _, geometry = viz.visual_model(model)
             assert geometry.geometryObjects[0].geometry.num_tris == 3
     assert _warnings(caplog) == []
+
+
+def test_links_next_to_a_description_make_no_folder_a_package(tmp_path: Path) -> None:
+    # `pkg -> /` beside the description, or a package.xml linked to any file, admits nothing.
+    private = tmp_path / "private"
+    private.mkdir()
+    (private / "part.stl").write_bytes(_stl(2))
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    (robot / "pkg").symlink_to(tmp_path, target_is_directory=True)
+    (robot / "package.xml").symlink_to(private / "part.stl")
+    (robot / "root").symlink_to("/", target_is_directory=True)
+    for uri in ("package://pkg/private/part.stl", f"root{private}/part.stl"):
+        report = tp.inspect_urdf(_arm(robot, uri))
+        assert [m.status for m in report.meshes] == ["refused", "refused"], uri
 
 
 # 10.11: bounds, before any native code sees the file.

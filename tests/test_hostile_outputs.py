@@ -387,7 +387,7 @@ def test_an_output_may_not_overwrite_an_input(
     tmp_path: Path, no_work: None, capsys: pytest.CaptureFixture[str]
 ) -> None:
     scenario = tmp_path / "scenario.json"  # a TOML scenario, oddly named
-    urdf = ROOT / "urdf" / "examples" / "planar_2dof.urdf"
+    urdf = tp.urdf_dir() / "examples" / "planar_2dof.urdf"  # shipped: a file may name it
     scenario.write_text(f'[model]\nurdf = "{urdf}"\n[simulation]\nduration = 300.0\n')
     text = scenario.read_text()
     assert main(["simulate", "--config", str(scenario), "--json", str(scenario)]) == 2

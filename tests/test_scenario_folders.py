@@ -9,6 +9,7 @@ import shutil
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -259,3 +260,73 @@ def test_from_dict_without_a_file_takes_the_callers_paths(secret: Path) -> None:
     assert config.urdf == str(secret)
     sweep = SweepConfig.from_dict({"model": {"urdf": "a.urdf"}}, base_dir=secret.parent)
     assert sweep.urdf == str(secret.parent / "a.urdf")
+
+
+def _home_case(tmp_path: Path) -> tuple[Path, Path]:
+    """A home folder holding a private key and a downloaded experiment that reaches for it."""
+    home = tmp_path / "realhome"
+    (home / ".ssh").mkdir(parents=True)
+    (home / ".ssh" / "keys.csv").write_text("t,the_secret_value\n")
+    folder = home / "Downloads" / "exp"
+    folder.mkdir(parents=True)
+    config = _scenario(folder, '[reference]\nkind = "file"\npath = "../../.ssh/keys.csv"\n')
+    return home, config
+
+
+def test_a_home_reached_through_a_link_is_still_the_home(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    home, _ = _home_case(tmp_path)
+    alias = tmp_path / "alias"
+    alias.symlink_to(home, target_is_directory=True)
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(alias)
+    monkeypatch.setenv("PWD", str(alias))
+    with pytest.raises(ParameterError, match="it lies outside") as refused:
+        load_scenario(alias / "Downloads" / "exp" / "run.toml")
+    assert "working directory" not in str(refused.value)
+
+
+@pytest.mark.parametrize("value", ["", "~", "relative/home"])
+def test_an_unusable_home_falls_back_to_the_accounts(
+    value: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import pwd
+
+    home, config = _home_case(tmp_path)
+    monkeypatch.setenv("HOME", value)
+    monkeypatch.setattr(pwd, "getpwuid", lambda uid: SimpleNamespace(pw_dir=str(home)))
+    monkeypatch.chdir(home)
+    monkeypatch.setenv("PWD", str(home))
+    with pytest.raises(ParameterError, match="it lies outside") as refused:
+        load_scenario(config)
+    assert "working directory" not in str(refused.value)
+
+
+def test_an_allowed_folder_must_exist_and_have_a_name(
+    experiment: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _scenario(experiment, '[model]\nurdf = "arm.urdf"\n')
+    for value in ("", "  ", str(experiment / "missing"), str(experiment / "arm.urdf")):
+        with pytest.raises(ParameterError, match=r"allowed_dirs = .* expected an existing folder"):
+            load_scenario(config, allowed_dirs=[value])
+        with pytest.raises(SystemExit) as stop:
+            main(["simulate", "--config", str(config), "--allow-dir", value])
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert "argument --allow-dir" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_relative_file_name_is_the_shells_through_a_linked_working_directory(
+    experiment: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    project = experiment.parent
+    (project / "urdf").mkdir()
+    shutil.copy(tp.PAPER_URDF, project / "urdf" / "arm.urdf")
+    _scenario(experiment, '[model]\nurdf = "../urdf/arm.urdf"\n')
+    link = tmp_path / "plink"
+    link.symlink_to(project, target_is_directory=True)
+    monkeypatch.chdir(link)
+    monkeypatch.setenv("PWD", str(link))
+    config = load_scenario("experiment/run.toml")
+    assert config.urdf == str(link / "urdf" / "arm.urdf")

@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+import tsmc_pin as tp
 from tsmc_pin.cli import main
 from tsmc_pin.scenario import Scenario
 from tsmc_pin.sweep import SweepConfig, run_sweep
 
-HAND = (
-    Path(__file__).resolve().parents[1]
-    / "urdf/examples/demo_arm_description/urdf/panda_like_hand.urdf"
+HAND = (  # the shipped copy: a sweep file in a test's folder may name it
+    tp.urdf_dir() / "examples/demo_arm_description/urdf/panda_like_hand.urdf"
 )
 LOCKS = {"panda_finger_joint1": 0.02}
 

@@ -217,10 +217,21 @@ def add_lock_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def existing_folder(text: str) -> str:
+    """argparse type of a folder that must exist (an empty name would be the working
+    directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty name is not a folder")
+    if not Path(text).expanduser().is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is not an existing folder")
+    return text
+
+
 def add_allow_dir_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--allow-dir DIR`` (repeatable): a folder the paths of ``--config`` may name."""
     parser.add_argument(
         "--allow-dir",
+        type=existing_folder,
         action="append",
         default=[],
         metavar="DIR",

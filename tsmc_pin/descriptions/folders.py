@@ -2,9 +2,10 @@
 
 The description file (and every file it or its meshes name) is untrusted; the folders the user
 names, the ROS package folders of the environment and the description's own folder are where
-files may be read, a symbolic link in them only when its target is inside them too (colcon's
-``--symlink-install`` trees admitted; see docs/any_urdf.md, "Where description files may
-be"). :class:`MeshFolders` holds those folders and :func:`locate_mesh` applies the rules.
+files may be read, a symbolic link in them only when its target is inside them too (a colcon
+``--symlink-install`` workspace: name its ``src`` with ``--package-dir``; see docs/any_urdf.md,
+"Where description files may be"). :class:`MeshFolders` holds those folders and
+:func:`locate_mesh` applies the rules.
 """
 
 from __future__ import annotations
@@ -125,12 +126,15 @@ class MeshFolders:
 
     def links_inside(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
         """True when ``path`` with its symbolic links resolved lies inside the real folder of
-        an allowed folder (or of ``extra``), or inside the source tree of a package whose
-        ``package.xml`` is a link there (colcon's ``--symlink-install``: every installed file
-        links into ``src/``). A downloaded description that ships ``meshes -> ~/Pictures``
-        is refused."""
+        an allowed folder. A downloaded description that ships ``meshes -> ~/Pictures`` is
+        refused. Of ``extra`` (the package a file was found in) only a folder on the way to
+        the description itself counts (an ancestor package ``NAME/urdf/robot.urdf``): a link
+        ``NAME -> /`` next to the description must not make ``/`` a package. A colcon
+        ``--symlink-install`` workspace, whose installed files link into ``src/``, needs
+        that folder named (``--package-dir WS/src``)."""
         real = Path(os.path.realpath(path))
-        return any(_inside(real, root) for root in (*self._real_roots, *_real_roots(extra)))
+        on_the_way = [root for root in extra if _inside(self.description, lexical_path(root))]
+        return any(_inside(real, root) for root in (*self._real_roots, *_real_roots(on_the_way)))
 
     @functools.cached_property
     def _real_roots(self) -> tuple[Path, ...]:
@@ -291,7 +295,8 @@ def _linked_out(candidate: Path, what: str, shown: str) -> Located:
         "refused",
         f"{what} {shown!r} is a symbolic link out of the URDF's folder and the package folders "
         f"(to {os.path.realpath(candidate)}; not read)",
-        "a description's links must stay inside its folders; copy the file in instead",
+        "a description's links must stay inside its folders; for a colcon --symlink-install "
+        "workspace name its sources: --package-dir WS/src",
     )
 
 
@@ -316,16 +321,11 @@ def resolve_mesh_path(
 
 
 def _real_roots(roots: Sequence[Path]) -> tuple[Path, ...]:
-    """The real folders of ``roots``, and the source tree of each package among them whose
-    marker file (``package.xml``) is a link to a regular file (colcon ``--symlink-install``)."""
+    """The real folders of ``roots`` (their symbolic links resolved)."""
     found: list[Path] = []
     for root in roots:
         with contextlib.suppress(OSError, ValueError):
             found.append(Path(os.path.realpath(root)))
-            for marker in PACKAGE_MARKERS:
-                link = root / marker
-                if link.is_symlink() and link.is_file():
-                    found.append(Path(os.path.realpath(link)).parent)
     return tuple(_unique(found))
 
 

@@ -23,6 +23,7 @@ same file.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -57,16 +58,16 @@ class FileFolders:
         """The folders of a file the user named: its folder, the working directory (if it
         holds the file and is not the home folder or above it), ``allowed_dirs`` and the shipped
         descriptions."""
-        base = Path(source).expanduser().parent
-        folder = lexical_path(base)
-        roots = {folder: " (the file's folder)"}
         cwd = _working_directory()
+        base = Path(source).expanduser().parent
+        folder = lexical_path(base if base.is_absolute() else cwd / base)  # as the shell names it
+        roots = {folder: " (the file's folder)"}
         if _inside(folder, cwd) and not _holds_home(cwd):
             roots.setdefault(cwd, " (the working directory)")
         for allowed in allowed_dirs:
-            roots.setdefault(lexical_path(allowed), "")
+            roots.setdefault(_existing_folder(allowed), "")
         roots.setdefault(lexical_path(urdf_dir()), _SHIPPED)
-        return cls(base, tuple(roots), checked=True, labels=tuple(roots.values()))
+        return cls(folder, tuple(roots), checked=True, labels=tuple(roots.values()))
 
     def resolve(self, where: str, value: str) -> str:
         """``value`` relative to the file's folder, absolute and normalised; refused if it
@@ -125,12 +126,35 @@ def _working_directory() -> Path:
 
 
 def _holds_home(folder: Path) -> bool:
-    """Whether ``folder`` is the home folder or one above it (``/``, ``/home``)."""
-    try:
-        home = lexical_path(Path.home())
-    except (KeyError, RuntimeError):  # no home folder known: only / holds everything
-        return folder == Path(folder.anchor)
-    return _inside(home, folder) or _inside(Path(os.path.realpath(home)), folder)
+    """Whether ``folder`` is the home folder or one above it (``/``, ``/home``), as named or
+    with links resolved (a home ``/gpfs/u/me`` reached as ``/home/me``). The home folder is
+    ``$HOME`` when it is an absolute path, and the account's otherwise."""
+    homes = [os.environ.get("HOME", "")]
+    with contextlib.suppress(KeyError, ImportError):
+        import pwd
+
+        homes.append(pwd.getpwuid(os.getuid()).pw_dir)
+    homes = [home for home in homes if home and os.path.isabs(home)]
+    if not homes:
+        return folder == Path(folder.anchor)  # no home known: only / holds everything
+    real_folder = Path(os.path.realpath(folder))
+    for home in homes:
+        named = lexical_path(home)
+        if _inside(named, folder) or _inside(Path(os.path.realpath(named)), real_folder):
+            return True
+    return False
+
+
+def _existing_folder(value: str | Path) -> Path:
+    """An allowed folder as the user names it: an existing folder, not an empty name (which
+    would be the working directory).
+
+    Raises:
+        ParameterError: If it is empty, missing or not a folder.
+    """
+    if not str(value).strip() or not Path(value).expanduser().is_dir():
+        raise ParameterError("allowed_dirs", str(value), "an existing folder")
+    return lexical_path(value)
 
 
 def _inside(candidate: Path, root: Path) -> bool:

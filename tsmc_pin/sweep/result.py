@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import functools
 import logging
 import math
@@ -15,6 +16,7 @@ import numpy as np
 from .. import _jit, bounds
 from .. import plots as plotting
 from .._version import __version__
+from ..descriptions._text import clip
 from ..errors import InputError
 from ..fileio import atomic_paths, json_text, open_input, write_npz
 from ..models import compiled_tree
@@ -240,7 +242,7 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
 
     Raises:
         InputError: If the file is missing, not a regular file, too large, not UTF-8 or not
-            CSV.
+            CSV, has a column name twice, or a row with more or fewer values than columns.
     """
     import csv
     import io as text_io
@@ -249,16 +251,31 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
     limit = int(min(bounds.max_memory() / 10, 2**62))
     rows = []
     with open_input(source, what="CSV file", max_bytes=limit) as binary:
-        stream = text_io.TextIOWrapper(binary, encoding="utf-8", newline="")
+        stream = text_io.TextIOWrapper(binary, encoding="utf-8-sig", newline="")
         try:
-            for record in csv.DictReader(stream):
-                rows.append({key: _parse(value) for key, value in record.items()})
+            reader = csv.reader(stream, strict=True)
+            header = next(reader, [])
+            repeated = sorted(name for name, n in collections.Counter(header).items() if n > 1)
+            if repeated:
+                raise InputError(
+                    source, f"not a CSV table of runs (the column {clip(repeated[0])!r} twice)"
+                )
+            for record in reader:
+                if len(record) != len(header):
+                    raise InputError(
+                        source,
+                        f"not a CSV table of runs (line {reader.line_num}: {len(record)} "
+                        f"values for {len(header)} columns)",
+                    )
+                rows.append({key: _parse(value) for key, value in zip(header, record)})
         except (csv.Error, UnicodeDecodeError) as err:
             raise InputError(source, f"not a CSV table of runs ({err})") from None
     return rows
 
 
 def _parse(text: str) -> Any:
+    if "_" in text:  # Python's int() and float() take 1_0 as 10; a CSV cell does not mean it
+        return text
     for kind in (int, float):
         try:
             return kind(text)
