@@ -385,17 +385,43 @@ def test_a_second_interrupt_while_simulate_saves_is_one_line(
     assert target.read_bytes() == old and sorted(os.listdir(tmp_path)) == ["run.json", "run.npz"]
 
 
+def _saving_sweep(
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+    write_csv: Callable[..., None],
+    *,
+    real_signal: bool = False,
+) -> list[str]:
+    """The arguments of a sweep stopped after 4 runs (by a real SIGINT when ``real_signal``,
+    else by the runner alone) whose save writes runs.csv with ``write_csv``."""
+    import tsmc_pin.sweep as sweep
+    import tsmc_pin.sweep.result as sweep_result
+
+    def interrupted(config: SweepConfig, **kwargs: object) -> None:
+        if not real_signal:
+            raise sweep.SweepInterrupted(_partial_sweep(config, 4))
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        except KeyboardInterrupt:
+            raise sweep.SweepInterrupted(_partial_sweep(config, 4)) from None
+
+    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
+    monkeypatch.setattr(sweep_result, "_write_csv", write_csv)
+    config = tmp_path / "c.toml"
+    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
+    return ["sweep", "--config", str(config), "--output", str(tmp_path / "out"), "--no-progress"]
+
+
+def _a_bug_in_the_save(*args: object, **kwargs: object) -> None:
+    raise ValueError("a bug in the save")
+
+
 def test_an_error_raised_in_place_of_the_second_signal_still_says_what_is_lost(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A real signal lands in the save, and library clean-up raises its own error while the
     # KeyboardInterrupt unwinds (numpy's savez did, see tests/test_fileio.py): the signal counts.
-    import tsmc_pin.sweep as sweep
-    import tsmc_pin.sweep.result as sweep_result
-
-    def interrupted(config: SweepConfig, **kwargs: object) -> None:
-        raise sweep.SweepInterrupted(_partial_sweep(config, 4))
-
     def signal_then_clean_up_fails(*args: object, **kwargs: object) -> None:
         try:
             os.kill(os.getpid(), signal.SIGINT)
@@ -403,12 +429,7 @@ def test_an_error_raised_in_place_of_the_second_signal_still_says_what_is_lost(
         finally:
             raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
 
-    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
-    monkeypatch.setattr(sweep_result, "_write_csv", signal_then_clean_up_fails)
-    config = tmp_path / "c.toml"
-    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
-    out = tmp_path / "out"
-    assert main(["sweep", "--config", str(config), "--output", str(out), "--no-progress"]) == 130
+    assert main(_saving_sweep(monkeypatch, tmp_path, signal_then_clean_up_fails)) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "internal error" not in err[1], err
     assert re.fullmatch(
@@ -416,26 +437,13 @@ def test_an_error_raised_in_place_of_the_second_signal_still_says_what_is_lost(
         r"\(.*out is as it was\)",
         err[1],
     ), err
-    assert not out.exists()
+    assert not (tmp_path / "out").exists()
 
 
 def test_an_error_in_the_save_without_a_second_signal_is_not_taken_for_one(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import tsmc_pin.sweep as sweep
-    import tsmc_pin.sweep.result as sweep_result
-
-    def interrupted(config: SweepConfig, **kwargs: object) -> None:
-        raise sweep.SweepInterrupted(_partial_sweep(config, 4))
-
-    def broken(*args: object, **kwargs: object) -> None:
-        raise ValueError("a bug in the save")
-
-    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
-    monkeypatch.setattr(sweep_result, "_write_csv", broken)
-    config = tmp_path / "c.toml"
-    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
-    assert main(["sweep", "--config", str(config), "--output", str(tmp_path / "out")]) == 1
+    assert main(_saving_sweep(monkeypatch, tmp_path, _a_bug_in_the_save)) == 1
     err = capsys.readouterr().err
     assert "internal error: ValueError: a bug in the save" in err
     assert "interrupted again" not in err
@@ -446,24 +454,7 @@ def test_a_bug_in_the_save_after_a_real_signal_is_an_internal_error(
 ) -> None:
     # The first signal was handled (the command is saving): an error without a second one is
     # the save's own, and must say so (exit 1), not pass for the interrupt.
-    import tsmc_pin.sweep as sweep
-    import tsmc_pin.sweep.result as sweep_result
-
-    def interrupted(config: SweepConfig, **kwargs: object) -> None:
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(5)
-        except KeyboardInterrupt:
-            raise sweep.SweepInterrupted(_partial_sweep(config, 4)) from None
-
-    def broken(*args: object, **kwargs: object) -> None:
-        raise ValueError("a bug in the save")
-
-    replace_everywhere(monkeypatch, sweep, "run_sweep", interrupted)
-    monkeypatch.setattr(sweep_result, "_write_csv", broken)
-    config = tmp_path / "c.toml"
-    config.write_text("[sweep]\nname = 'x'\nsamples = 10\n")
-    argv = ["sweep", "--config", str(config), "--output", str(tmp_path / "out"), "--no-progress"]
+    argv = _saving_sweep(monkeypatch, tmp_path, _a_bug_in_the_save, real_signal=True)
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert "internal error: ValueError: a bug in the save" in err, err
