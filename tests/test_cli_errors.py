@@ -440,3 +440,24 @@ def test_an_error_quoting_a_huge_name_from_a_file_is_one_bounded_line(
     assert all(len(line) <= 2 * MAX_MESSAGE for line in lines)
     if "characters cut" in error:  # the start and the end of the message are kept
         assert re.search(r"\.\.\.\[\d+ characters cut\]\.\.\. ", error)
+
+
+def test_a_warning_quoting_a_huge_name_is_one_bounded_line(tmp_path: Path) -> None:
+    from tsmc_pin.cli import MAX_MESSAGE
+
+    name = "n" * 200_000
+    text = tp.PAPER_URDF.read_text().replace(
+        "</robot>",
+        f'<link name="{name}"><visual><geometry><mesh filename="missing.stl"/></geometry>'
+        f'</visual></link><joint name="fix" type="fixed"><parent link="base_link"/>'
+        f'<child link="{name}"/></joint></robot>',
+    )
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(text)
+    done = _run(["simulate", "--urdf", str(urdf), "--duration", "0.01"])  # the CLI's logging
+    assert done.returncode == 0, done.stderr[-2000:]
+    err = done.stderr
+    assert "missing.stl" in err and "characters cut" in err
+    assert all(len(line) <= MAX_MESSAGE + 200 for line in err.splitlines()), max(
+        len(line) for line in err.splitlines()
+    )

@@ -765,6 +765,8 @@ def test_csv_tables_are_read_through_the_safe_reader(tmp_path: Path) -> None:
             read_csv(bad)
     bad.write_bytes(b"\xef\xbb\xbfrun,iae\n1_0,2\n")  # a BOM; 1_0 is text, not 10
     assert read_csv(bad) == [{"run": "1_0", "iae": 2}]
+    bad.write_text("a,b\n1,2\n\n3,4\n\n")  # blank lines (a hand-edited file) are no rows
+    assert read_csv(bad) == [{"a": 1, "b": 2}, {"a": 3, "b": 4}]
 
 
 def test_a_reference_whose_acceleration_overflows_is_refused(

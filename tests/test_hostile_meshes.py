@@ -290,6 +290,33 @@ def test_links_out_of_a_downloaded_description_are_never_followed(
     assert _png() not in b"".join(data for _, data in checked.extras)
 
 
+def test_a_collision_mesh_for_mujoco_reads_only_its_checked_files(tmp_path: Path) -> None:
+    # Contacts on the MuJoCo plant convert a glTF or Collada collision mesh with trimesh: it
+    # gets the checked bytes and only the files that passed, never the disk (it was handed the
+    # path, and read a buffer named anywhere).
+    from _required import require
+
+    require("mujoco")
+    from tsmc_pin.simulation import MujocoPlant
+
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(_gltf_buffer())  # a valid buffer: it would load if it were followed
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    (robot / "l1.gltf").write_text(_gltf(str(secret)))
+    arm = tp.PinocchioModel.from_urdf(_arm(robot, "l1.gltf"))
+    opened: list[str] = []
+
+    def audit(event: str, args: tuple[object, ...]) -> None:
+        if event == "open" and isinstance(args[0], str) and args[0].endswith("secret.bin"):
+            opened.append(args[0])
+
+    sys.addaudithook(audit)  # stays installed: it only notes this test's secret
+    with pytest.raises(tp.UrdfError, match=r"buffer .*outside") as refused:
+        MujocoPlant(arm, contacts="floor")
+    assert opened == [] and "l1.gltf" in str(refused.value)
+
+
 def test_gltf_buffer_outside_the_folders_is_never_read(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -432,7 +459,8 @@ def test_symlink_install_workspace(tmp_path: Path, caplog: pytest.LogCaptureFixt
     # are named (a downloaded package's package.xml link must not admit any folder).
     for name in ("my_arm.urdf", "relative.urdf"):
         report = tp.inspect_urdf(installed / "urdf" / name)
-        assert not report.ok and "--package-dir WS/src" in str(report.meshes[0].hint)
+        assert not report.ok
+        assert f"--package-dir {tmp_path / 'ws' / 'src'}" in str(report.meshes[0].hint)
         assert "symbolic link out of" in str(report.meshes[0].reason)
     sources = [tmp_path / "ws" / "src"]
     with caplog.at_level("WARNING"):
@@ -448,6 +476,43 @@ def test_symlink_install_workspace(tmp_path: Path, caplog: pytest.LogCaptureFixt
             _, geometry = viz.visual_model(model)
             assert geometry.geometryObjects[0].geometry.num_tris == 3
     assert _warnings(caplog) == []
+
+
+@pytest.mark.parametrize("named_by", ["--package-dir", "ROS_PACKAGE_PATH"])
+def test_a_package_linked_into_a_named_folder_is_the_users(
+    named_by: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # ROS 1 practice: catkin_ws/src/my_robot -> ~/repos/my_robot. The user (or the environment)
+    # named catkin_ws/src, so the packages linked into it are theirs.
+    repos = tmp_path / "repos" / "my_robot"
+    (repos / "meshes").mkdir(parents=True)
+    (repos / "package.xml").write_text("<package><name>my_robot</name></package>")
+    (repos / "meshes" / "l1.stl").write_bytes(_stl(4))
+    src = tmp_path / "catkin_ws" / "src"
+    src.mkdir(parents=True)
+    (src / "my_robot").symlink_to(repos, target_is_directory=True)
+    urdf = _arm(tmp_path / "robot", "package://my_robot/meshes/l1.stl")
+    dirs: list[Path] = []
+    if named_by == "ROS_PACKAGE_PATH":
+        monkeypatch.setenv("ROS_PACKAGE_PATH", str(src))
+    else:
+        dirs = [src]
+    report = tp.inspect_urdf(urdf, package_dirs=dirs)
+    assert report.ok, report.mesh_problems
+    assert report.meshes[0].path == src / "my_robot" / "meshes" / "l1.stl"
+
+
+def test_a_downloads_own_links_in_a_named_folder_stay_refused(tmp_path: Path) -> None:
+    # The folder named holds the description itself: its links are the download's.
+    private = tmp_path / "private"
+    private.mkdir()
+    (private / "part.stl").write_bytes(_stl(2))
+    download = tmp_path / "download"
+    download.mkdir()
+    (download / "evil").symlink_to(private, target_is_directory=True)
+    urdf = _arm(download, "package://evil/part.stl")
+    report = tp.inspect_urdf(urdf, package_dirs=[download])
+    assert [m.status for m in report.meshes] == ["refused", "refused"]
 
 
 def test_links_next_to_a_description_make_no_folder_a_package(tmp_path: Path) -> None:

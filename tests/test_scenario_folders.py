@@ -330,3 +330,20 @@ def test_a_relative_file_name_is_the_shells_through_a_linked_working_directory(
     monkeypatch.setenv("PWD", str(link))
     config = load_scenario("experiment/run.toml")
     assert config.urdf == str(link / "urdf" / "arm.urdf")
+
+
+def test_a_relative_name_with_dots_under_a_linked_working_directory_is_the_systems(
+    tmp_path: Path, home: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # cwd = link -> project/sub: `../x/run.toml` is project/x/run.toml to the system (the
+    # shell's name, tmp/x/run.toml, is another folder): relative paths follow the system's.
+    project = tmp_path / "project"
+    (project / "sub").mkdir(parents=True)
+    (project / "x").mkdir()
+    shutil.copy(tp.PAPER_URDF, project / "x" / "arm.urdf")
+    _scenario(project / "x", '[model]\nurdf = "arm.urdf"\n')
+    link = tmp_path / "link"
+    link.symlink_to(project / "sub", target_is_directory=True)
+    monkeypatch.chdir(link)
+    monkeypatch.setenv("PWD", str(link))
+    assert load_scenario("../x/run.toml").urdf == str(project / "x" / "arm.urdf")

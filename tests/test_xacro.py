@@ -114,6 +114,34 @@ def test_a_xacro_package_expands_as_stock_xacro_does(tmp_path: Path, dof: str) -
     assert model.end_effector_frame() == "tool0"  # the glob include
 
 
+TOP = """<?xml version="1.0"?>
+<robot name="top" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:include filename="$(find my_arm)/urdf/link.xacro"/>
+  <link name="base"/>
+  <xacro:arm_link name="l1" mass="2" length="0.3"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_an_include_from_a_package_linked_into_a_named_folder(tmp_path: Path) -> None:
+    # ws/src/my_arm -> ~/repos/my_arm (ROS 1 practice), named with --package-dir ws/src: the
+    # include is read; from a link the user did not make (a download's) it is refused.
+    make_package(tmp_path / "repos")
+    src = tmp_path / "ws" / "src"
+    src.mkdir(parents=True)
+    (src / "my_arm").symlink_to(tmp_path / "repos" / "my_arm", target_is_directory=True)
+    top = tmp_path / "robot" / "top.urdf.xacro"
+    top.parent.mkdir()
+    top.write_text(TOP)
+    model = tp.PinocchioModel.from_file(top, package_dirs=[src])
+    assert model.joint_names == ("j1",)
+    (top.parent / "my_arm").symlink_to(tmp_path / "repos" / "my_arm", target_is_directory=True)
+    with pytest.raises(tp.UrdfError, match="symbolic link out of"):
+        tp.PinocchioModel.from_file(top)  # found next to the description: the download's
+
+
 def test_xacro_arguments_on_the_command_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

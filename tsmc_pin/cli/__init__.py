@@ -159,7 +159,11 @@ MAX_MESSAGE = 1000
 def _one_line(text: str) -> str:
     """``text`` with its line breaks folded and control characters escaped: one safe line, at
     most :data:`MAX_MESSAGE` characters (its start and its end kept)."""
-    line = printable(" ".join(str(text).split()))
+    return _bounded(printable(" ".join(str(text).split())))
+
+
+def _bounded(line: str) -> str:
+    """``line`` cut in the middle to at most :data:`MAX_MESSAGE` characters."""
     if len(line) <= MAX_MESSAGE:
         return line
     keep = MAX_MESSAGE - 40  # the marker takes at most 40 characters
@@ -177,7 +181,7 @@ class _PrintableFormatter(logging.Formatter):
 
     def format(self, record: logging.LogRecord) -> str:
         safe = logging.makeLogRecord(record.__dict__)
-        safe.msg, safe.args = printable(record.getMessage()), None
+        safe.msg, safe.args = _bounded(printable(record.getMessage())), None  # as the errors
         return printable(self.inner.format(safe), keep_newlines=True)  # a traceback keeps its lines
 
 

@@ -121,24 +121,49 @@ class MeshFolders:
     def contains_lexically(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
         """True when ``path`` as written (``..`` removed lexically) lies inside an allowed
         folder or one of ``extra``; its links are not looked at."""
-        candidate = lexical_path(path)
-        return any(_inside(candidate, root) for root in (*self.allowed, *extra))
+        candidate = str(lexical_path(path))
+        if any(_inside_text(candidate, root) for root in self._allowed_text):
+            return True
+        return any(_inside_text(candidate, str(lexical_path(root))) for root in extra)
+
+    @functools.cached_property
+    def _allowed_text(self) -> tuple[str, ...]:
+        return tuple(str(root) for root in self.allowed)
 
     def links_inside(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
         """True when ``path`` with its symbolic links resolved lies inside the real folder of
-        an allowed folder. A downloaded description that ships ``meshes -> ~/Pictures`` is
-        refused. Of ``extra`` (the package a file was found in) only a folder on the way to
-        the description itself counts (an ancestor package ``NAME/urdf/robot.urdf``): a link
-        ``NAME -> /`` next to the description must not make ``/`` a package. A colcon
-        ``--symlink-install`` workspace, whose installed files link into ``src/``, needs
-        that folder named (``--package-dir WS/src``)."""
-        real = Path(os.path.realpath(path))
+        an allowed folder, or of a package linked into a folder the user or the environment
+        named (``catkin_ws/src/my_robot -> ~/repos/my_robot``, :attr:`linked_packages`). A
+        downloaded description that ships ``meshes -> ~/Pictures`` is refused. Of ``extra``
+        (the package a file was found in) only a folder on the way to the description itself
+        counts (an ancestor package ``NAME/urdf/robot.urdf``): a link ``NAME -> /`` next to
+        the description must not make ``/`` a package. A colcon ``--symlink-install``
+        workspace, whose installed files link into ``src/``, needs that folder named
+        (``--package-dir WS/src``)."""
+        real = os.path.realpath(path)
+        if any(_inside_text(real, root) for root in self._real_roots):
+            return True
         on_the_way = [root for root in extra if _inside(self.description, lexical_path(root))]
-        return any(_inside(real, root) for root in (*self._real_roots, *_real_roots(on_the_way)))
+        return any(_inside_text(real, str(root)) for root in _real_roots(on_the_way))
 
     @functools.cached_property
-    def _real_roots(self) -> tuple[Path, ...]:
-        return _real_roots(self.allowed)
+    def linked_packages(self) -> tuple[Path, ...]:
+        """The packages linked into the folders the user named and the ROS folders: each
+        entry of those folders that is a symbolic link to a folder, unless the folder holds
+        the description (a download's own links are not the user's)."""
+        found: list[Path] = []
+        for folder in (*self.package_dirs, *self.ros_dirs):
+            if _inside(self.description, folder):
+                continue
+            with contextlib.suppress(OSError, ValueError):
+                for entry in os.scandir(folder):
+                    if entry.is_symlink() and entry.is_dir():
+                        found.append(Path(entry.path))
+        return tuple(found)
+
+    @functools.cached_property
+    def _real_roots(self) -> tuple[str, ...]:
+        return tuple(str(root) for root in _real_roots((*self.allowed, *self.linked_packages)))
 
     def package_roots(self, name: str) -> list[Path]:
         """Where the package ``name`` of ``package://name/...`` may be, in search order.
@@ -268,15 +293,15 @@ def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
             return Located(None, "refused", f"{what} {shown!r} is on another host")
         raw = unquote(parsed.path) if scheme == "file" else uri
         candidate = lexical_path(folders.description / Path(raw).expanduser())
-        if folders.contains_lexically(candidate) and not folders.links_inside(candidate):
-            return _linked_out(candidate, what, shown)
-        if not folders.contains(candidate):
+        if not folders.contains_lexically(candidate):
             return Located(
                 None,
                 "refused",
                 f"{what} {shown!r} points outside the URDF's folder and the package folders",
                 "keep meshes next to the URDF or in a folder given as --package-dir",
             )
+        if not folders.links_inside(candidate):  # before is_file(): the target is not looked at
+            return _linked_out(candidate, what, shown)
         if not candidate.is_file():
             return Located(
                 None, "missing", f"{what} {shown!r} not found ({candidate} is not a file)"
@@ -290,13 +315,26 @@ def _locate(uri: str, folders: MeshFolders, what: str, shown: str) -> Located:
 
 
 def _linked_out(candidate: Path, what: str, shown: str) -> Located:
-    return Located(
-        None,
-        "refused",
-        f"{what} {shown!r} is a symbolic link out of the URDF's folder and the package folders "
-        f"(to {os.path.realpath(candidate)}; not read)",
-        "a description's links must stay inside its folders; for a colcon --symlink-install "
-        "workspace name its sources: --package-dir WS/src",
+    return Located(None, "refused", f"{what} {shown!r} {linked_out_reason(candidate)}",
+                   linked_out_hint(candidate))  # fmt: skip
+
+
+def linked_out_reason(candidate: Path) -> str:
+    """Why a file reached through a link out of the folders is not read."""
+    return (
+        "is a symbolic link out of the URDF's folder and the package folders "
+        f"(to {os.path.realpath(candidate)}; not read)"
+    )
+
+
+def linked_out_hint(candidate: Path) -> str:
+    """How to admit a link's target, if it is the user's: name the package it lies in."""
+    real = Path(os.path.realpath(candidate))
+    package = next((a for a in real.parents if _is_package(a)), None)
+    where = package.parent if package is not None else real.parent
+    return (
+        f"if that file is yours, name the folder it lies in: --package-dir {where} (a colcon "
+        "--symlink-install workspace: WS/src)"
     )
 
 
@@ -327,6 +365,14 @@ def _real_roots(roots: Sequence[Path]) -> tuple[Path, ...]:
         with contextlib.suppress(OSError, ValueError):
             found.append(Path(os.path.realpath(root)))
     return tuple(_unique(found))
+
+
+def _inside_text(candidate: str, root: str) -> bool:
+    """``_inside`` on normalised absolute path strings (no Path objects: this runs per file)."""
+    if candidate == root:
+        return True
+    prefix = root if root.endswith(os.sep) else root + os.sep
+    return candidate.startswith(prefix)
 
 
 def _inside(candidate: Path, root: Path) -> bool:

@@ -51,7 +51,7 @@ from ..errors import MeshError, UrdfError
 from . import mesh_files
 from ._text import clip, one_line
 from .built import LoadedDescription, native_stderr, pinocchio_reason
-from .folders import MeshFolders, _unique, lexical_path
+from .folders import MeshFolders, _unique, lexical_path, linked_out_hint, linked_out_reason
 from .mesh_files import LIMITS, read
 from .reading import read_description
 from .xml import MAX_XML_TAGS, canonical_text, parse_xml, read_urdf_text
@@ -168,6 +168,12 @@ def _inline_includes(path: Path, root: Any, folders: MeshFolders, count: int) ->
             break
         name = include.get("file") or ""
         candidate = lexical_path(path.parent / name)
+        if name and folders.contains_lexically(candidate) and not folders.links_inside(candidate):
+            raise UrdfError(
+                path,
+                f"<include file={clip(name, 120)!r}> {linked_out_reason(candidate)}",
+                hint=linked_out_hint(candidate),
+            )
         if not name or not folders.contains(candidate):
             raise UrdfError(
                 path,

@@ -49,7 +49,7 @@ from typing import Any
 
 from ..errors import ParameterError, UrdfError
 from ._text import clip, one_line
-from .folders import MeshFolders, lexical_path
+from .folders import MeshFolders, lexical_path, linked_out_hint, linked_out_reason
 from .xml import _DECLARATION, has_xacro_elements, read_urdf_text
 
 logger = logging.getLogger(__name__)
@@ -289,6 +289,11 @@ def _read_contained(name: str, folders: MeshFolders, what: str, budget: _Budget)
     """The text of a file xacro includes or loads: inside the allowed folders, checked like a
     URDF (size, UTF-8; no DOCTYPE or entity for XML)."""
     candidate = lexical_path(name)
+    if folders.contains_lexically(candidate) and not folders.links_inside(candidate):
+        raise XacroRefused(
+            f"{what} {clip(name, 160)!r} {linked_out_reason(candidate)} (hint: "
+            f"{linked_out_hint(candidate)})"
+        )
     if not folders.contains(candidate):
         raise XacroRefused(
             f"{what} {clip(name, 160)!r} is outside the description's folder and the package "

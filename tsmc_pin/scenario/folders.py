@@ -60,7 +60,12 @@ class FileFolders:
         descriptions."""
         cwd = _working_directory()
         base = Path(source).expanduser().parent
-        folder = lexical_path(base if base.is_absolute() else cwd / base)  # as the shell names it
+        folder = lexical_path(base)
+        if not base.is_absolute():  # as the shell names it, if that is the same folder
+            logical = lexical_path(cwd / base)  # (`..` under a linked cwd is not: the system's)
+            with contextlib.suppress(OSError):
+                if os.path.samefile(logical, folder):
+                    folder = logical
         roots = {folder: " (the file's folder)"}
         if _inside(folder, cwd) and not _holds_home(cwd):
             roots.setdefault(cwd, " (the working directory)")

@@ -24,8 +24,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..descriptions import check_urdf_file
+from ..descriptions import MeshFolders, check_urdf_file
 from ..descriptions._text import clip
+from ..descriptions.mesh_files import FORMATS as MESH_FORMATS
+from ..descriptions.mesh_files import check_mesh
 from ..errors import ModelError, UrdfError
 from ..models.pinocchio_model import PinocchioModel
 
@@ -223,6 +225,7 @@ def add_collision_geometry(spec: Any, model: PinocchioModel) -> int:
     for index in range(1, pmodel.njoints):
         bodies[index] = spec.body(names[index - 1])
     assets: dict[tuple[Path, tuple[float, ...]], str] = {}
+    folders = MeshFolders.of(path.parent, model.package_dirs)  # where a mesh's own files may be
     added = 0
     for link in root.iter("link"):
         name = str(link.get("name"))
@@ -253,7 +256,7 @@ def add_collision_geometry(spec: Any, model: PinocchioModel) -> int:
             geom.pos = np.array(place.translation, dtype=float)
             geom.quat = _quat(place.rotation)
             geom.group = 3
-            _set_shape(spec, geom, element, path, meshes, assets, name)
+            _set_shape(spec, geom, element, path, meshes, assets, name, folders)
             added += 1
     logger.debug("MuJoCo plant: %d collision shapes from %s", added, path)
     return added
@@ -267,6 +270,7 @@ def _set_shape(
     meshes: dict[str, Path],
     assets: dict[tuple[Path, tuple[float, ...]], str],
     link: str,
+    folders: MeshFolders,
 ) -> None:
     mujoco = _mujoco()
 
@@ -290,7 +294,7 @@ def _set_shape(
         scale = tuple(float(x) for x in _floats(element, "scale", "1 1 1"))
         key = (file, scale)
         if key not in assets:
-            asset, data = mesh_asset(file, len(assets))
+            asset, data = mesh_asset(file, len(assets), folders)
             mesh = spec.add_mesh()
             mesh.name = f"mesh{len(assets)}"
             mesh.file = asset
@@ -308,9 +312,14 @@ def _floats(element: Any, attribute: str, default: str) -> np.ndarray:
     return np.array([float(token) for token in element.get(attribute, default).split()])
 
 
-def mesh_asset(file: Path, index: int) -> tuple[str, bytes]:
+def mesh_asset(file: Path, index: int, folders: MeshFolders | None = None) -> tuple[str, bytes]:
     """A mesh file as MuJoCo asset bytes under a generated name (STL if MuJoCo cannot read
     the format).
+
+    A format MuJoCo cannot read goes to trimesh as bytes with a resolver that serves only
+    the files the mesh names that passed :func:`~tsmc_pin.descriptions.mesh_files.check_mesh`
+    in ``folders`` (default: the mesh's own folder): trimesh opens nothing itself (a
+    Collada's images or a glTF's buffers named anywhere on the disk are never read).
 
     Raises:
         UrdfError: If the file is too large or cannot be read or converted.
@@ -327,7 +336,14 @@ def mesh_asset(file: Path, index: int) -> tuple[str, bytes]:
             return f"{index}_{stem}{suffix}", data
         import trimesh
 
-        loaded = trimesh.load(file, force="mesh")
+        if suffix in MESH_FORMATS:  # the checked copy and the files it names that passed
+            checked = check_mesh(file, folders or MeshFolders.of(file.parent))
+            data, kind, named = checked.data, checked.format, dict(checked.extras)
+        else:  # self-contained formats trimesh knows (PLY, OFF...): the bytes, nothing else
+            with open(file, "rb") as stream:
+                data, kind, named = stream.read(MAX_MESH_BYTES + 1), suffix[1:], {}
+        resolver = trimesh.resolvers.ZipResolver(named)
+        loaded = trimesh.load(io.BytesIO(data), file_type=kind, resolver=resolver, force="mesh")
         buffer = io.BytesIO()
         loaded.export(buffer, file_type="stl")
         return f"{index}_{stem}.stl", buffer.getvalue()

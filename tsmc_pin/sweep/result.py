@@ -261,6 +261,8 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
                     source, f"not a CSV table of runs (the column {clip(repeated[0])!r} twice)"
                 )
             for record in reader:
+                if not record:  # a blank line (a hand-edited file's last one): no row
+                    continue
                 if len(record) != len(header):
                     raise InputError(
                         source,
