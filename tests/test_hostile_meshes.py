@@ -479,11 +479,13 @@ def test_symlink_install_workspace(tmp_path: Path, caplog: pytest.LogCaptureFixt
 
 
 @pytest.mark.parametrize("named_by", ["--package-dir", "ROS_PACKAGE_PATH"])
-def test_a_package_linked_into_a_named_folder_is_the_users(
+def test_a_package_linked_into_a_named_folder_needs_its_target_named(
     named_by: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # ROS 1 practice: catkin_ws/src/my_robot -> ~/repos/my_robot. The user (or the environment)
-    # named catkin_ws/src, so the packages linked into it are theirs.
+    # ROS 1 practice: catkin_ws/src/my_robot -> ~/repos/my_robot. Following the links of a
+    # named folder let a download's own links in (a folder named through a link, a folder
+    # inside the download, a chain of links), so the target's folder is named too; the
+    # warning says which.
     repos = tmp_path / "repos" / "my_robot"
     (repos / "meshes").mkdir(parents=True)
     (repos / "package.xml").write_text("<package><name>my_robot</name></package>")
@@ -498,21 +500,32 @@ def test_a_package_linked_into_a_named_folder_is_the_users(
     else:
         dirs = [src]
     report = tp.inspect_urdf(urdf, package_dirs=dirs)
+    assert [m.status for m in report.meshes] == ["refused", "refused"]
+    assert f"--package-dir {tmp_path / 'repos'}" in str(report.meshes[0].hint)
+    report = tp.inspect_urdf(urdf, package_dirs=[*dirs, tmp_path / "repos"])
     assert report.ok, report.mesh_problems
-    assert report.meshes[0].path == src / "my_robot" / "meshes" / "l1.stl"
 
 
-def test_a_downloads_own_links_in_a_named_folder_stay_refused(tmp_path: Path) -> None:
-    # The folder named holds the description itself: its links are the download's.
+@pytest.mark.parametrize("how", ["inside the download", "through a link", "the download"])
+def test_a_downloads_own_links_stay_refused_whatever_folder_is_named(
+    how: str, tmp_path: Path
+) -> None:
     private = tmp_path / "private"
     private.mkdir()
     (private / "part.stl").write_bytes(_stl(2))
-    download = tmp_path / "download"
-    download.mkdir()
+    download = tmp_path / "real" / "download"
+    (download / "deps").mkdir(parents=True)
+    (tmp_path / "alias").symlink_to(tmp_path / "real", target_is_directory=True)
     (download / "evil").symlink_to(private, target_is_directory=True)
+    (download / "deps" / "evil").symlink_to(private, target_is_directory=True)
     urdf = _arm(download, "package://evil/part.stl")
-    report = tp.inspect_urdf(urdf, package_dirs=[download])
-    assert [m.status for m in report.meshes] == ["refused", "refused"]
+    named = {
+        "inside the download": download / "deps",
+        "through a link": tmp_path / "alias" / "download",
+        "the download": download,
+    }[how]
+    report = tp.inspect_urdf(urdf, package_dirs=[named])
+    assert [m.status for m in report.meshes] == ["refused", "refused"], report.meshes
 
 
 def test_links_next_to_a_description_make_no_folder_a_package(tmp_path: Path) -> None:

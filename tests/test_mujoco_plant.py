@@ -473,6 +473,47 @@ def test_a_collision_mesh_not_read_is_no_contact_shape(filename, tmp_path, caplo
     assert plant.mj_model.ngeom == base.mj_model.ngeom  # the floor and the arm's own shapes
 
 
+PLY_TETRAHEDRON = """ply
+format ascii 1.0
+element vertex 4
+property float x
+property float y
+property float z
+element face 4
+property list uchar int vertex_indices
+end_header
+0 0 0
+0.1 0 0
+0 0.1 0
+0 0 0.1
+3 0 2 1
+3 0 1 3
+3 0 3 2
+3 1 2 3
+"""
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".zip", ".3mf"])
+def test_collision_mesh_formats_converted_from_their_bytes_alone(suffix, tmp_path):
+    # An archive could inflate without bound (a 1 MB zip of 1 GiB took 3.3 GB): refused.
+    folder = tmp_path / "arm"
+    folder.mkdir()
+    (folder / f"c{suffix}").write_text(PLY_TETRAHEDRON if suffix == ".ply" else "PK")
+    text = tp.PAPER_URDF.read_text().replace(
+        '<link name="base_link">',
+        f'<link name="base_link"><collision><geometry><mesh filename="c{suffix}"/>'
+        "</geometry></collision>",
+        1,
+    )
+    (folder / "arm.urdf").write_text(text)
+    arm = tp.PinocchioModel.from_urdf(folder / "arm.urdf")
+    if suffix == ".ply":
+        assert MujocoPlant(arm, contacts="floor").mj_model.nmesh == 1
+    else:
+        with pytest.raises(UrdfError, match=f"format '\\{suffix}' is not converted"):
+            MujocoPlant(arm, contacts="floor")
+
+
 def test_self_contacts_are_none_at_home_and_the_dynamics_unchanged(panda):
     plant = MujocoPlant(panda, contacts=("self",))
     a, b = _both(panda, plant, _tsmc(panda), tp.default_reference(panda), 1.0)

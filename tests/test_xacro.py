@@ -125,9 +125,9 @@ TOP = """<?xml version="1.0"?>
 """
 
 
-def test_an_include_from_a_package_linked_into_a_named_folder(tmp_path: Path) -> None:
-    # ws/src/my_arm -> ~/repos/my_arm (ROS 1 practice), named with --package-dir ws/src: the
-    # include is read; from a link the user did not make (a download's) it is refused.
+def test_an_include_from_a_linked_package_needs_its_target_named(tmp_path: Path) -> None:
+    # ws/src/my_arm -> ~/repos/my_arm (ROS 1 practice): the include goes through a link out of
+    # the folders named, an error that names the folder to pass; with it, the include is read.
     make_package(tmp_path / "repos")
     src = tmp_path / "ws" / "src"
     src.mkdir(parents=True)
@@ -135,11 +135,11 @@ def test_an_include_from_a_package_linked_into_a_named_folder(tmp_path: Path) ->
     top = tmp_path / "robot" / "top.urdf.xacro"
     top.parent.mkdir()
     top.write_text(TOP)
-    model = tp.PinocchioModel.from_file(top, package_dirs=[src])
-    assert model.joint_names == ("j1",)
-    (top.parent / "my_arm").symlink_to(tmp_path / "repos" / "my_arm", target_is_directory=True)
-    with pytest.raises(tp.UrdfError, match="symbolic link out of"):
-        tp.PinocchioModel.from_file(top)  # found next to the description: the download's
+    with pytest.raises(tp.UrdfError, match="symbolic link out of") as refused:
+        tp.PinocchioModel.from_file(top, package_dirs=[src])
+    assert f"--package-dir {tmp_path / 'repos'}" in str(refused.value)
+    model = tp.PinocchioModel.from_file(top, package_dirs=[src, tmp_path / "repos"])
+    assert list(model.joint_names) == ["j1"]
 
 
 def test_xacro_arguments_on_the_command_line(

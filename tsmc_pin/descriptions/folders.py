@@ -132,14 +132,15 @@ class MeshFolders:
 
     def links_inside(self, path: str | Path, extra: Sequence[Path] = ()) -> bool:
         """True when ``path`` with its symbolic links resolved lies inside the real folder of
-        an allowed folder, or of a package linked into a folder the user or the environment
-        named (``catkin_ws/src/my_robot -> ~/repos/my_robot``, :attr:`linked_packages`). A
-        downloaded description that ships ``meshes -> ~/Pictures`` is refused. Of ``extra``
-        (the package a file was found in) only a folder on the way to the description itself
-        counts (an ancestor package ``NAME/urdf/robot.urdf``): a link ``NAME -> /`` next to
-        the description must not make ``/`` a package. A colcon ``--symlink-install``
-        workspace, whose installed files link into ``src/``, needs that folder named
-        (``--package-dir WS/src``)."""
+        an allowed folder. A downloaded description that ships ``meshes -> ~/Pictures`` is
+        refused. Of ``extra`` (the package a file was found in) only a folder on the way to
+        the description itself counts (an ancestor package ``NAME/urdf/robot.urdf``): a link
+        ``NAME -> /`` next to the description must not make ``/`` a package. A link's target
+        is followed only into a folder the user named: a colcon ``--symlink-install``
+        workspace, whose installed files link into ``src/``, needs ``--package-dir WS/src``;
+        a package linked into ``catkin_ws/src`` needs the folder it links to. (Trusting the
+        links of named folders was tried and let a download's own links in: a folder named
+        through a link, a folder inside the download, a chain of links.)"""
         real = os.path.realpath(path)
         if any(_inside_text(real, root) for root in self._real_roots):
             return True
@@ -147,23 +148,8 @@ class MeshFolders:
         return any(_inside_text(real, str(root)) for root in _real_roots(on_the_way))
 
     @functools.cached_property
-    def linked_packages(self) -> tuple[Path, ...]:
-        """The packages linked into the folders the user named and the ROS folders: each
-        entry of those folders that is a symbolic link to a folder, unless the folder holds
-        the description (a download's own links are not the user's)."""
-        found: list[Path] = []
-        for folder in (*self.package_dirs, *self.ros_dirs):
-            if _inside(self.description, folder):
-                continue
-            with contextlib.suppress(OSError, ValueError):
-                for entry in os.scandir(folder):
-                    if entry.is_symlink() and entry.is_dir():
-                        found.append(Path(entry.path))
-        return tuple(found)
-
-    @functools.cached_property
     def _real_roots(self) -> tuple[str, ...]:
-        return tuple(str(root) for root in _real_roots((*self.allowed, *self.linked_packages)))
+        return tuple(str(root) for root in _real_roots(self.allowed))
 
     def package_roots(self, name: str) -> list[Path]:
         """Where the package ``name`` of ``package://name/...`` may be, in search order.

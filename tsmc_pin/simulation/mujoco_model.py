@@ -312,6 +312,10 @@ def _floats(element: Any, attribute: str, default: str) -> np.ndarray:
     return np.array([float(token) for token in element.get(attribute, default).split()])
 
 
+#: Collision mesh formats trimesh converts from their bytes alone (nothing named, no archive).
+SELF_CONTAINED_FORMATS = (".ply", ".off")
+
+
 def mesh_asset(file: Path, index: int, folders: MeshFolders | None = None) -> tuple[str, bytes]:
     """A mesh file as MuJoCo asset bytes under a generated name (STL if MuJoCo cannot read
     the format).
@@ -339,9 +343,16 @@ def mesh_asset(file: Path, index: int, folders: MeshFolders | None = None) -> tu
         if suffix in MESH_FORMATS:  # the checked copy and the files it names that passed
             checked = check_mesh(file, folders or MeshFolders.of(file.parent))
             data, kind, named = checked.data, checked.format, dict(checked.extras)
-        else:  # self-contained formats trimesh knows (PLY, OFF...): the bytes, nothing else
+        elif suffix in SELF_CONTAINED_FORMATS:  # the bytes, nothing else
             with open(file, "rb") as stream:
                 data, kind, named = stream.read(MAX_MESH_BYTES + 1), suffix[1:], {}
+        else:  # an archive (.zip, .3mf) could inflate without bound: not converted
+            known = sorted({*MUJOCO_MESH_FORMATS, *MESH_FORMATS, *SELF_CONTAINED_FORMATS})
+            raise UrdfError(
+                file,
+                f"a collision mesh of format {clip(suffix, 20)!r} is not converted for MuJoCo",
+                hint="use one of " + ", ".join(known),
+            )
         resolver = trimesh.resolvers.ZipResolver(named)
         loaded = trimesh.load(io.BytesIO(data), file_type=kind, resolver=resolver, force="mesh")
         buffer = io.BytesIO()
