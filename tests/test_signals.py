@@ -417,19 +417,27 @@ def _a_bug_in_the_save(*args: object, **kwargs: object) -> None:
     raise ValueError("a bug in the save")
 
 
+def _signal_then_clean_up_fails(signum: int) -> Callable[..., None]:
+    """A stand-in that sends this process ``signum``, then raises in its clean-up (as numpy's
+    savez did) in place of the KeyboardInterrupt the signal raised."""
+
+    def failing(*args: object, **kwargs: object) -> None:
+        try:
+            os.kill(os.getpid(), signum)
+            time.sleep(5)
+        finally:
+            raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
+
+    return failing
+
+
 def test_an_error_raised_in_place_of_the_second_signal_still_says_what_is_lost(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A real signal lands in the save, and library clean-up raises its own error while the
     # KeyboardInterrupt unwinds (numpy's savez did, see tests/test_fileio.py): the signal counts.
-    def signal_then_clean_up_fails(*args: object, **kwargs: object) -> None:
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(5)
-        finally:
-            raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
-
-    assert main(_saving_sweep(monkeypatch, tmp_path, signal_then_clean_up_fails)) == 130
+    failing = _signal_then_clean_up_fails(signal.SIGINT)
+    assert main(_saving_sweep(monkeypatch, tmp_path, failing)) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "internal error" not in err[1], err
     assert re.fullmatch(
@@ -465,14 +473,8 @@ def test_an_error_raised_in_place_of_the_first_signal_is_the_interrupt(
 ) -> None:
     import tsmc_pin.simulation as simulation
 
-    def signal_then_clean_up_fails(*args: object, **kwargs: object) -> None:
-        try:
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(5)
-        finally:
-            raise ValueError("clean-up failed")  # in place of the KeyboardInterrupt
-
-    replace_everywhere(monkeypatch, simulation, "simulate", signal_then_clean_up_fails)
+    failing = _signal_then_clean_up_fails(signal.SIGTERM)
+    replace_everywhere(monkeypatch, simulation, "simulate", failing)
     assert main(["simulate", "--duration", "5"]) == 143
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == (
